@@ -1,0 +1,1 @@
+//! The on-disk format of a synthgen dataset (see `SPEC.md`).

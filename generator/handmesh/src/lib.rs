@@ -1,0 +1,12 @@
+//! Triangle meshes of hands and the geometry that every stage shares.
+//!
+//! [`TriMesh`] is the plain data type: positions in metres and triangles as
+//! vertex-index triples. [`Topology`] derives the edge structure of a mesh once
+//! (boundary loops, manifoldness, orientation), which the asset baker, the
+//! validators and the collision code all build on.
+
+mod mesh;
+mod topology;
+
+pub use mesh::{weld_by_position, TriMesh};
+pub use topology::{Topology, TopologyReport};

@@ -1,0 +1,19 @@
+//! The command line: raw flags per subcommand, turned into library calls.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+/// Synthetic egocentric two-hand dataset generator and its reference model.
+#[derive(Debug, Parser)]
+#[command(name = "synthgen", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {}
+
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {}
+}
