@@ -1,0 +1,499 @@
+"""Persistent synthgen render worker: builds the scene once, then turns frame messages into pixels.
+
+Runs inside Blender 4.5 (`python worker.py` with the `bpy` module, or
+`blender -b --factory-startup --python worker.py --`). All geometry and every random choice
+come from synthgen (Rust); this script only copies values into Blender datablocks and renders.
+
+Protocol (stdin -> worker, worker -> stdout), every message framed the same way:
+    u32 little-endian header length | header JSON (UTF-8) | `payload_bytes` raw bytes
+The payload holds the header's `buffers` back to back, each `count` items of `dtype`.
+Before the first message the worker writes MAGIC, so that anything Blender itself printed
+to stdout before this script ran can be skipped. After that, stdout carries only protocol
+messages: the original stdout is kept for the protocol and file descriptor 1 is pointed at
+stderr (the worker's log), which is where Blender's own prints then go.
+
+Messages in: setup (once), frame (many), quit. Messages out: hello, ready, frame_done, error.
+"""
+
+import json
+import os
+import struct
+import sys
+import time
+import traceback
+
+# ---------------------------------------------------------------------------------------------
+# Arguments and protocol channel
+# ---------------------------------------------------------------------------------------------
+
+MAGIC = b"\x00SYNTHGEN-WORKER-1\n"
+PROTOCOL_VERSION = 1
+
+# Keep the real stdout for protocol messages; send every other write to fd 1 into the log.
+PROTO_OUT = os.fdopen(os.dup(1), "wb", buffering=0)
+os.dup2(2, 1)
+PROTO_IN = sys.stdin.buffer
+
+# There are no options yet; arguments after "--" are rejected so that a caller's typo shows.
+ARGS = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+if ARGS:
+    sys.stderr.write("worker.py takes no arguments, got %r\n" % (ARGS,))
+    sys.exit(2)
+
+import bpy  # noqa: E402  (imported after the redirect so its prints land in the log)
+import numpy as np  # noqa: E402  (ships with bpy)
+
+
+def read_exact(n):
+    chunks = []
+    while n > 0:
+        chunk = PROTO_IN.read(n)
+        if not chunk:
+            return None
+        chunks.append(chunk)
+        n -= len(chunk)
+    return b"".join(chunks)
+
+
+def read_message():
+    """Returns (header dict, {buffer name: numpy array}) or None at end of input."""
+    raw_len = read_exact(4)
+    if raw_len is None:
+        return None
+    (header_len,) = struct.unpack("<I", raw_len)
+    header = json.loads(read_exact(header_len).decode("utf-8"))
+    payload = read_exact(header.get("payload_bytes", 0)) or b""
+    buffers, offset = {}, 0
+    for spec in header.get("buffers", []):
+        dtype = np.dtype(spec["dtype"])
+        buffers[spec["name"]] = np.frombuffer(payload, dtype, spec["count"], offset)
+        offset += dtype.itemsize * spec["count"]
+    if offset != len(payload):
+        raise ValueError("payload has %d bytes, buffers describe %d" % (len(payload), offset))
+    return header, buffers
+
+
+def send(header):
+    body = json.dumps(header).encode("utf-8")
+    PROTO_OUT.write(struct.pack("<I", len(body)) + body)
+
+
+def rss_bytes():
+    """Resident memory of this process (Linux), so synthgen can watch for growth."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except OSError:
+        return None
+
+
+# ---------------------------------------------------------------------------------------------
+# Setup: render settings and device
+# ---------------------------------------------------------------------------------------------
+
+STAMP_FIELDS = [p.identifier for p in bpy.types.RenderSettings.bl_rna.properties
+                if p.identifier.startswith("use_stamp")]
+
+
+def cycles_devices():
+    prefs = bpy.context.preferences.addons["cycles"].preferences
+    prefs.get_devices()
+    return prefs, [{"type": d.type, "name": d.name} for d in prefs.devices]
+
+
+def apply_render_settings(scene, r):
+    scene.render.engine = "CYCLES"
+    cyc = scene.cycles
+    cyc.samples = r["samples"]
+    cyc.use_adaptive_sampling = r["adaptive_threshold"] is not None
+    if r["adaptive_threshold"] is not None:
+        cyc.adaptive_threshold = r["adaptive_threshold"]
+        cyc.adaptive_min_samples = r["adaptive_min_samples"]
+    cyc.use_denoising = r["denoise"]
+    if r["denoise"]:
+        cyc.denoiser = "OPENIMAGEDENOISE"
+    cyc.filter_width = r["filter_width"]
+    cyc.max_bounces = r["max_bounces"]
+    scene.render.threads_mode = "FIXED"
+    scene.render.threads = r["threads"]
+    scene.render.use_persistent_data = True
+    scene.render.resolution_percentage = 100
+    # 8-bit outputs must hold exact values (the mask) and be reproducible: no dithering noise.
+    scene.render.dither_intensity = 0.0
+    # Render metadata (date, render time) would make identical frames differ as files.
+    for field in STAMP_FIELDS:
+        setattr(scene.render, field, False)
+    scene.render.use_compositing = True
+    scene.view_settings.view_transform = r["view_transform"]
+    image = scene.render.image_settings
+    image.file_format = r["image_format"]
+    image.color_mode = "RGB"
+    image.color_depth = "8"
+    image.quality = r["jpeg_quality"]
+    image.compression = 90 if r["image_format"] == "PNG" else image.compression
+
+    prefs, devices = cycles_devices()
+    if r["device"] == "CPU":
+        cyc.device = "CPU"
+    else:
+        prefs.compute_device_type = r["device"]
+        prefs.get_devices()
+        matching = [d for d in prefs.devices if d.type == r["device"]]
+        if not matching:
+            raise RuntimeError("render device %s requested but Cycles found only %s"
+                               % (r["device"], [d["type"] + ": " + d["name"] for d in devices]))
+        for d in prefs.devices:
+            d.use = d.type == r["device"]
+        cyc.device = "GPU"
+
+
+# ---------------------------------------------------------------------------------------------
+# Scene: meshes with skin materials, cameras, world, compositor outputs (built once)
+# ---------------------------------------------------------------------------------------------
+
+def build_skin_material(name):
+    """Principled skin with subsurface scattering; tone varies with noise in rest-pose space.
+
+    The noise reads the mesh attribute "rest" (rest-pose positions), so blotches and pores
+    move with the skin instead of swimming through it as the hand deforms.
+    """
+    mat = bpy.data.materials.new(name)
+    mat.use_nodes = True
+    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    nodes.clear()
+    out = nodes.new("ShaderNodeOutputMaterial")
+    bsdf = nodes.new("ShaderNodeBsdfPrincipled")
+    bsdf.subsurface_method = "RANDOM_WALK"
+    links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
+
+    rest = nodes.new("ShaderNodeAttribute")
+    rest.attribute_type = "GEOMETRY"
+    rest.attribute_name = "rest"
+    mapping = nodes.new("ShaderNodeMapping")  # location = per-sequence noise offset
+    mapping.name = "noise_offset"
+    links.new(rest.outputs["Vector"], mapping.inputs["Vector"])
+
+    blotch = nodes.new("ShaderNodeTexNoise")
+    blotch.name = "blotch"
+    blotch.inputs["Detail"].default_value = 4.0
+    links.new(mapping.outputs["Vector"], blotch.inputs["Vector"])
+    pores = nodes.new("ShaderNodeTexNoise")
+    pores.name = "pores"
+    pores.inputs["Detail"].default_value = 2.0
+    links.new(mapping.outputs["Vector"], pores.inputs["Vector"])
+
+    # base = mix(tone, blotch colour, blotch noise * strength), then optionally the user texture
+    blotch_fac = nodes.new("ShaderNodeMath")
+    blotch_fac.name = "blotch_strength"
+    blotch_fac.operation = "MULTIPLY"
+    blotch_fac.use_clamp = True
+    links.new(blotch.outputs["Fac"], blotch_fac.inputs[0])
+    tone = nodes.new("ShaderNodeMix")
+    tone.name = "tone"
+    tone.data_type = "RGBA"
+    links.new(blotch_fac.outputs["Value"], tone.inputs["Factor"])
+    uv = nodes.new("ShaderNodeUVMap")
+    uv.uv_map = "UVMap"
+    albedo = nodes.new("ShaderNodeTexImage")
+    albedo.name = "albedo_texture"
+    links.new(uv.outputs["UV"], albedo.inputs["Vector"])
+    textured = nodes.new("ShaderNodeMix")
+    textured.name = "albedo_texture_weight"
+    textured.data_type = "RGBA"
+    textured.blend_type = "MULTIPLY"
+    links.new(tone.outputs["Result"], textured.inputs["A"])
+    links.new(albedo.outputs["Color"], textured.inputs["B"])
+    links.new(textured.outputs["Result"], bsdf.inputs["Base Color"])
+
+    bump = nodes.new("ShaderNodeBump")
+    bump.name = "pore_strength"
+    links.new(pores.outputs["Fac"], bump.inputs["Height"])
+    links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
+    return mat
+
+
+def assign(target, attr, value):
+    """Writes a property only when its value changes: every write tags the datablock for a
+    Cycles resync, and an HDRI touched that way rebuilds its importance map (seconds)."""
+    current = getattr(target, attr)
+    if isinstance(value, (list, tuple)):
+        if np.array_equal(np.asarray(current, np.float32), np.asarray(value, np.float32)):
+            return
+    elif isinstance(value, float):
+        if np.float32(current) == np.float32(value):
+            return
+    elif current == value:
+        return
+    setattr(target, attr, value)
+
+
+def apply_skin(mat, s):
+    nodes = mat.node_tree.nodes
+    bsdf = nodes["Principled BSDF"].inputs
+    values = [
+        (nodes["noise_offset"].inputs["Location"], s["noise_offset"]),
+        (nodes["blotch"].inputs["Scale"], s["blotch_scale"]),
+        (nodes["pores"].inputs["Scale"], s["pore_scale"]),
+        (nodes["blotch_strength"].inputs[1], s["blotch_strength"]),
+        (nodes["tone"].inputs["A"], list(s["base_color"]) + [1.0]),
+        (nodes["tone"].inputs["B"], list(s["blotch_color"]) + [1.0]),
+        (nodes["pore_strength"].inputs["Strength"], s["pore_strength"]),
+        (bsdf["Roughness"], s["roughness"]),
+        (bsdf["Specular IOR Level"], s["specular_ior_level"]),
+        (bsdf["IOR"], s["ior"]),
+        (bsdf["Subsurface Weight"], s["subsurface_weight"]),
+        (bsdf["Subsurface Radius"], s["subsurface_radius"]),
+        (bsdf["Subsurface Scale"], s["subsurface_scale"]),
+    ]
+    texture = nodes["albedo_texture"]
+    weight = nodes["albedo_texture_weight"].inputs["Factor"]
+    if s["albedo_texture"] is None:
+        values.append((weight, 0.0))
+    else:
+        assign(texture, "image", load_image(texture.image, s["albedo_texture"], "sRGB"))
+        values.append((weight, s["albedo_texture_weight"]))
+    for socket, value in values:
+        assign(socket, "default_value", value)
+
+
+def load_image(current, path, colorspace):
+    """Keeps at most one image per slot: a new path replaces (and frees) the previous image."""
+    if current is not None and current.filepath == path:
+        return current
+    image = bpy.data.images.load(path, check_existing=True)
+    image.colorspace_settings.name = colorspace
+    if current is not None and current.users <= 1:
+        bpy.data.images.remove(current)
+    return image
+
+
+def build_mesh(scene, spec, index, buffers):
+    n, t = spec["vertex_count"], spec["triangle_count"]
+    tris = buffers["mesh%d.triangles" % index]
+    rest = buffers["mesh%d.rest" % index]
+    uvs = buffers["mesh%d.uv" % index]
+    mesh = bpy.data.meshes.new(spec["name"])
+    mesh.vertices.add(n)
+    mesh.vertices.foreach_set("co", rest)
+    mesh.loops.add(3 * t)
+    mesh.loops.foreach_set("vertex_index", tris.astype(np.int32))
+    mesh.polygons.add(t)
+    mesh.polygons.foreach_set("loop_start", np.arange(0, 3 * t, 3, dtype=np.int32))
+    mesh.polygons.foreach_set("use_smooth", np.ones(t, dtype=bool))
+    mesh.update(calc_edges=True)
+    if mesh.validate(verbose=True):
+        raise ValueError("mesh %s: Blender rejected the triangles (see log)" % spec["name"])
+    mesh.uv_layers.new(name="UVMap").uv.foreach_set("vector", uvs)
+    mesh.attributes.new("rest", "FLOAT_VECTOR", "POINT").data.foreach_set("vector", rest)
+    mesh.materials.append(build_skin_material(spec["name"] + "_skin"))
+    obj = bpy.data.objects.new(spec["name"], mesh)
+    obj.pass_index = spec["pass_index"]  # the value this object gets in the instance mask
+    scene.collection.objects.link(obj)
+    return obj
+
+
+def build_world(scene):
+    world = bpy.data.worlds.new("hdri")
+    world.use_nodes = True
+    nodes, links = world.node_tree.nodes, world.node_tree.links
+    nodes.clear()
+    coords = nodes.new("ShaderNodeTexCoord")
+    mapping = nodes.new("ShaderNodeMapping")
+    env = nodes.new("ShaderNodeTexEnvironment")
+    background = nodes.new("ShaderNodeBackground")
+    out = nodes.new("ShaderNodeOutputWorld")
+    links.new(coords.outputs["Generated"], mapping.inputs["Vector"])
+    links.new(mapping.outputs["Vector"], env.inputs["Vector"])
+    links.new(env.outputs["Color"], background.inputs["Color"])
+    links.new(background.outputs["Background"], out.inputs["Surface"])
+    scene.world = world
+    return mapping, env, background
+
+
+def build_camera(scene, spec, index, buffers):
+    data = bpy.data.cameras.new(spec["name"])
+    obj = bpy.data.objects.new(spec["name"], data)
+    scene.collection.objects.link(obj)
+    b = spec["blender"]
+    data.sensor_fit = "HORIZONTAL"
+    data.sensor_width = b["sensor_width_mm"]
+    data.shift_x, data.shift_y = b["shift"]
+    data.clip_start, data.clip_end = b["clip"]
+    if b["projection"] == "PERSPECTIVE":
+        data.type = "PERSP"
+        data.lens = b["lens_mm"]
+    else:
+        data.type = "PANO"
+        data.panorama_type = b["projection"]
+        data.fisheye_fov = b["fisheye_fov"]
+    # Cycles' depth pass is the ray length for panoramic cameras; synthgen supplies, per pixel,
+    # the factor that turns it into depth along the camera's z axis (None: already z depth).
+    z_from_ray = None
+    name = "camera%d.z_from_ray" % index
+    if name in buffers:
+        w, h = spec["output_size"]
+        z_from_ray = bpy.data.images.new(spec["name"] + "_z_from_ray", w, h, float_buffer=True)
+        z_from_ray.colorspace_settings.name = "Non-Color"
+        rows = buffers[name].reshape(h, w)[::-1]  # synthgen rows go top-down, Blender's bottom-up
+        rgba = np.repeat(rows[:, :, None], 4, axis=2).astype(np.float32)
+        z_from_ray.pixels.foreach_set(rgba.ravel())
+        z_from_ray.pack()
+    return {"object": obj, "blender": b, "z_from_ray": z_from_ray}
+
+
+def build_compositor(scene):
+    """Depth (float EXR) and instance mask (8-bit PNG, exact values) as File Output slots."""
+    view_layer = scene.view_layers[0]
+    view_layer.use_pass_z = True
+    view_layer.use_pass_object_index = True
+    scene.use_nodes = True
+    nodes, links = scene.node_tree.nodes, scene.node_tree.links
+    nodes.clear()
+    layers = nodes.new("CompositorNodeRLayers")
+    composite = nodes.new("CompositorNodeComposite")
+    links.new(layers.outputs["Image"], composite.inputs["Image"])
+
+    z_image = nodes.new("CompositorNodeImage")
+    z_scale = nodes.new("CompositorNodeMath")  # muted (pass-through) for perspective cameras
+    z_scale.operation = "MULTIPLY"
+    links.new(layers.outputs["Depth"], z_scale.inputs[0])
+    links.new(z_image.outputs["Image"], z_scale.inputs[1])
+    # IndexOB holds the pass index (0, 1, 2); an 8-bit PNG stores value * 255.
+    to_byte = nodes.new("CompositorNodeMath")
+    to_byte.operation = "DIVIDE"
+    to_byte.inputs[1].default_value = 255.0
+    links.new(layers.outputs["IndexOB"], to_byte.inputs[0])
+
+    files = nodes.new("CompositorNodeOutputFile")
+    files.file_slots.clear()
+    files.file_slots.new("depth_")
+    depth = files.file_slots["depth_"]
+    depth.use_node_format = False
+    depth.format.file_format = "OPEN_EXR"
+    depth.format.color_mode = "BW"
+    depth.format.color_depth = "32"
+    depth.format.exr_codec = "ZIP"
+    files.file_slots.new("mask_")
+    mask = files.file_slots["mask_"]
+    mask.use_node_format = False
+    mask.save_as_render = False  # no view transform: the stored byte is the pass index
+    mask.format.file_format = "PNG"
+    mask.format.color_mode = "BW"
+    mask.format.color_depth = "8"
+    links.new(z_scale.outputs["Value"], files.inputs[0])
+    links.new(to_byte.outputs["Value"], files.inputs[1])
+    return {"files": files, "z_image": z_image, "z_scale": z_scale}
+
+
+def setup(header, buffers):
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    apply_render_settings(scene, header["render"])
+    meshes = [build_mesh(scene, spec, i, buffers) for i, spec in enumerate(header["meshes"])]
+    cameras = [build_camera(scene, spec, i, buffers) for i, spec in enumerate(header["cameras"])]
+    mapping, env, background = build_world(scene)
+    scene.frame_set(1)
+    return {"scene": scene, "meshes": meshes, "cameras": cameras, "mapping": mapping,
+            "env": env, "background": background, "compositor": build_compositor(scene)}
+
+
+# ---------------------------------------------------------------------------------------------
+# Render: per frame, update datablocks in place and render every camera
+# ---------------------------------------------------------------------------------------------
+
+def update_frame(state, header, buffers):
+    scene = state["scene"]
+    for i, obj in enumerate(state["meshes"]):
+        obj.data.vertices.foreach_set("co", buffers["mesh%d.positions" % i])
+        obj.data.update()
+        apply_skin(obj.data.materials[0], header["skins"][i])
+    w, view = header["world"], scene.view_settings
+    assign(state["env"], "image", load_image(state["env"].image, w["hdri"], "Linear Rec.709"))
+    assign(state["mapping"].inputs["Rotation"], "default_value", w["rotation_euler"])
+    assign(state["background"].inputs["Strength"], "default_value", w["strength"])
+    assign(view, "use_white_balance", True)
+    assign(view, "white_balance_temperature", w["white_balance_temperature"])
+    assign(view, "white_balance_tint", w["white_balance_tint"])
+
+
+def use_camera(state, camera, frame_camera):
+    """Points the scene at one camera: pose, resolution, pixel aspect, border crop, depth factor."""
+    scene, b = state["scene"], camera["blender"]
+    camera["object"].matrix_world = np.array(frame_camera["matrix_world"]).reshape(4, 4).tolist()
+    scene.camera = camera["object"]
+    scene.render.resolution_x, scene.render.resolution_y = b["resolution"]
+    scene.render.pixel_aspect_x, scene.render.pixel_aspect_y = b["pixel_aspect"]
+    border = b["border"]
+    scene.render.use_border = border is not None
+    scene.render.use_crop_to_border = border is not None
+    if border is not None:
+        (scene.render.border_min_x, scene.render.border_min_y,
+         scene.render.border_max_x, scene.render.border_max_y) = border
+    scene.cycles.seed = frame_camera["seed"]
+    comp = state["compositor"]
+    comp["z_image"].image = camera["z_from_ray"]
+    comp["z_scale"].mute = camera["z_from_ray"] is None
+
+
+def render_camera(state, frame_camera):
+    """Renders the current camera; moves the three outputs to the paths synthgen chose."""
+    scene = state["scene"]
+    # The File Output node appends the frame number; it writes into a staging folder beside
+    # the destination (same file system), from where each file is renamed into place.
+    staging = os.path.join(os.path.dirname(frame_camera["depth"]),
+                           ".synthgen-worker-%d" % os.getpid())
+    os.makedirs(staging, exist_ok=True)
+    files = state["compositor"]["files"]
+    files.base_path = staging + os.sep
+    scene.render.filepath = frame_camera["rgb"]
+    start = time.perf_counter()
+    bpy.ops.render.render(write_still=True)
+    seconds = time.perf_counter() - start
+    suffix = "%04d" % scene.frame_current
+    os.replace(os.path.join(staging, "depth_" + suffix + ".exr"), frame_camera["depth"])
+    os.replace(os.path.join(staging, "mask_" + suffix + ".png"), frame_camera["mask"])
+    os.rmdir(staging)
+    return seconds
+
+
+# ---------------------------------------------------------------------------------------------
+# Outputs: the serve loop and its replies
+# ---------------------------------------------------------------------------------------------
+
+def main():
+    PROTO_OUT.write(MAGIC)
+    _, devices = cycles_devices()
+    send({"type": "hello", "protocol": PROTOCOL_VERSION, "pid": os.getpid(),
+          "blender_version": bpy.app.version_string, "devices": devices})
+    state = None
+    while True:
+        message = read_message()
+        if message is None or message[0]["type"] == "quit":
+            return
+        header, buffers = message
+        try:
+            if header["type"] == "setup":
+                start = time.perf_counter()
+                state = setup(header, buffers)
+                send({"type": "ready", "setup_s": time.perf_counter() - start,
+                      "rss_bytes": rss_bytes()})
+            elif header["type"] == "frame":
+                if state is None:
+                    raise RuntimeError("frame before setup")
+                start = time.perf_counter()
+                update_frame(state, header, buffers)
+                render_s = []
+                for camera, frame_camera in zip(state["cameras"], header["cameras"]):
+                    use_camera(state, camera, frame_camera)
+                    render_s.append(render_camera(state, frame_camera))
+                send({"type": "frame_done", "frame_id": header["frame_id"], "render_s": render_s,
+                      "total_s": time.perf_counter() - start, "rss_bytes": rss_bytes()})
+            else:
+                raise ValueError("unknown message type %r" % header["type"])
+        except Exception as error:  # reported to synthgen, which restarts this worker
+            traceback.print_exc()
+            send({"type": "error", "message": "%s: %s" % (type(error).__name__, error),
+                  "traceback": traceback.format_exc()})
+
+
+main()
