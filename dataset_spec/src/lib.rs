@@ -1,1 +1,42 @@
-//! The on-disk format of a synthgen dataset (see `SPEC.md`).
+//! The on-disk format of a synthgen dataset; `SPEC.md` beside this crate describes it for
+//! readers in any language. Nothing else in the project parses shards: the generator
+//! writes through this crate and the model reads through it.
+//!
+//! A dataset directory holds:
+//!
+//! - `dataset.json` — [`DatasetManifest`]: spec and generator versions, config, seed,
+//!   rig, the member list every sample has, [`Counts`], and references to
+//! - `templates/verts.npy`, `templates/faces.npy` — the two template meshes ([`Templates`]);
+//! - `shards/seq-NNNNNN.tar` — one WebDataset tar shard per sequence, written by
+//!   [`ShardWriter`] (atomic, byte-reproducible) and read by [`ShardReader`], which yields
+//!   [`Sample`]s: a [`SampleKey`] (`s000123f0042`) and named [`Member`] payloads with typed
+//!   accessors (RGB, depth, mask, vertices, keypoints, JSON labels) built on [`codec`];
+//! - `shardindex.json` — a wids shard index ([`ShardIndex`]) made by [`build_index`], and
+//!   `splits/*.json` in the same layout ([`write_split`]).
+//!
+//! [`verify`] holds the low-level checks (checksums, completeness, decodability, shapes,
+//! finiteness). Every fallible function returns [`Error`]: a [`Location`] (file, key,
+//! member) and an [`ErrorKind`].
+
+pub mod codec;
+mod error;
+mod fsutil;
+mod index;
+mod key;
+mod manifest;
+mod member;
+mod sample;
+mod shard;
+pub mod verify;
+
+pub use codec::{DepthMap, HandPoints, HandTriangles, HANDS, JOINTS_PER_HAND, VERTS_PER_HAND};
+pub use error::{Error, ErrorKind, Location, Result};
+pub use index::{build_index, write_split, IndexReport, ShardEntry, ShardIndex, INDEX_FILE, SPLITS_DIR};
+pub use key::{parse_shard_file_name, shard_file_name, SampleKey, SHARDS_DIR};
+pub use manifest::{
+    Counts, DatasetManifest, GeneratorInfo, TemplateFiles, Templates, MANIFEST_FILE, SPEC_VERSION,
+    TEMPLATE_FACES_FILE, TEMPLATE_VERTS_FILE,
+};
+pub use member::{Member, RgbFormat};
+pub use sample::Sample;
+pub use shard::{shard_path, ShardInfo, ShardReader, ShardWriter};
