@@ -10,3 +10,16 @@ mod topology;
 
 pub use mesh::{weld_by_position, TriMesh};
 pub use topology::{Topology, TopologyReport};
+
+// Collision: inside tests, penetration metrics and refinement (see `refine`).
+pub mod arap;
+pub mod inside;
+pub mod metrics;
+pub mod penetration;
+pub mod refine;
+pub mod shapes;
+pub mod volume;
+
+pub use inside::Solid;
+pub use metrics::CollisionMetrics;
+pub use refine::{refine, RefineConfig, RefineReport};

@@ -1,0 +1,134 @@
+//! The physical-plausibility metrics of the paper's supplementary table:
+//! maximum penetration depth (mm) and intersection volume (cm³), for each
+//! mesh against itself and for each pair of meshes.
+
+use std::fmt;
+
+use serde::Serialize;
+
+use crate::penetration::{solids, CollisionError, DepthSummary, Detection};
+use crate::volume::{intersection_volume, self_intersection_volume};
+use crate::TriMesh;
+
+/// The paper's voxel size (0.5 cm) and a finer one (0.1 cm), in metres:
+/// 0.5 cm voxels are coarse next to a finger.
+pub const DEFAULT_VOXEL_SIZES: [f64; 2] = [0.005, 0.001];
+
+/// An intersection volume measured with one voxel size.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct VoxelVolume {
+    pub voxel_cm: f64,
+    pub volume_cm3: f64,
+}
+
+/// One mesh against itself.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SelfMetrics {
+    pub penetration: DepthSummary,
+    pub volumes: Vec<VoxelVolume>,
+}
+
+/// One pair of meshes.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PairMetrics {
+    pub a: usize,
+    pub b: usize,
+    /// Vertices of `a` inside `b`.
+    pub a_in_b: DepthSummary,
+    /// Vertices of `b` inside `a`.
+    pub b_in_a: DepthSummary,
+    pub volumes: Vec<VoxelVolume>,
+}
+
+/// Penetration depth and intersection volume of a set of meshes.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CollisionMetrics {
+    /// Per mesh, in input order.
+    pub meshes: Vec<SelfMetrics>,
+    /// Every unordered pair `a < b`.
+    pub pairs: Vec<PairMetrics>,
+}
+
+impl CollisionMetrics {
+    /// Measures `meshes`, with a volume for each of `voxel_sizes` (m).
+    pub fn measure(meshes: &[TriMesh], voxel_sizes: &[f64]) -> Result<Self, CollisionError> {
+        let solids = solids(meshes)?;
+        let detection = Detection::run(&solids, true);
+        let volumes = |f: &dyn Fn(f64) -> f64| {
+            voxel_sizes.iter().map(|&s| VoxelVolume { voxel_cm: s * 1e2, volume_cm3: f(s) * 1e6 }).collect::<Vec<_>>()
+        };
+        let meshes_out = solids
+            .iter()
+            .zip(&detection.self_penetrations)
+            .map(|(s, p)| SelfMetrics {
+                penetration: DepthSummary::of(p),
+                volumes: volumes(&|size| self_intersection_volume(s, size)),
+            })
+            .collect();
+        let into = |a: usize, b: usize| {
+            detection.into.iter().find(|(pair, _)| *pair == (a, b)).map_or(DepthSummary::default(), |(_, p)| DepthSummary::of(p))
+        };
+        let mut pairs = Vec::new();
+        for a in 0..solids.len() {
+            for b in a + 1..solids.len() {
+                pairs.push(PairMetrics {
+                    a,
+                    b,
+                    a_in_b: into(a, b),
+                    b_in_a: into(b, a),
+                    volumes: volumes(&|size| intersection_volume(&solids[a], &solids[b], size)),
+                });
+            }
+        }
+        Ok(Self { meshes: meshes_out, pairs })
+    }
+
+    /// The largest penetration depth of any kind (mm).
+    pub fn max_depth_mm(&self) -> f64 {
+        self.summaries().map(|s| s.max_depth_mm).fold(0.0, f64::max)
+    }
+
+    /// Penetrating vertices of any kind, counted once per kind.
+    pub fn penetrating_vertices(&self) -> usize {
+        self.summaries().map(|s| s.penetrating_vertices).sum()
+    }
+
+    fn summaries(&self) -> impl Iterator<Item = &DepthSummary> {
+        self.meshes.iter().map(|m| &m.penetration).chain(self.pairs.iter().flat_map(|p| [&p.a_in_b, &p.b_in_a]))
+    }
+}
+
+fn write_volumes(f: &mut fmt::Formatter<'_>, volumes: &[VoxelVolume]) -> fmt::Result {
+    for v in volumes {
+        write!(f, ", volume {:.3} cm³ @ {} cm", v.volume_cm3, v.voxel_cm)?;
+    }
+    Ok(())
+}
+
+impl fmt::Display for CollisionMetrics {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, m) in self.meshes.iter().enumerate() {
+            write!(
+                f,
+                "mesh {i} self: {} penetrating vertices, max depth {:.3} mm",
+                m.penetration.penetrating_vertices, m.penetration.max_depth_mm
+            )?;
+            write_volumes(f, &m.volumes)?;
+            writeln!(f)?;
+        }
+        for p in &self.pairs {
+            write!(
+                f,
+                "meshes {}–{}: {} + {} penetrating vertices, max depth {:.3} mm",
+                p.a,
+                p.b,
+                p.a_in_b.penetrating_vertices,
+                p.b_in_a.penetrating_vertices,
+                p.a_in_b.max_depth_mm.max(p.b_in_a.max_depth_mm)
+            )?;
+            write_volumes(f, &p.volumes)?;
+            writeln!(f)?;
+        }
+        Ok(())
+    }
+}
