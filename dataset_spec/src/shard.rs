@@ -222,6 +222,8 @@ pub struct ShardReader {
     input: Digesting<BufReader<File>>,
     pending: Option<RawMember>,
     last_entry: Option<String>,
+    /// Whether the end-of-archive marker has been read.
+    at_end: bool,
     nsamples: u64,
     state: ReadState,
 }
@@ -253,6 +255,7 @@ impl ShardReader {
             input: Digesting::new(BufReader::with_capacity(1 << 20, file)),
             pending: None,
             last_entry: None,
+            at_end: false,
             nsamples: 0,
             state: ReadState::Reading,
         })
@@ -294,6 +297,9 @@ impl ShardReader {
 
     /// The next tar entry (name, data), or `None` after a valid end-of-archive marker.
     fn next_entry(&mut self) -> Result<Option<(String, Vec<u8>)>, Error> {
+        if self.at_end {
+            return Ok(None);
+        }
         let offset = self.input.len;
         let mut block = [0u8; BLOCK];
         match self.read_io(&mut block)? {
@@ -303,6 +309,7 @@ impl ShardReader {
         }
         if block.iter().all(|&b| b == 0) {
             self.read_trailer(offset)?;
+            self.at_end = true;
             return Ok(None);
         }
         let corrupt = |detail: String| ErrorKind::CorruptTar { offset, after: self.last_entry.clone(), detail };
