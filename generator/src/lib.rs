@@ -5,4 +5,7 @@
 //! poses, motion, camera rigs, scene sampling, rendering and sharding as they
 //! land. The `synthgen` binary is a thin CLI over these modules.
 
+pub mod assets;
+pub mod fsutil;
+
 

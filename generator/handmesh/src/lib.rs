@@ -10,6 +10,8 @@ mod topology;
 
 pub use mesh::{weld_by_position, TriMesh};
 pub use topology::{Topology, TopologyReport};
+pub mod decimate;
+pub mod subdivide;
 
 // Collision: inside tests, penetration metrics and refinement (see `refine`).
 pub mod arap;

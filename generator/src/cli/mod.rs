@@ -3,6 +3,8 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod assets;
+
 /// Synthetic egocentric two-hand dataset generator and its reference model.
 #[derive(Debug, Parser)]
 #[command(name = "synthgen", version, about, long_about = None)]
@@ -12,8 +14,13 @@ pub struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-pub enum Command {}
+pub enum Command {
+    /// Bake, inspect and export the hand templates.
+    Assets(assets::AssetsArgs),
+}
 
 pub fn run(cli: Cli) -> Result<()> {
-    match cli.command {}
+    match cli.command {
+        Command::Assets(args) => assets::run(args),
+}
 }

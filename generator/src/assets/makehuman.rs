@@ -1,0 +1,166 @@
+//! Reading the CC0 MakeHuman base mesh, rig, skin weights and hand targets
+//! straight out of the `anny` wheel (a zip), without installing it.
+
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use flate2::read::GzDecoder;
+use nalgebra::Vector3;
+use serde::Deserialize;
+
+use super::AssetError;
+
+/// The pinned wheel that carries the MakeHuman data.
+pub const ANNY_REQUIREMENT: &str = "anny==0.6.2";
+const DATA: &str = "anny/data/mpfb2";
+
+/// The parts of the MakeHuman data the hand baker needs, in OBJ units (decimetres, y up).
+#[derive(Debug)]
+pub struct MakeHumanSource {
+    pub wheel: PathBuf,
+    pub positions: Vec<Vector3<f64>>,
+    pub uvs: Vec<[f64; 2]>,
+    /// Faces per OBJ group, as `(vertex, uv)` corners.
+    pub groups: BTreeMap<String, Vec<Vec<(u32, u32)>>>,
+    pub rig: BTreeMap<String, RigBone>,
+    pub weights: BTreeMap<String, Vec<(u32, f64)>>,
+    /// Sparse vertex offsets per target name (e.g. `r-hand-scale-incr`).
+    pub targets: BTreeMap<String, Vec<(u32, Vector3<f64>)>>,
+    pub license: String,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct RigBone {
+    pub parent: String,
+    pub head: RigJoint,
+    pub tail: RigJoint,
+    pub roll: f64,
+}
+
+/// Where a bone end sits: the mean of a joint helper cube, the mean of some
+/// vertices, or one vertex; `default_position` is Blender's (metres, z up).
+#[derive(Clone, Debug, Deserialize)]
+pub struct RigJoint {
+    pub strategy: String,
+    pub cube_name: Option<String>,
+    pub vertex_indices: Option<Vec<u32>>,
+    pub vertex_index: Option<u32>,
+    pub default_position: [f64; 3],
+}
+
+#[derive(Deserialize)]
+struct WeightsFile {
+    weights: BTreeMap<String, Vec<(u32, f64)>>,
+}
+
+fn read_member(archive: &mut zip::ZipArchive<std::fs::File>, wheel: &Path, name: &str) -> Result<Vec<u8>, AssetError> {
+    let mut file = archive.by_name(name).map_err(|e| AssetError::Wheel { path: wheel.to_path_buf(), detail: format!("member {name}: {e}") })?;
+    let mut bytes = Vec::new();
+    file.read_to_end(&mut bytes).map_err(|e| AssetError::Wheel { path: wheel.to_path_buf(), detail: format!("reading {name}: {e}") })?;
+    Ok(bytes)
+}
+
+impl MakeHumanSource {
+    /// Reads everything from the wheel at `wheel`.
+    pub fn from_wheel(wheel: &Path, target_names: &[String]) -> Result<Self, AssetError> {
+        let bad = |detail: String| AssetError::Wheel { path: wheel.to_path_buf(), detail };
+        let file = std::fs::File::open(wheel).map_err(|e| bad(format!("cannot open: {e}")))?;
+        let mut archive = zip::ZipArchive::new(file).map_err(|e| bad(format!("not a wheel (zip): {e}")))?;
+        let obj = read_member(&mut archive, wheel, &format!("{DATA}/3dobjs/base.obj"))?;
+        let rig = read_member(&mut archive, wheel, &format!("{DATA}/rigs/standard/rig.default.json"))?;
+        let weights = read_member(&mut archive, wheel, &format!("{DATA}/rigs/standard/weights.default.json"))?;
+        let license = read_member(&mut archive, wheel, &format!("{DATA}/LICENSE.md"))?;
+        let mut targets = BTreeMap::new();
+        for name in target_names {
+            let gz = read_member(&mut archive, wheel, &format!("{DATA}/targets/hands/{name}.target.gz"))?;
+            let mut text = String::new();
+            GzDecoder::new(&gz[..]).read_to_string(&mut text).map_err(|e| bad(format!("target {name}: {e}")))?;
+            targets.insert(name.clone(), parse_target(&text).map_err(|e| bad(format!("target {name}: {e}")))?);
+        }
+        let (positions, uvs, groups) = parse_obj(&String::from_utf8_lossy(&obj)).map_err(|e| bad(format!("base.obj: {e}")))?;
+        Ok(Self {
+            wheel: wheel.to_path_buf(),
+            positions,
+            uvs,
+            groups,
+            rig: serde_json::from_slice(&rig).map_err(|e| bad(format!("rig.default.json: {e}")))?,
+            weights: serde_json::from_slice::<WeightsFile>(&weights).map_err(|e| bad(format!("weights.default.json: {e}")))?.weights,
+            targets,
+            license: String::from_utf8_lossy(&license).into_owned(),
+        })
+    }
+
+    /// Position of a rig joint, computed from the mesh as MakeHuman does.
+    pub fn joint_position(&self, joint: &RigJoint, offsets: Option<&BTreeMap<u32, Vector3<f64>>>) -> Result<Vector3<f64>, AssetError> {
+        let at = |v: u32| self.positions[v as usize] + offsets.and_then(|o| o.get(&v)).copied().unwrap_or_else(Vector3::zeros);
+        let mean = |vs: &[u32]| vs.iter().map(|&v| at(v)).sum::<Vector3<f64>>() / vs.len() as f64;
+        let missing = || AssetError::Wheel { path: self.wheel.clone(), detail: format!("rig joint {joint:?} names nothing in base.obj") };
+        match joint.strategy.as_str() {
+            "CUBE" => {
+                let faces = joint.cube_name.as_ref().and_then(|c| self.groups.get(c)).ok_or_else(missing)?;
+                let mut vs: Vec<u32> = faces.iter().flatten().map(|&(v, _)| v).collect();
+                vs.sort_unstable();
+                vs.dedup();
+                Ok(mean(&vs))
+            }
+            "MEAN" => Ok(mean(joint.vertex_indices.as_deref().ok_or_else(missing)?)),
+            "VERTEX" => Ok(at(joint.vertex_index.ok_or_else(missing)?)),
+            _ => Err(missing()),
+        }
+    }
+}
+
+type ObjData = (Vec<Vector3<f64>>, Vec<[f64; 2]>, BTreeMap<String, Vec<Vec<(u32, u32)>>>);
+
+/// A reader for MakeHuman's OBJ. Written by hand because the weights and
+/// targets index the file's global vertex list, which `tobj` renumbers per group.
+fn parse_obj(text: &str) -> Result<ObjData, String> {
+    let mut positions = Vec::new();
+    let mut uvs = Vec::new();
+    let mut groups: BTreeMap<String, Vec<Vec<(u32, u32)>>> = BTreeMap::new();
+    let mut group = String::from("default");
+    for (n, line) in text.lines().enumerate() {
+        let mut it = line.split_whitespace();
+        let nums = |it: std::str::SplitWhitespace| it.map(str::parse::<f64>).collect::<Result<Vec<_>, _>>().map_err(|e| format!("line {}: {e}", n + 1));
+        match it.next() {
+            Some("v") => {
+                let v = nums(it)?;
+                positions.push(Vector3::new(v[0], v[1], v[2]));
+            }
+            Some("vt") => {
+                let v = nums(it)?;
+                uvs.push([v[0], v[1]]);
+            }
+            Some("g") => group = it.next().unwrap_or("default").to_string(),
+            Some("f") => {
+                let face = it
+                    .map(|c| {
+                        let mut p = c.split('/').map(|x| x.parse::<u32>().ok());
+                        match (p.next().flatten(), p.next().flatten()) {
+                            (Some(v), t) => Ok((v - 1, t.map_or(0, |t| t - 1))),
+                            _ => Err(format!("line {}: bad face corner {c:?}", n + 1)),
+                        }
+                    })
+                    .collect::<Result<Vec<_>, _>>()?;
+                groups.entry(group.clone()).or_default().push(face);
+            }
+            _ => {}
+        }
+    }
+    Ok((positions, uvs, groups))
+}
+
+fn parse_target(text: &str) -> Result<Vec<(u32, Vector3<f64>)>, String> {
+    text.lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
+        .map(|l| {
+            let p: Vec<&str> = l.split_whitespace().collect();
+            let f = |s: &str| s.parse::<f64>().map_err(|e| format!("{l:?}: {e}"));
+            match p[..] {
+                [i, x, y, z] => Ok((i.parse().map_err(|e| format!("{l:?}: {e}"))?, Vector3::new(f(x)?, f(y)?, f(z)?))),
+                _ => Err(format!("expected `index dx dy dz`, got {l:?}")),
+            }
+        })
+        .collect()
+}

@@ -1,0 +1,219 @@
+//! The skinned hand templates that every label is made of.
+//!
+//! A [`HandAsset`] is one hand: a welded triangle mesh (the vertex index is
+//! the label index), per-corner UVs, up to four skin influences per vertex, a
+//! [`Skeleton`] of forearm, wrist, metacarpal and finger bones with rest
+//! frames, the 21 keypoints, and shape targets. The defaults are baked from
+//! the CC0 MakeHuman base mesh ([`bake`]), stored as glTF 2.0 binaries
+//! ([`gltf_io`]) and posed by linear blend skinning ([`skinning`]).
+
+pub mod bake;
+pub mod gltf_io;
+pub mod makehuman;
+pub mod obj_io;
+pub mod skinning;
+mod validate;
+
+use std::path::{Path, PathBuf};
+
+use handmesh::TriMesh;
+use nalgebra::{UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+pub use validate::validate;
+
+/// Which hand; index 0 is the left hand and 1 the right, everywhere.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum HandSide {
+    Left,
+    Right,
+}
+
+impl HandSide {
+    pub const BOTH: [HandSide; 2] = [HandSide::Left, HandSide::Right];
+
+    pub fn index(self) -> usize {
+        match self {
+            HandSide::Left => 0,
+            HandSide::Right => 1,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            HandSide::Left => "left",
+            HandSide::Right => "right",
+        }
+    }
+}
+
+/// The bones of a hand asset, parents before children, as the MakeHuman
+/// rig names them (without its `.L`/`.R` suffix).
+pub const BONE_NAMES: [&str; 22] = [
+    "lowerarm01", "lowerarm02", "wrist",
+    "metacarpal1", "metacarpal2", "metacarpal3", "metacarpal4",
+    "finger1-1", "finger1-2", "finger1-3",
+    "finger2-1", "finger2-2", "finger2-3",
+    "finger3-1", "finger3-2", "finger3-3",
+    "finger4-1", "finger4-2", "finger4-3",
+    "finger5-1", "finger5-2", "finger5-3",
+];
+
+/// The 21 keypoints in the common order.
+pub const KEYPOINT_NAMES: [&str; 21] = [
+    "wrist",
+    "thumb_cmc", "thumb_mcp", "thumb_ip", "thumb_tip",
+    "index_mcp", "index_pip", "index_dip", "index_tip",
+    "middle_mcp", "middle_pip", "middle_dip", "middle_tip",
+    "ring_mcp", "ring_pip", "ring_dip", "ring_tip",
+    "little_mcp", "little_pip", "little_dip", "little_tip",
+];
+
+/// The bone whose head each non-tip keypoint is, and for tips the bone whose
+/// far end the tip vertex caps. Finger `n` of MakeHuman is digit `n` (thumb = 1).
+pub fn keypoint_bone(keypoint: usize) -> &'static str {
+    const BY_KEYPOINT: [&str; 21] = [
+        "wrist",
+        "finger1-1", "finger1-2", "finger1-3", "finger1-3",
+        "finger2-1", "finger2-2", "finger2-3", "finger2-3",
+        "finger3-1", "finger3-2", "finger3-3", "finger3-3",
+        "finger4-1", "finger4-2", "finger4-3", "finger4-3",
+        "finger5-1", "finger5-2", "finger5-3", "finger5-3",
+    ];
+    BY_KEYPOINT[keypoint]
+}
+
+/// Whether keypoint `k` is a fingertip (a surface vertex rather than a joint).
+pub fn is_fingertip(keypoint: usize) -> bool {
+    keypoint > 0 && keypoint % 4 == 0
+}
+
+/// What a keypoint is made of, so that it moves with the skeleton or the skin.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Keypoint {
+    /// The head (joint centre) of a bone.
+    BoneHead(usize),
+    /// A surface vertex, for fingertips.
+    Vertex(u32),
+}
+
+/// One bone at rest, in the asset's model space (metres).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Bone {
+    pub name: String,
+    pub parent: Option<usize>,
+    pub head: Vector3<f64>,
+    pub tail: Vector3<f64>,
+    /// Bone frame → model space: the bone's y axis runs head → tail and x is
+    /// the flexion axis, as in Blender's armatures.
+    pub frame: UnitQuaternion<f64>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Skeleton {
+    pub bones: Vec<Bone>,
+}
+
+impl Skeleton {
+    pub fn index_of(&self, name: &str) -> Option<usize> {
+        self.bones.iter().position(|b| b.name == name)
+    }
+}
+
+/// Up to four skin influences of one vertex; unused slots have weight 0.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SkinInfluences {
+    pub bones: [u16; 4],
+    pub weights: [f32; 4],
+}
+
+/// A rest-pose offset of the mesh and of the bone heads, scaled by one shape parameter.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShapeTarget {
+    pub name: String,
+    pub vertex_offsets: Vec<[f32; 3]>,
+    pub head_offsets: Vec<[f32; 3]>,
+}
+
+/// One skinned hand template.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HandAsset {
+    pub side: HandSide,
+    /// Welded mesh, metres, counter-clockwise (normals point out).
+    pub mesh: TriMesh,
+    /// UV of each triangle corner (UV seams split UVs, not vertices).
+    pub corner_uvs: Vec<[[f32; 2]; 3]>,
+    pub skin: Vec<SkinInfluences>,
+    pub skeleton: Skeleton,
+    pub keypoints: [Keypoint; 21],
+    pub shape_targets: Vec<ShapeTarget>,
+    /// Provenance and licence, carried into every file written from it.
+    pub attribution: String,
+}
+
+/// Where a hand comes from on the command line: a default asset or a file.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum HandSource {
+    Default(HandSide),
+    File(PathBuf),
+}
+
+impl std::str::FromStr for HandSource {
+    type Err = std::convert::Infallible;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Ok(match s {
+            "left" => HandSource::Default(HandSide::Left),
+            "right" => HandSource::Default(HandSide::Right),
+            path => HandSource::File(PathBuf::from(path)),
+        })
+    }
+}
+
+/// The default hand assets, embedded in the binary so nothing else is needed at run time.
+pub fn default_glb(side: HandSide) -> &'static [u8] {
+    match side {
+        HandSide::Left => include_bytes!("../../assets/hands/left.glb"),
+        HandSide::Right => include_bytes!("../../assets/hands/right.glb"),
+    }
+}
+
+impl HandAsset {
+    /// The embedded default hand of `side`.
+    pub fn default_hand(side: HandSide) -> Result<Self, AssetError> {
+        gltf_io::read_glb(default_glb(side), Path::new(&format!("<embedded {}.glb>", side.name())), Some(side))
+    }
+
+    /// A default hand or any skinned glTF / OBJ + skin file.
+    pub fn load(source: &HandSource) -> Result<Self, AssetError> {
+        match source {
+            HandSource::Default(side) => Self::default_hand(*side),
+            HandSource::File(path) => load_file(path),
+        }
+    }
+}
+
+/// Loads a hand from `.glb`/`.gltf`, or from `.obj` with a `<name>.skin.json` beside it.
+pub fn load_file(path: &Path) -> Result<HandAsset, AssetError> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    match ext.as_str() {
+        "glb" | "gltf" => gltf_io::read_file(path),
+        "obj" => obj_io::read_obj_with_skin(path),
+        _ => Err(AssetError::Invalid { path: path.to_path_buf(), problem: format!("unknown hand file type {ext:?}: expected .glb, .gltf or .obj (with a .skin.json beside it)") }),
+    }
+}
+
+/// Everything that can be wrong with a hand asset or its sources.
+#[derive(Debug, Error)]
+pub enum AssetError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {problem}")]
+    Invalid { path: PathBuf, problem: String },
+    #[error("MakeHuman wheel {path}: {detail}")]
+    Wheel { path: PathBuf, detail: String },
+    #[error("baking the hands: {0}")]
+    Bake(String),
+}

@@ -1,0 +1,140 @@
+//! OBJ hands (with a skin file beside them) in, posed meshes out as OBJ or PLY.
+//!
+//! The skin file `<stem>.skin.json` next to `<stem>.obj` holds what OBJ cannot:
+//! `{"side": "right", "bones": [{"name", "parent", "head", "tail"}], "weights": {"bone": [[vertex, weight], …]}}`
+//! with vertex indices into the OBJ's `v` list (0-based) and positions in metres.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::Path;
+
+use handmesh::{weld_by_position, TriMesh};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+
+use super::{AssetError, Bone, HandAsset, HandSide, Skeleton};
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SkinFile {
+    side: HandSide,
+    bones: Vec<SkinBone>,
+    weights: BTreeMap<String, Vec<(u32, f32)>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SkinBone {
+    name: String,
+    parent: Option<String>,
+    head: [f64; 3],
+    tail: [f64; 3],
+}
+
+/// A bone frame with y along the bone and no roll, for files that give only head and tail.
+fn frame_along(head: Vector3<f64>, tail: Vector3<f64>) -> UnitQuaternion<f64> {
+    let y = (tail - head).normalize();
+    let helper = if y.x.abs() < 0.9 { Vector3::x() } else { Vector3::z() };
+    let z = helper.cross(&y).normalize();
+    let x = y.cross(&z);
+    UnitQuaternion::from_matrix(&Matrix3::from_columns(&[x, y, z]))
+}
+
+pub fn read_obj_with_skin(path: &Path) -> Result<HandAsset, AssetError> {
+    let invalid = |p: &Path, problem: String| AssetError::Invalid { path: p.to_path_buf(), problem };
+    let skin_path = path.with_extension("skin.json");
+    let (models, _) = tobj::load_obj(path, &tobj::LoadOptions { triangulate: true, single_index: false, ..Default::default() })
+        .map_err(|e| invalid(path, format!("not a readable OBJ: {e}")))?;
+    let skin_text = std::fs::read_to_string(&skin_path)
+        .map_err(|e| invalid(&skin_path, format!("an OBJ hand needs its skin file beside it ({e})")))?;
+    let skin: SkinFile = serde_json::from_str(&skin_text).map_err(|e| invalid(&skin_path, e.to_string()))?;
+
+    // tobj keeps the file's position order per model; concatenate the models.
+    let mut positions: Vec<[f32; 3]> = Vec::new();
+    let mut tris: Vec<[u32; 3]> = Vec::new();
+    let mut corner_uvs: Vec<[[f32; 2]; 3]> = Vec::new();
+    for m in &models {
+        let base = positions.len() as u32;
+        positions.extend(m.mesh.positions.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+        for (k, tri) in m.mesh.indices.chunks_exact(3).enumerate() {
+            tris.push([tri[0] + base, tri[1] + base, tri[2] + base]);
+            let uv = |c: usize| {
+                m.mesh.texcoord_indices.get(3 * k + c).map_or([0.0, 0.0], |&t| [m.mesh.texcoords[2 * t as usize], m.mesh.texcoords[2 * t as usize + 1]])
+            };
+            corner_uvs.push([uv(0), uv(1), uv(2)]);
+        }
+    }
+    if positions.is_empty() || tris.is_empty() {
+        return Err(invalid(path, "the mesh is empty".into()));
+    }
+    if let Some(i) = positions.iter().position(|p| p.iter().any(|x| !x.is_finite())) {
+        return Err(invalid(path, format!("vertex {i} has a non-finite position {:?}", positions[i])));
+    }
+    let names: BTreeMap<&str, usize> = skin.bones.iter().enumerate().map(|(i, b)| (b.name.as_str(), i)).collect();
+    let mut bones = Vec::new();
+    for b in &skin.bones {
+        let parent = match &b.parent {
+            Some(p) => Some(*names.get(p.as_str()).ok_or_else(|| invalid(&skin_path, format!("bone {} has unknown parent {p}", b.name)))?),
+            None => None,
+        };
+        let (head, tail) = (Vector3::from(b.head), Vector3::from(b.tail));
+        if (tail - head).norm() <= 0.0 || !head.iter().chain(tail.iter()).all(|x| x.is_finite()) {
+            return Err(invalid(&skin_path, format!("bone {} needs finite, distinct head and tail", b.name)));
+        }
+        bones.push(Bone { name: b.name.clone(), parent, head, tail, frame: frame_along(head, tail) });
+    }
+    let mut influences: Vec<Vec<(u16, f32)>> = vec![Vec::new(); positions.len()];
+    for (bone, list) in &skin.weights {
+        let b = *names.get(bone.as_str()).ok_or_else(|| invalid(&skin_path, format!("weights name unknown bone {bone}")))?;
+        for &(v, w) in list {
+            influences.get_mut(v as usize).ok_or_else(|| invalid(&skin_path, format!("weights of {bone} name vertex {v}, beyond the OBJ's {} vertices", positions.len())))?.push((b as u16, w));
+        }
+    }
+    let (welded, remap) = weld_by_position(&positions, &tris, 1e-7);
+    let mut welded_inf = vec![Vec::new(); welded.positions.len()];
+    for (i, inf) in influences.into_iter().enumerate() {
+        let slot = &mut welded_inf[remap[i] as usize];
+        if slot.is_empty() {
+            *slot = inf;
+        }
+    }
+    super::validate::assemble(path, skin.side, welded, corner_uvs, welded_inf, Skeleton { bones }, None, Vec::new(), String::new())
+}
+
+/// Writes a mesh as OBJ (by extension `.obj`) or binary-free ASCII PLY (`.ply`).
+///
+/// Written by hand: both are a few lines of text, and no maintained crate writes them.
+pub fn write_mesh(path: &Path, mesh: &TriMesh, comment: &str) -> Result<(), AssetError> {
+    let io = |e: std::io::Error| AssetError::Io { path: path.to_path_buf(), source: e };
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let mut out = Vec::new();
+    match ext.as_str() {
+        "obj" => {
+            for line in comment.lines() {
+                writeln!(out, "# {line}").map_err(io)?;
+            }
+            for p in &mesh.positions {
+                writeln!(out, "v {} {} {}", p[0], p[1], p[2]).map_err(io)?;
+            }
+            for t in &mesh.triangles {
+                writeln!(out, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1).map_err(io)?;
+            }
+        }
+        "ply" => {
+            writeln!(out, "ply\nformat ascii 1.0").map_err(io)?;
+            for line in comment.lines() {
+                writeln!(out, "comment {line}").map_err(io)?;
+            }
+            writeln!(out, "element vertex {}\nproperty float x\nproperty float y\nproperty float z", mesh.positions.len()).map_err(io)?;
+            writeln!(out, "element face {}\nproperty list uchar uint vertex_indices\nend_header", mesh.triangles.len()).map_err(io)?;
+            for p in &mesh.positions {
+                writeln!(out, "{} {} {}", p[0], p[1], p[2]).map_err(io)?;
+            }
+            for t in &mesh.triangles {
+                writeln!(out, "3 {} {} {}", t[0], t[1], t[2]).map_err(io)?;
+            }
+        }
+        _ => return Err(AssetError::Invalid { path: path.to_path_buf(), problem: format!("unknown mesh format {ext:?}: expected .obj or .ply") }),
+    }
+    crate::fsutil::write_atomic(path, &out).map_err(io)
+}
