@@ -139,7 +139,11 @@ fn main() {
     let read = |label: &str| {
         let phase = Phase::start();
         let mut reader = ShardReader::open(&path).unwrap();
-        let count = reader.by_ref().map(|s| s.unwrap()).count() as u64;
+        let mut count = 0;
+        for sample in reader.by_ref() {
+            sample.unwrap();
+            count += 1;
+        }
         let read_info = reader.finish().unwrap();
         assert_eq!((count, &read_info), (info.nsamples, &info));
         phase.report(label, info.size, count);

@@ -39,4 +39,4 @@ pub use manifest::{
 };
 pub use member::{Member, RgbFormat};
 pub use sample::Sample;
-pub use shard::{shard_path, ShardInfo, ShardReader, ShardWriter};
+pub use shard::{remove_temporaries, shard_path, ShardInfo, ShardReader, ShardWriter};

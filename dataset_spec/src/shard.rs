@@ -41,6 +41,33 @@ pub fn shard_path(root: &Path, sequence: u32) -> PathBuf {
     root.join(SHARDS_DIR).join(shard_file_name(sequence))
 }
 
+/// Deletes the temporary files that interrupted writes of `sequence`'s shard left under
+/// `root/shards/` (`.seq-NNNNNN.tar.XXXXXX.partial`) and returns their paths.
+///
+/// Call it only where no other process is writing that sequence: under the one-owner-per-
+/// sequence rule of sharded rendering, the task that owns a sequence, before redoing it.
+pub fn remove_temporaries(root: &Path, sequence: u32) -> Result<Vec<PathBuf>, Error> {
+    let dir = root.join(SHARDS_DIR);
+    let prefix = format!(".{}.", shard_file_name(sequence));
+    let entries = match std::fs::read_dir(&dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(Error::io(&dir, e)),
+    };
+    let mut removed = Vec::new();
+    for entry in entries {
+        let name = entry.map_err(|e| Error::io(&dir, e))?.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with(&prefix) && fsutil::is_temp_name(&name) {
+            let path = dir.join(&*name);
+            std::fs::remove_file(&path).map_err(|e| Error::io(&path, e))?;
+            removed.push(path);
+        }
+    }
+    removed.sort();
+    Ok(removed)
+}
+
 /// What a finished (or fully read) shard is: the figures the index records.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ShardInfo {

@@ -85,7 +85,7 @@ impl ShardCheck {
 pub fn verify_shard(root: &Path, entry: &ShardEntry, manifest: &DatasetManifest) -> ShardCheck {
     let sequence = match entry.sequence() {
         Ok(sequence) => sequence,
-        Err(e) => return ShardCheck { sequence: 0, samples_checked: 0, errors: vec![e.in_file(&root.join(crate::INDEX_FILE))] },
+        Err(e) => return ShardCheck { sequence: 0, samples_checked: 0, errors: vec![e] },
     };
     let path = entry.path(root);
     let mut check = ShardCheck { sequence, samples_checked: 0, errors: Vec::new() };

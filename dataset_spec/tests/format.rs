@@ -11,7 +11,7 @@ use std::process::{Command, Stdio};
 use common::{key, Layout, TINY};
 use dataset_spec::verify::{check_sample, verify_shard};
 use dataset_spec::{
-    build_index, shard_path, write_split, Counts, DatasetManifest, ErrorKind, Member, RgbFormat, Sample, ShardIndex,
+    build_index, remove_temporaries, shard_path, write_split, Counts, DatasetManifest, ErrorKind, Member, RgbFormat, Sample, ShardIndex,
     ShardReader, ShardWriter, Templates, INDEX_FILE, JOINTS_PER_HAND, VERTS_PER_HAND,
 };
 
@@ -173,6 +173,11 @@ fn killed_write_leaves_only_a_temporary_that_the_index_ignores() {
     assert_eq!(report.index.shardlist.len(), 1);
     assert_eq!(report.index.shardlist[0].url, "shards/seq-000001.tar");
     assert!(!report.is_complete());
+
+    // The owner of sequence 0 clears the leftover before redoing it; others stay.
+    assert!(remove_temporaries(dir.path(), 1).unwrap().is_empty());
+    assert_eq!(remove_temporaries(dir.path(), 0).unwrap(), report.temporaries);
+    assert_eq!(shard_dir_names(dir.path()), ["seq-000001.tar"]);
 }
 
 /// A complete tiny dataset for the damage tests: 2 sequences of 3 and 2 frames.
