@@ -31,7 +31,9 @@ pub mod verify;
 
 pub use codec::{DepthMap, HandPoints, HandTriangles, HANDS, JOINTS_PER_HAND, VERTS_PER_HAND};
 pub use error::{Error, ErrorKind, Location, Result};
-pub use index::{build_index, write_split, IndexReport, ShardEntry, ShardIndex, INDEX_FILE, SPLITS_DIR};
+pub use index::{
+    build_index, write_split, IndexReport, ShardEntry, ShardIndex, INDEX_FILE, SPLITS_DIR, WIDS_KIND, WIDS_VERSION,
+};
 pub use key::{parse_shard_file_name, shard_file_name, SampleKey, SHARDS_DIR};
 pub use manifest::{
     Counts, DatasetManifest, GeneratorInfo, TemplateFiles, Templates, MANIFEST_FILE, SPEC_VERSION,
