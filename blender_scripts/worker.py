@@ -41,6 +41,7 @@ if ARGS:
     sys.exit(2)
 
 import bpy  # noqa: E402  (imported after the redirect so its prints land in the log)
+import mathutils  # noqa: E402
 import numpy as np  # noqa: E402  (ships with bpy)
 
 
@@ -118,6 +119,8 @@ def apply_render_settings(scene, r):
     scene.render.threads = r["threads"]
     scene.render.use_persistent_data = True
     scene.render.resolution_percentage = 100
+    scene.render.pixel_aspect_x = scene.render.pixel_aspect_y = 1.0
+    scene.render.use_border = False
     # 8-bit outputs must hold exact values (the mask) and be reproducible: no dithering noise.
     scene.render.dither_intensity = 0.0
     # Render metadata (date, render time) would make identical frames differ as files.
@@ -125,12 +128,6 @@ def apply_render_settings(scene, r):
         setattr(scene.render, field, False)
     scene.render.use_compositing = True
     scene.view_settings.view_transform = r["view_transform"]
-    image = scene.render.image_settings
-    image.file_format = r["image_format"]
-    image.color_mode = "RGB"
-    image.color_depth = "8"
-    image.quality = r["jpeg_quality"]
-    image.compression = 90 if r["image_format"] == "PNG" else image.compression
 
     prefs, devices = cycles_devices()
     if r["device"] == "CPU":
@@ -310,39 +307,31 @@ def build_world(scene):
     return mapping, env, background
 
 
-def build_camera(scene, spec, index, buffers):
+def build_camera(scene, spec, index, buffers, clip):
     data = bpy.data.cameras.new(spec["name"])
+    data.clip_start, data.clip_end = clip
     obj = bpy.data.objects.new(spec["name"], data)
     scene.collection.objects.link(obj)
-    b = spec["blender"]
-    data.sensor_fit = "HORIZONTAL"
-    data.sensor_width = b["sensor_width_mm"]
-    data.shift_x, data.shift_y = b["shift"]
-    data.clip_start, data.clip_end = b["clip"]
-    if b["projection"] == "PERSPECTIVE":
-        data.type = "PERSP"
-        data.lens = b["lens_mm"]
-    else:
-        data.type = "PANO"
-        data.panorama_type = b["projection"]
-        data.fisheye_fov = b["fisheye_fov"]
     # Cycles' depth pass is the ray length for panoramic cameras; synthgen supplies, per pixel,
     # the factor that turns it into depth along the camera's z axis (None: already z depth).
     z_from_ray = None
-    name = "camera%d.z_from_ray" % index
-    if name in buffers:
-        w, h = spec["output_size"]
+    if spec["z_from_ray_size"] is not None:
+        w, h = spec["z_from_ray_size"]
         z_from_ray = bpy.data.images.new(spec["name"] + "_z_from_ray", w, h, float_buffer=True)
         z_from_ray.colorspace_settings.name = "Non-Color"
-        rows = buffers[name].reshape(h, w)[::-1]  # synthgen rows go top-down, Blender's bottom-up
+        rows = buffers["camera%d.z_from_ray" % index].reshape(h, w)[::-1]  # Blender: bottom-up
         rgba = np.repeat(rows[:, :, None], 4, axis=2).astype(np.float32)
         z_from_ray.pixels.foreach_set(rgba.ravel())
         z_from_ray.pack()
-    return {"object": obj, "blender": b, "z_from_ray": z_from_ray}
+    return {"object": obj, "z_from_ray": z_from_ray}
 
 
-def build_compositor(scene):
-    """Depth (float EXR) and instance mask (8-bit PNG, exact values) as File Output slots."""
+def build_compositor(scene, r):
+    """RGB, depth (float EXR) and instance mask (8-bit PNG, exact values) as File Output slots.
+
+    The RGB image goes through the File Output node too: `render(write_still=True)` would
+    add Cycles' timing statistics to the file's metadata, so that equal frames differ.
+    """
     view_layer = scene.view_layers[0]
     view_layer.use_pass_z = True
     view_layer.use_pass_object_index = True
@@ -358,6 +347,15 @@ def build_compositor(scene):
     z_scale.operation = "MULTIPLY"
     links.new(layers.outputs["Depth"], z_scale.inputs[0])
     links.new(z_image.outputs["Image"], z_scale.inputs[1])
+    # Pixels that hit nothing get Cycles' background depth (1e10); store 0 there instead.
+    is_surface = nodes.new("CompositorNodeMath")
+    is_surface.operation = "LESS_THAN"
+    is_surface.inputs[1].default_value = 1e9
+    links.new(layers.outputs["Depth"], is_surface.inputs[0])
+    depth_out = nodes.new("CompositorNodeMath")
+    depth_out.operation = "MULTIPLY"
+    links.new(z_scale.outputs["Value"], depth_out.inputs[0])
+    links.new(is_surface.outputs["Value"], depth_out.inputs[1])
     # IndexOB holds the pass index (0, 1, 2); an 8-bit PNG stores value * 255.
     to_byte = nodes.new("CompositorNodeMath")
     to_byte.operation = "DIVIDE"
@@ -366,6 +364,14 @@ def build_compositor(scene):
 
     files = nodes.new("CompositorNodeOutputFile")
     files.file_slots.clear()
+    files.file_slots.new("rgb_")
+    rgb = files.file_slots["rgb_"]
+    rgb.use_node_format = False
+    rgb.save_as_render = True  # view transform and white balance, like the render result
+    rgb.format.file_format = r["image_format"]
+    rgb.format.color_mode = "RGB"
+    rgb.format.color_depth = "8"
+    rgb.format.quality = r["jpeg_quality"]
     files.file_slots.new("depth_")
     depth = files.file_slots["depth_"]
     depth.use_node_format = False
@@ -380,8 +386,9 @@ def build_compositor(scene):
     mask.format.file_format = "PNG"
     mask.format.color_mode = "BW"
     mask.format.color_depth = "8"
-    links.new(z_scale.outputs["Value"], files.inputs[0])
-    links.new(to_byte.outputs["Value"], files.inputs[1])
+    links.new(layers.outputs["Image"], files.inputs[0])
+    links.new(depth_out.outputs["Value"], files.inputs[1])
+    links.new(to_byte.outputs["Value"], files.inputs[2])
     return {"files": files, "z_image": z_image, "z_scale": z_scale}
 
 
@@ -390,11 +397,14 @@ def setup(header, buffers):
     scene = bpy.context.scene
     apply_render_settings(scene, header["render"])
     meshes = [build_mesh(scene, spec, i, buffers) for i, spec in enumerate(header["meshes"])]
-    cameras = [build_camera(scene, spec, i, buffers) for i, spec in enumerate(header["cameras"])]
+    clip = header["render"]["clip"]
+    cameras = [build_camera(scene, spec, i, buffers, clip)
+               for i, spec in enumerate(header["cameras"])]
     mapping, env, background = build_world(scene)
     scene.frame_set(1)
     return {"scene": scene, "meshes": meshes, "cameras": cameras, "mapping": mapping,
-            "env": env, "background": background, "compositor": build_compositor(scene)}
+            "env": env, "background": background, "compositor": build_compositor(scene, header["render"]),
+            "rgb_extension": {"PNG": ".png", "JPEG": ".jpg"}[header["render"]["image_format"]]}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -417,18 +427,15 @@ def update_frame(state, header, buffers):
 
 
 def use_camera(state, camera, frame_camera):
-    """Points the scene at one camera: pose, resolution, pixel aspect, border crop, depth factor."""
-    scene, b = state["scene"], camera["blender"]
-    camera["object"].matrix_world = np.array(frame_camera["matrix_world"]).reshape(4, 4).tolist()
-    scene.camera = camera["object"]
-    scene.render.resolution_x, scene.render.resolution_y = b["resolution"]
-    scene.render.pixel_aspect_x, scene.render.pixel_aspect_y = b["pixel_aspect"]
-    border = b["border"]
-    scene.render.use_border = border is not None
-    scene.render.use_crop_to_border = border is not None
-    if border is not None:
-        (scene.render.border_min_x, scene.render.border_min_y,
-         scene.render.border_max_x, scene.render.border_max_y) = border
+    """Points the scene at one camera: pose, resolution, camera data, seed, depth factor."""
+    scene, b = state["scene"], frame_camera["blender"]
+    obj = camera["object"]
+    obj.matrix_world = mathutils.Matrix(b["matrix_world"])  # rows; a bare list would be columns
+    for name, value in b["data"].items():  # bpy property names, "type" first
+        assign(obj.data, name, value)
+    scene.camera = obj
+    assign(scene.render, "resolution_x", b["resolution_x"])
+    assign(scene.render, "resolution_y", b["resolution_y"])
     scene.cycles.seed = frame_camera["seed"]
     comp = state["compositor"]
     comp["z_image"].image = camera["z_from_ray"]
@@ -436,7 +443,7 @@ def use_camera(state, camera, frame_camera):
 
 
 def render_camera(state, frame_camera):
-    """Renders the current camera; moves the three outputs to the paths synthgen chose."""
+    """Renders the current camera; moves its three files to the paths synthgen chose."""
     scene = state["scene"]
     # The File Output node appends the frame number; it writes into a staging folder beside
     # the destination (same file system), from where each file is renamed into place.
@@ -445,11 +452,11 @@ def render_camera(state, frame_camera):
     os.makedirs(staging, exist_ok=True)
     files = state["compositor"]["files"]
     files.base_path = staging + os.sep
-    scene.render.filepath = frame_camera["rgb"]
     start = time.perf_counter()
-    bpy.ops.render.render(write_still=True)
+    bpy.ops.render.render(write_still=False)
     seconds = time.perf_counter() - start
     suffix = "%04d" % scene.frame_current
+    os.replace(os.path.join(staging, "rgb_" + suffix + state["rgb_extension"]), frame_camera["rgb"])
     os.replace(os.path.join(staging, "depth_" + suffix + ".exr"), frame_camera["depth"])
     os.replace(os.path.join(staging, "mask_" + suffix + ".png"), frame_camera["mask"])
     os.rmdir(staging)

@@ -1,0 +1,40 @@
+//! Rendering: persistent headless Blender/Cycles workers that turn frame requests into pixels.
+//!
+//! All geometry is computed by synthgen; Blender only makes pixels. The pieces, in the order
+//! they are used:
+//!
+//! - [`provision`]: finds Blender or installs it ([`Provisioner`] → [`Blender`]): the `bpy`
+//!   4.5 module from PyPI in a private virtual environment, or an executable the user names.
+//! - [`protocol`]: the plain data a worker receives — a [`SceneSetup`] once (both hand
+//!   meshes with triangles, corner UVs and rest positions; the rig's cameras;
+//!   [`RenderSettings`]) and a [`FrameRequest`] per frame (vertex positions as raw float32,
+//!   each camera's [`crate::rig::blender::BlenderCamera`], [`WorldParams`], [`SkinParams`],
+//!   output paths) — and its length-prefixed framing over stdin/stdout.
+//! - [`Worker`]: one Blender process running `blender_scripts/worker.py`, which builds the
+//!   scene once and then updates its datablocks in place for every frame.
+//! - [`RenderPool`]: several workers at once with the machine's threads split between them,
+//!   each recycled after a bounded number of frames; a frame whose worker crashes is retried
+//!   on a fresh worker, and after [`PoolConfig::max_attempts`] failures rendering stops with
+//!   an error that names the worker's log.
+//!
+//! Per camera a frame yields an RGB image (PNG or JPEG), depth along the camera's z axis in
+//! metres (float32 EXR) and an instance mask (8-bit PNG: 0 background, 1 left hand, 2 right
+//! hand), all at the paths the request names.
+
+pub mod pool;
+pub mod protocol;
+pub mod provision;
+pub mod worker;
+
+pub use pool::{PoolConfig, PoolEvent, PoolSummary, RenderError, RenderPool};
+pub use protocol::{
+    CameraFrame, CameraSetup, Device, FrameDone, FrameRequest, ImageFormat, MeshSetup, OutputPaths, RenderSettings,
+    SceneSetup, SkinParams, WorldParams, ZFromRay,
+};
+pub use provision::{Blender, BlenderInfo, ProvisionError, Provisioner};
+pub use worker::{Worker, WorkerError};
+
+/// Mask value of the left hand's pixels (hand index 0).
+pub const MASK_LEFT: u8 = 1;
+/// Mask value of the right hand's pixels (hand index 1).
+pub const MASK_RIGHT: u8 = 2;

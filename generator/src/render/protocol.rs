@@ -1,0 +1,534 @@
+//! The wire format between synthgen and `blender_scripts/worker.py`, and the plain data it
+//! carries.
+//!
+//! Every message, in both directions, is framed the same way:
+//!
+//! ```text
+//! u32 little-endian header length | header JSON | payload (header.payload_bytes bytes)
+//! ```
+//!
+//! The payload holds the buffers the header lists in `buffers` (`name`, numpy `dtype`,
+//! `count`) back to back, little-endian, so vertex data travels as raw float32 and never as
+//! JSON text. The worker writes [`MAGIC`] once before its first message; anything before it
+//! is Blender's own start-up banner and is skipped.
+//!
+//! Messages to the worker: [`SceneSetup`] (once), [`FrameRequest`] (many), quit. Replies:
+//! [`Reply`].
+
+use std::io::{self, Read, Write};
+use std::path::PathBuf;
+
+use nalgebra::Point2;
+use serde::{Deserialize, Serialize};
+
+use crate::rig::blender::BlenderCamera;
+use crate::rig::{unproject, Camera, CameraModel};
+
+/// Written by the worker before its first message.
+pub const MAGIC: &[u8] = b"\x00SYNTHGEN-WORKER-1\n";
+/// Bumped whenever a message changes shape; the worker reports its own in [`Hello`].
+pub const PROTOCOL_VERSION: u32 = 1;
+/// Largest reply header accepted; replies are small JSON objects.
+const MAX_REPLY_BYTES: u32 = 16 << 20;
+
+/// Where Cycles renders.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "UPPERCASE")]
+pub enum Device {
+    Cpu,
+    /// NVIDIA GPUs through CUDA.
+    Cuda,
+    /// NVIDIA RTX GPUs through OptiX (hardware ray tracing).
+    Optix,
+}
+
+/// File format of the RGB image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "UPPERCASE")]
+pub enum ImageFormat {
+    Png,
+    Jpeg,
+}
+
+impl ImageFormat {
+    /// The file extension, without the dot.
+    pub fn extension(self) -> &'static str {
+        match self {
+            ImageFormat::Png => "png",
+            ImageFormat::Jpeg => "jpg",
+        }
+    }
+}
+
+/// Cycles settings, applied once per worker.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RenderSettings {
+    /// Maximum samples per pixel.
+    pub samples: u32,
+    /// Adaptive sampling noise threshold; `None` renders every pixel with `samples`.
+    pub adaptive_threshold: Option<f32>,
+    /// Samples before adaptive sampling may stop a pixel (0: Cycles' automatic choice).
+    pub adaptive_min_samples: u32,
+    /// Denoise with OpenImageDenoise.
+    pub denoise: bool,
+    pub device: Device,
+    /// CPU threads of this worker; the pool splits the machine's threads between workers.
+    pub threads: u32,
+    /// Pixel filter width in pixels (Blackman-Harris), for the RGB image's anti-aliasing.
+    /// The mask and depth are not filtered: in tests they match rays through pixel centres
+    /// exactly at the default 1.5 as well as at Cycles' minimum 0.01.
+    pub filter_width: f32,
+    /// Maximum light bounces.
+    pub max_bounces: u32,
+    /// Camera clip start and end, metres; the start must lie below the nearest hand.
+    pub clip: [f32; 2],
+    /// OpenColorIO view transform of the RGB image ("AgX", "Filmic", "Standard").
+    pub view_transform: String,
+    pub image_format: ImageFormat,
+    /// JPEG quality, 1–100 (ignored for PNG).
+    pub jpeg_quality: u8,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings {
+            samples: 64,
+            adaptive_threshold: Some(0.02),
+            adaptive_min_samples: 0,
+            denoise: true,
+            device: Device::Cpu,
+            threads: 1,
+            filter_width: 1.5,
+            max_bounces: 8,
+            clip: [0.005, 100.0],
+            view_transform: "AgX".to_owned(),
+            image_format: ImageFormat::Png,
+            jpeg_quality: 90,
+        }
+    }
+}
+
+/// One mesh of the scene (a hand), sent once: its topology, UVs and rest pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshSetup {
+    /// Blender object name, e.g. `hand_left`.
+    pub name: String,
+    /// The mask value of this mesh's pixels (1 left hand, 2 right hand).
+    pub pass_index: u8,
+    /// Triangles as vertex indices, counter-clockwise seen from outside.
+    pub triangles: Vec<[u32; 3]>,
+    /// One UV per triangle corner (`3 × triangles`), so UV seams need no split vertices.
+    pub corner_uvs: Vec<[f32; 2]>,
+    /// Rest-pose positions, metres: the skin texture's coordinates, so that it moves with
+    /// the skin.
+    pub rest_positions: Vec<[f32; 3]>,
+}
+
+/// One camera of the rig, sent once.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraSetup {
+    /// Blender object name; unique per scene.
+    pub name: String,
+    /// For panoramic (fisheye) cameras, whose Cycles depth pass is the ray length: the
+    /// factor that turns it into depth along the camera's z axis, per output pixel. `None`
+    /// for perspective cameras, whose depth pass already is z.
+    pub z_from_ray: Option<ZFromRay>,
+}
+
+/// Per-pixel factors `z / ray length` of each pixel's viewing ray.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ZFromRay {
+    pub width: u32,
+    pub height: u32,
+    /// Row-major from the top-left pixel; 0 where the camera sees nothing.
+    pub factors: Vec<f32>,
+}
+
+impl CameraSetup {
+    /// The setup of a rig camera: its name, and for a fisheye the depth factors computed
+    /// with the rig's own unprojection at each pixel centre.
+    pub fn for_camera(camera: &Camera) -> CameraSetup {
+        let z_from_ray = match camera.model() {
+            CameraModel::Pinhole => None,
+            CameraModel::FisheyeEquidistant { .. } => {
+                let k = camera.intrinsics();
+                let factors = (0..k.height)
+                    .flat_map(|v| (0..k.width).map(move |u| (u, v)))
+                    .map(|(u, v)| {
+                        let pixel = Point2::new(f64::from(u), f64::from(v));
+                        unproject(camera, &pixel).map_or(0.0, |ray| ray.z as f32)
+                    })
+                    .collect();
+                Some(ZFromRay { width: k.width, height: k.height, factors })
+            }
+        };
+        CameraSetup { name: camera.name().to_owned(), z_from_ray }
+    }
+}
+
+/// Everything a worker needs before its first frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneSetup {
+    pub render: RenderSettings,
+    /// Left hand first, then right.
+    pub meshes: Vec<MeshSetup>,
+    pub cameras: Vec<CameraSetup>,
+}
+
+/// Skin material parameters of one hand (sampled by synthgen, applied as they are).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkinParams {
+    /// Skin tone, linear RGB albedo.
+    pub base_color: [f32; 3],
+    /// Colour of blotches (redder or darker patches), linear RGB.
+    pub blotch_color: [f32; 3],
+    /// How strongly blotches replace the tone, 0–1.
+    pub blotch_strength: f32,
+    /// Blotch noise frequency, per metre of rest-pose space.
+    pub blotch_scale: f32,
+    /// Pore/crease noise frequency, per metre.
+    pub pore_scale: f32,
+    /// Bump strength of pores and creases, 0–1.
+    pub pore_strength: f32,
+    /// Offset of the noise in rest-pose space, metres: a different skin per sequence.
+    pub noise_offset: [f32; 3],
+    pub roughness: f32,
+    /// Principled BSDF `Specular IOR Level` (0.5 is the physical default).
+    pub specular_ior_level: f32,
+    pub ior: f32,
+    pub subsurface_weight: f32,
+    /// Mean free path per RGB channel, multiplied by `subsurface_scale` (metres).
+    pub subsurface_radius: [f32; 3],
+    pub subsurface_scale: f32,
+    /// Optional albedo image, mapped through the mesh's UVs and multiplied with the tone.
+    pub albedo_texture: Option<PathBuf>,
+    /// Weight of the albedo image, 0–1.
+    pub albedo_texture_weight: f32,
+}
+
+impl Default for SkinParams {
+    /// A medium skin tone with mild variation, no albedo image: a neutral starting point for
+    /// previews and tests (the scene sampler draws real values per sequence).
+    fn default() -> Self {
+        SkinParams {
+            base_color: [0.55, 0.36, 0.27],
+            blotch_color: [0.5, 0.25, 0.2],
+            blotch_strength: 0.3,
+            blotch_scale: 40.0,
+            pore_scale: 1500.0,
+            pore_strength: 0.05,
+            noise_offset: [0.0; 3],
+            roughness: 0.45,
+            specular_ior_level: 0.5,
+            ior: 1.4,
+            subsurface_weight: 1.0,
+            // Jensen et al.'s skin mean free paths in mm (red, green, blue), in metres.
+            subsurface_radius: [3.67, 1.37, 0.68],
+            subsurface_scale: 0.001,
+            albedo_texture: None,
+            albedo_texture_weight: 0.0,
+        }
+    }
+}
+
+/// Lighting and colour of the whole frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorldParams {
+    /// The HDRI (`.hdr`/`.exr`) that lights the scene and forms the background.
+    pub hdri: PathBuf,
+    /// XYZ Euler rotation (radians) of the HDRI's direction lookup.
+    pub rotation_euler: [f32; 3],
+    pub strength: f32,
+    /// White balance of the view transform, kelvin (6500 is neutral).
+    pub white_balance_temperature: f32,
+    /// Green–magenta white-balance tint (0 is neutral).
+    pub white_balance_tint: f32,
+}
+
+impl WorldParams {
+    /// `hdri` unrotated at strength 1 with neutral white balance.
+    pub fn neutral(hdri: PathBuf) -> WorldParams {
+        WorldParams {
+            hdri,
+            rotation_euler: [0.0; 3],
+            strength: 1.0,
+            white_balance_temperature: 6500.0,
+            white_balance_tint: 0.0,
+        }
+    }
+}
+
+/// Where one camera's outputs go.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OutputPaths {
+    /// RGB image, PNG or JPEG per [`RenderSettings::image_format`].
+    pub rgb: PathBuf,
+    /// Depth along the camera's z axis in metres, single-channel float32 OpenEXR (channel
+    /// `V`); 0 where the pixel sees no surface.
+    pub depth: PathBuf,
+    /// Instance mask, 8-bit grey PNG: 0 background, then each mesh's pass index.
+    pub mask: PathBuf,
+}
+
+/// One camera's part of a frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraFrame {
+    /// Pose, resolution and camera data, from [`crate::rig::blender::blender_camera`].
+    pub blender: BlenderCamera,
+    /// Cycles seed for this camera's render (≤ `i32::MAX`).
+    pub seed: u32,
+    pub outputs: OutputPaths,
+}
+
+/// One frame: vertex positions of every mesh, then per camera a pose and output paths.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameRequest {
+    /// Identifies the frame in replies and errors.
+    pub frame_id: u64,
+    /// Per mesh of the setup, in its order: one position per vertex, metres, world frame.
+    pub positions: Vec<Vec<[f32; 3]>>,
+    /// Per mesh of the setup, in its order.
+    pub skins: Vec<SkinParams>,
+    pub world: WorldParams,
+    /// Per camera of the setup, in its order.
+    pub cameras: Vec<CameraFrame>,
+}
+
+/// The worker's greeting, sent once it has started.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct Hello {
+    pub protocol: u32,
+    pub pid: u32,
+    pub blender_version: String,
+    /// Cycles devices this Blender can use, e.g. `{type: "CUDA", name: "NVIDIA H100"}`.
+    pub devices: Vec<CyclesDevice>,
+}
+
+/// A Cycles compute device.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct CyclesDevice {
+    #[serde(rename = "type")]
+    pub kind: String,
+    pub name: String,
+}
+
+/// A reply from the worker.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum Reply {
+    Hello(Hello),
+    /// The scene is built.
+    Ready { setup_s: f64, rss_bytes: Option<u64> },
+    /// A frame is rendered and its files are in place.
+    FrameDone(FrameDone),
+    /// A Python exception; the traceback is also in the worker's log.
+    Error { message: String, traceback: String },
+}
+
+/// What a worker reports about a rendered frame.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct FrameDone {
+    pub frame_id: u64,
+    /// Seconds of each camera's `render()` call (Cycles sync, sampling, compositing, saving).
+    pub render_s: Vec<f64>,
+    /// Seconds from the worker reading the frame to its reply (includes datablock updates).
+    pub total_s: f64,
+    /// The worker's resident memory after the frame, bytes (Linux only).
+    pub rss_bytes: Option<u64>,
+}
+
+/// A raw little-endian buffer in a message payload.
+struct Buffer {
+    name: String,
+    dtype: &'static str,
+    count: usize,
+    bytes: Vec<u8>,
+}
+
+impl Buffer {
+    fn f32s<'a>(name: String, values: impl IntoIterator<Item = &'a f32>) -> Buffer {
+        let bytes: Vec<u8> = values.into_iter().flat_map(|v| v.to_le_bytes()).collect();
+        Buffer { name, dtype: "<f4", count: bytes.len() / 4, bytes }
+    }
+
+    fn u32s<'a>(name: String, values: impl IntoIterator<Item = &'a u32>) -> Buffer {
+        let bytes: Vec<u8> = values.into_iter().flat_map(|v| v.to_le_bytes()).collect();
+        Buffer { name, dtype: "<u4", count: bytes.len() / 4, bytes }
+    }
+}
+
+/// Writes one framed message: `header` (a JSON object) plus `buffers` as its payload.
+fn write_message(out: &mut impl Write, mut header: serde_json::Value, buffers: &[Buffer]) -> io::Result<()> {
+    let specs: Vec<_> = buffers
+        .iter()
+        .map(|b| serde_json::json!({ "name": b.name, "dtype": b.dtype, "count": b.count }))
+        .collect();
+    let payload_bytes: usize = buffers.iter().map(|b| b.bytes.len()).sum();
+    header["buffers"] = serde_json::Value::Array(specs);
+    header["payload_bytes"] = payload_bytes.into();
+    let body = serde_json::to_vec(&header).map_err(io::Error::other)?;
+    let len = u32::try_from(body.len()).map_err(io::Error::other)?;
+    out.write_all(&len.to_le_bytes())?;
+    out.write_all(&body)?;
+    for buffer in buffers {
+        out.write_all(&buffer.bytes)?;
+    }
+    out.flush()
+}
+
+/// Sends the scene setup.
+pub(crate) fn write_setup(out: &mut impl Write, setup: &SceneSetup) -> io::Result<()> {
+    let mut buffers = Vec::new();
+    for (i, mesh) in setup.meshes.iter().enumerate() {
+        buffers.push(Buffer::u32s(format!("mesh{i}.triangles"), mesh.triangles.iter().flatten()));
+        buffers.push(Buffer::f32s(format!("mesh{i}.uv"), mesh.corner_uvs.iter().flatten()));
+        buffers.push(Buffer::f32s(format!("mesh{i}.rest"), mesh.rest_positions.iter().flatten()));
+    }
+    for (i, camera) in setup.cameras.iter().enumerate() {
+        if let Some(z) = &camera.z_from_ray {
+            buffers.push(Buffer::f32s(format!("camera{i}.z_from_ray"), &z.factors));
+        }
+    }
+    let header = serde_json::json!({
+        "type": "setup",
+        "render": setup.render,
+        "meshes": setup.meshes.iter().map(|m| serde_json::json!({
+            "name": m.name,
+            "pass_index": m.pass_index,
+            "vertex_count": m.rest_positions.len(),
+            "triangle_count": m.triangles.len(),
+        })).collect::<Vec<_>>(),
+        "cameras": setup.cameras.iter().map(|c| serde_json::json!({
+            "name": c.name,
+            "z_from_ray_size": c.z_from_ray.as_ref().map(|z| [z.width, z.height]),
+        })).collect::<Vec<_>>(),
+    });
+    write_message(out, header, &buffers)
+}
+
+/// Sends one frame.
+pub(crate) fn write_frame(out: &mut impl Write, frame: &FrameRequest) -> io::Result<()> {
+    let buffers: Vec<Buffer> = frame
+        .positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| Buffer::f32s(format!("mesh{i}.positions"), p.iter().flatten()))
+        .collect();
+    let cameras: Vec<_> = frame
+        .cameras
+        .iter()
+        .map(|c| {
+            serde_json::json!({
+                "blender": c.blender,
+                "seed": c.seed,
+                "rgb": c.outputs.rgb,
+                "depth": c.outputs.depth,
+                "mask": c.outputs.mask,
+            })
+        })
+        .collect();
+    let header = serde_json::json!({
+        "type": "frame",
+        "frame_id": frame.frame_id,
+        "skins": frame.skins,
+        "world": frame.world,
+        "cameras": cameras,
+    });
+    write_message(out, header, &buffers)
+}
+
+/// Asks the worker to exit.
+pub(crate) fn write_quit(out: &mut impl Write) -> io::Result<()> {
+    write_message(out, serde_json::json!({ "type": "quit" }), &[])
+}
+
+/// Skips everything up to and including [`MAGIC`]; false if the stream ended first.
+pub(crate) fn skip_to_magic(input: &mut impl Read) -> io::Result<bool> {
+    let mut matched = 0;
+    let mut byte = [0u8; 1];
+    while matched < MAGIC.len() {
+        if input.read(&mut byte)? == 0 {
+            return Ok(false);
+        }
+        matched = if byte[0] == MAGIC[matched] {
+            matched + 1
+        } else if byte[0] == MAGIC[0] {
+            1
+        } else {
+            0
+        };
+    }
+    Ok(true)
+}
+
+/// Reads one reply; `Ok(None)` when the stream ended cleanly between messages.
+pub(crate) fn read_reply(input: &mut impl Read) -> io::Result<Option<Reply>> {
+    let mut len = [0u8; 4];
+    match input.read_exact(&mut len) {
+        Ok(()) => {}
+        Err(e) if e.kind() == io::ErrorKind::UnexpectedEof => return Ok(None),
+        Err(e) => return Err(e),
+    }
+    let len = u32::from_le_bytes(len);
+    if len > MAX_REPLY_BYTES {
+        return Err(io::Error::new(io::ErrorKind::InvalidData, format!("reply header of {len} bytes")));
+    }
+    let mut body = vec![0u8; len as usize];
+    input.read_exact(&mut body)?;
+    let reply = serde_json::from_slice(&body).map_err(|e| {
+        io::Error::new(io::ErrorKind::InvalidData, format!("{e} in reply {}", String::from_utf8_lossy(&body)))
+    })?;
+    Ok(Some(reply))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn magic_is_found_after_a_banner_that_starts_like_it() {
+        let mut stream = b"Blender 4.5\n\x00SYN\x00SYNTHGEN-WORKER-1\nrest".to_vec();
+        let mut reader = &stream[..];
+        assert!(skip_to_magic(&mut reader).unwrap());
+        assert_eq!(reader, b"rest");
+        stream.truncate(10);
+        assert!(!skip_to_magic(&mut &stream[..]).unwrap());
+    }
+
+    #[test]
+    fn frame_message_frames_header_and_little_endian_payload() {
+        let frame = FrameRequest {
+            frame_id: 7,
+            positions: vec![vec![[1.0, 2.0, 3.0]], vec![[4.0, 5.0, 6.0], [7.0, 8.0, 9.0]]],
+            skins: vec![],
+            world: WorldParams {
+                hdri: "/h.exr".into(),
+                rotation_euler: [0.0; 3],
+                strength: 1.0,
+                white_balance_temperature: 6500.0,
+                white_balance_tint: 0.0,
+            },
+            cameras: vec![],
+        };
+        let mut bytes = Vec::new();
+        write_frame(&mut bytes, &frame).unwrap();
+        let len = u32::from_le_bytes(bytes[..4].try_into().unwrap()) as usize;
+        let header: serde_json::Value = serde_json::from_slice(&bytes[4..4 + len]).unwrap();
+        assert_eq!(header["payload_bytes"], 36);
+        assert_eq!(header["buffers"][1]["name"], "mesh1.positions");
+        assert_eq!(header["buffers"][1]["count"], 6);
+        let payload = &bytes[4 + len..];
+        assert_eq!(payload.len(), 36);
+        assert_eq!(f32::from_le_bytes(payload[12..16].try_into().unwrap()), 4.0);
+    }
+
+    #[test]
+    fn replies_parse_by_type() {
+        let body = br#"{"type":"frame_done","frame_id":3,"render_s":[0.5],"total_s":0.6,"rss_bytes":null}"#;
+        let mut message = (body.len() as u32).to_le_bytes().to_vec();
+        message.extend_from_slice(body);
+        let reply = read_reply(&mut &message[..]).unwrap().unwrap();
+        assert!(matches!(reply, Reply::FrameDone(FrameDone { frame_id: 3, .. })));
+        assert_eq!(read_reply(&mut &[][..]).unwrap(), None);
+    }
+}

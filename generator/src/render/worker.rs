@@ -1,0 +1,218 @@
+//! One worker process: Blender running `worker.py`, spoken to over its stdin and stdout.
+
+use std::fs::{File, OpenOptions};
+use std::io::{self, BufReader, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, ChildStdout, Stdio};
+
+use super::protocol::{self, FrameDone, FrameRequest, Hello, Reply, SceneSetup};
+use super::provision::{Blender, BLENDER_SERIES};
+
+/// Why a worker could not start, build its scene or render a frame. Every variant that
+/// involves a running worker names its log, where Blender's own output and Python
+/// tracebacks are.
+#[derive(Debug, thiserror::Error)]
+pub enum WorkerError {
+    #[error("cannot start Blender worker `{}`", program.display())]
+    Spawn {
+        program: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    #[error("cannot open worker log {}", log.display())]
+    Log {
+        log: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    #[error("Blender worker exited ({status}) {during}; see its log {}", log.display())]
+    Exited { status: String, during: &'static str, log: PathBuf },
+    #[error("lost the connection to the Blender worker {during}; see its log {}", log.display())]
+    Io {
+        during: &'static str,
+        log: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    #[error("Blender worker sent {got} {during}, expected {expected}; see its log {}", log.display())]
+    Protocol { got: String, expected: &'static str, during: &'static str, log: PathBuf },
+    #[error(
+        "the Blender worker runs Blender {found}, but synthgen needs {BLENDER_SERIES} (protocol {expected_protocol}, \
+         worker has {protocol}); pass a Blender {BLENDER_SERIES} with --blender, or unset it to use synthgen's own"
+    )]
+    Version { found: String, protocol: u32, expected_protocol: u32 },
+    #[error("Blender worker failed {during}: {message}; traceback in its log {}", log.display())]
+    Python { message: String, during: &'static str, log: PathBuf },
+}
+
+/// A started worker.
+///
+/// Dropping it kills the process; [`Worker::shutdown`] asks it to exit first.
+pub struct Worker {
+    child: Child,
+    stdin: BufWriter<ChildStdin>,
+    stdout: BufReader<ChildStdout>,
+    log: PathBuf,
+    hello: Hello,
+}
+
+impl Worker {
+    /// Starts `script` in `blender` with stderr appended to `log`, and waits for its greeting.
+    pub fn spawn(blender: &Blender, script: &Path, label: &str, log: &Path) -> Result<Worker, WorkerError> {
+        let mut log_file = open_log(log)?;
+        writeln!(log_file, "=== synthgen: starting {} ({label})", blender.program().display())
+            .map_err(|source| WorkerError::Log { log: log.to_path_buf(), source })?;
+        let mut child = blender
+            .command(script)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(log_file)
+            .spawn()
+            .map_err(|source| WorkerError::Spawn { program: blender.program().to_path_buf(), source })?;
+        let stdin = BufWriter::new(child.stdin.take().expect("stdin is piped"));
+        let mut stdout = BufReader::new(child.stdout.take().expect("stdout is piped"));
+        let during = "while starting";
+        let found = protocol::skip_to_magic(&mut stdout)
+            .map_err(|source| WorkerError::Io { during, log: log.to_path_buf(), source })?;
+        let mut worker = Worker {
+            child,
+            stdin,
+            stdout,
+            log: log.to_path_buf(),
+            hello: Hello { protocol: 0, pid: 0, blender_version: String::new(), devices: vec![] },
+        };
+        if !found {
+            return Err(worker.exited(during));
+        }
+        worker.hello = match worker.receive(during)? {
+            Reply::Hello(hello) => hello,
+            other => return Err(worker.unexpected(other, "a hello", during)),
+        };
+        let version_ok = worker.hello.blender_version.starts_with(&format!("{BLENDER_SERIES}."));
+        if !version_ok || worker.hello.protocol != protocol::PROTOCOL_VERSION {
+            return Err(WorkerError::Version {
+                found: worker.hello.blender_version.clone(),
+                protocol: worker.hello.protocol,
+                expected_protocol: protocol::PROTOCOL_VERSION,
+            });
+        }
+        Ok(worker)
+    }
+
+    /// What the worker said when it started (Blender version, Cycles devices).
+    pub fn hello(&self) -> &Hello {
+        &self.hello
+    }
+
+    /// The worker's process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Its log file.
+    pub fn log(&self) -> &Path {
+        &self.log
+    }
+
+    /// Builds the scene; returns the worker's resident memory afterwards, if known.
+    pub fn setup(&mut self, setup: &SceneSetup) -> Result<Option<u64>, WorkerError> {
+        let during = "while building the scene";
+        protocol::write_setup(&mut self.stdin, setup).map_err(|e| self.broken(e, during))?;
+        match self.receive(during)? {
+            Reply::Ready { rss_bytes, .. } => Ok(rss_bytes),
+            other => Err(self.unexpected(other, "ready", during)),
+        }
+    }
+
+    /// Renders one frame; its files are in place when this returns `Ok`.
+    pub fn render(&mut self, frame: &FrameRequest) -> Result<FrameDone, WorkerError> {
+        let during = "while rendering";
+        protocol::write_frame(&mut self.stdin, frame).map_err(|e| self.broken(e, during))?;
+        match self.receive(during)? {
+            Reply::FrameDone(done) if done.frame_id == frame.frame_id => Ok(done),
+            other => Err(self.unexpected(other, "frame_done for this frame", during)),
+        }
+    }
+
+    /// Asks the worker to exit and waits for it.
+    pub fn shutdown(mut self) {
+        // A worker that already died has nothing to be told; Drop reaps it either way.
+        let _ = protocol::write_quit(&mut self.stdin);
+        let _ = self.child.wait();
+    }
+
+    fn receive(&mut self, during: &'static str) -> Result<Reply, WorkerError> {
+        match protocol::read_reply(&mut self.stdout) {
+            Ok(Some(reply)) => Ok(reply),
+            Ok(None) => Err(self.exited(during)),
+            Err(e) => Err(self.broken(e, during)),
+        }
+    }
+
+    /// The error for a worker whose pipe broke: its exit status when it died, else the I/O
+    /// error itself.
+    fn broken(&mut self, source: io::Error, during: &'static str) -> WorkerError {
+        if source.kind() == io::ErrorKind::InvalidData {
+            return WorkerError::Io { during, log: self.log.clone(), source };
+        }
+        match self.child.try_wait() {
+            Ok(Some(_)) | Err(_) => self.exited(during),
+            Ok(None) => WorkerError::Io { during, log: self.log.clone(), source },
+        }
+    }
+
+    fn exited(&mut self, during: &'static str) -> WorkerError {
+        let status = match self.child.wait() {
+            Ok(status) => describe_status(status),
+            Err(e) => format!("status unknown: {e}"),
+        };
+        WorkerError::Exited { status, during, log: self.log.clone() }
+    }
+
+    fn unexpected(&self, reply: Reply, expected: &'static str, during: &'static str) -> WorkerError {
+        match reply {
+            Reply::Error { message, .. } => WorkerError::Python { message, during, log: self.log.clone() },
+            other => WorkerError::Protocol { got: format!("{other:?}"), expected, during, log: self.log.clone() },
+        }
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            // Killing a process that exited a moment ago fails harmlessly.
+            let _ = self.child.kill();
+        }
+        let _ = self.child.wait();
+    }
+}
+
+fn open_log(log: &Path) -> Result<File, WorkerError> {
+    if let Some(dir) = log.parent() {
+        std::fs::create_dir_all(dir).map_err(|source| WorkerError::Log { log: log.to_path_buf(), source })?;
+    }
+    OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(log)
+        .map_err(|source| WorkerError::Log { log: log.to_path_buf(), source })
+}
+
+/// "exit status 1", or the signal that killed it ("signal 9 (SIGKILL)") on Unix.
+fn describe_status(status: std::process::ExitStatus) -> String {
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::ExitStatusExt;
+        if let Some(signal) = status.signal() {
+            let name = match signal {
+                6 => " (SIGABRT)",
+                9 => " (SIGKILL, e.g. out of memory)",
+                11 => " (SIGSEGV)",
+                15 => " (SIGTERM)",
+                _ => "",
+            };
+            return format!("killed by signal {signal}{name}");
+        }
+    }
+    status.to_string()
+}

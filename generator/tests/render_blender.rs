@@ -1,0 +1,413 @@
+//! Real Blender renders at tiny sizes: the rendered instance masks and depth agree with the
+//! Rust camera models, frames are reproducible, and crashed workers are retried.
+//!
+//! Blender comes from the same provisioning `synthgen` uses (installing `bpy` 4.5 into the
+//! user cache on first use); when that is impossible the tests fail with what to install.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use handmesh::TriMesh;
+use nalgebra::{Isometry3, Point2, Vector3};
+use synthgen::render::{
+    Blender, CameraFrame, CameraSetup, FrameRequest, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner,
+    RenderError, RenderPool, RenderSettings, SceneSetup, SkinParams, Worker, WorkerError, WorldParams, MASK_LEFT,
+    MASK_RIGHT,
+};
+use synthgen::rig::blender::blender_camera;
+use synthgen::rig::{unproject, Camera, CameraSpec, IntrinsicsSpec, PoseSpec};
+
+struct TestBlender {
+    blender: Blender,
+    script: PathBuf,
+    hdri: PathBuf,
+}
+
+fn test_blender() -> &'static TestBlender {
+    static BLENDER: OnceLock<TestBlender> = OnceLock::new();
+    BLENDER.get_or_init(|| {
+        fn fail(e: &dyn std::fmt::Display) -> ! {
+            panic!("Blender is needed for these tests: {e}")
+        }
+        let provisioner = Provisioner::new(None).unwrap_or_else(|e| fail(&e));
+        let blender = provisioner.provide(&mut |line| eprintln!("{line}")).unwrap_or_else(|e| fail(&e));
+        let script = provisioner.worker_script().unwrap_or_else(|e| fail(&e));
+        let hdris = blender.probe().and_then(|info| info.studio_hdris()).unwrap_or_else(|e| fail(&e));
+        let hdri = hdris.into_iter().find(|p| p.ends_with("forest.exr")).expect("Blender ships forest.exr");
+        TestBlender { blender, script, hdri }
+    })
+}
+
+/// A closed, outward-facing sphere: an octahedron subdivided `levels` times and projected
+/// onto the sphere.
+fn icosphere(centre: [f32; 3], radius: f32, levels: u32) -> TriMesh {
+    let mut positions: Vec<Vector3<f32>> = [
+        [1.0, 0.0, 0.0],
+        [-1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, -1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [0.0, 0.0, -1.0],
+    ]
+    .map(Vector3::from)
+    .to_vec();
+    let mut triangles: Vec<[u32; 3]> =
+        vec![[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
+    for _ in 0..levels {
+        let mut midpoints = std::collections::HashMap::new();
+        let mut midpoint = |a: u32, b: u32, positions: &mut Vec<Vector3<f32>>| {
+            *midpoints.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                positions.push((positions[a as usize] + positions[b as usize]).normalize());
+                positions.len() as u32 - 1
+            })
+        };
+        triangles = triangles
+            .iter()
+            .flat_map(|&[a, b, c]| {
+                let (ab, bc, ca) =
+                    (midpoint(a, b, &mut positions), midpoint(b, c, &mut positions), midpoint(c, a, &mut positions));
+                [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]
+            })
+            .collect();
+    }
+    let centre = Vector3::from(centre);
+    TriMesh::new(positions.iter().map(|p| (centre + p * radius).into()).collect(), triangles)
+}
+
+/// Two spheres standing in for the hands: the left partly in front of the right.
+fn spheres() -> [TriMesh; 2] {
+    [icosphere([-0.09, 0.02, 0.5], 0.1, 3), icosphere([0.1, -0.03, 0.65], 0.12, 3)]
+}
+
+fn camera(name: &str, model: &str, k: [f64; 4], size: [u32; 2], fov_max_deg: Option<f64>, at: [f64; 3]) -> Camera {
+    let [fx, fy, cx, cy] = k;
+    CameraSpec {
+        name: name.into(),
+        model: model.into(),
+        intrinsics: IntrinsicsSpec { fx, fy, cx, cy, width: size[0], height: size[1], fov_max_deg },
+        rig_from_camera: PoseSpec { rotation: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], translation: at },
+    }
+    .validate(0)
+    .unwrap()
+}
+
+/// A pinhole with an off-centre principal point.
+fn pinhole() -> Camera {
+    camera("pinhole", "pinhole", [60.0, 60.0, 33.8, 21.8], [64, 48], None, [0.0, 0.0, 0.0])
+}
+
+/// A square 180° fisheye close to the spheres, and a 200° elliptical one (64×48: fx = W/fov,
+/// fy = H/fov, as Cycles renders it) that sees them near 70° and 90° off its axis.
+fn fisheyes() -> [Camera; 2] {
+    let square = std::f64::consts::PI;
+    let wide = 200f64.to_radians();
+    [
+        camera("fisheye", "fisheye_equidistant", [96.0 / square, 96.0 / square, 47.5, 47.5], [96, 96], Some(180.0), [0.0, 0.0, 0.25]),
+        camera("fisheye_wide", "fisheye_equidistant", [64.0 / wide, 48.0 / wide, 31.5, 23.5], [64, 48], Some(200.0), [-0.3, 0.25, 0.5]),
+    ]
+}
+
+fn world_from_camera(camera: &Camera) -> Isometry3<f64> {
+    *camera.rig_from_camera()
+}
+
+fn exact_settings() -> RenderSettings {
+    RenderSettings {
+        samples: 4,
+        adaptive_threshold: None,
+        denoise: false,
+        filter_width: 0.01,
+        max_bounces: 2,
+        threads: 2,
+        ..RenderSettings::default()
+    }
+}
+
+fn setup(meshes: &[TriMesh; 2], cameras: &[Camera], render: RenderSettings) -> SceneSetup {
+    let mesh = |name: &str, pass_index, mesh: &TriMesh| MeshSetup {
+        name: name.into(),
+        pass_index,
+        triangles: mesh.triangles.clone(),
+        corner_uvs: vec![[0.5, 0.5]; 3 * mesh.triangles.len()],
+        rest_positions: mesh.positions.clone(),
+    };
+    SceneSetup {
+        render,
+        meshes: vec![mesh("hand_left", MASK_LEFT, &meshes[0]), mesh("hand_right", MASK_RIGHT, &meshes[1])],
+        cameras: cameras.iter().map(CameraSetup::for_camera).collect(),
+    }
+}
+
+fn frame(frame_id: u64, meshes: &[TriMesh; 2], cameras: &[Camera], dir: &Path) -> FrameRequest {
+    FrameRequest {
+        frame_id,
+        positions: meshes.iter().map(|m| m.positions.clone()).collect(),
+        skins: vec![SkinParams::default(), SkinParams::default()],
+        world: WorldParams::neutral(test_blender().hdri.clone()),
+        cameras: cameras
+            .iter()
+            .map(|c| CameraFrame {
+                blender: blender_camera(c, &world_from_camera(c)).unwrap(),
+                seed: 17,
+                outputs: OutputPaths {
+                    rgb: dir.join(format!("{frame_id}_{}.png", c.name())),
+                    depth: dir.join(format!("{frame_id}_{}_depth.exr", c.name())),
+                    mask: dir.join(format!("{frame_id}_{}_mask.png", c.name())),
+                },
+            })
+            .collect(),
+    }
+}
+
+/// What the camera should see at each pixel centre, by casting its Rust-unprojected ray
+/// against the triangles: (mask value, depth along the camera's z), row-major.
+///
+/// Written out (Möller–Trumbore, two-sided) rather than taken from a collision library so
+/// that the reference depends on nothing but the rig's `unproject`.
+fn ray_cast(camera: &Camera, meshes: &[TriMesh; 2]) -> Vec<(u8, f32)> {
+    let k = camera.intrinsics();
+    let pose = world_from_camera(camera);
+    let origin = pose.translation.vector;
+    let mut out = Vec::new();
+    for v in 0..k.height {
+        for u in 0..k.width {
+            let Some(ray) = unproject(camera, &Point2::new(f64::from(u), f64::from(v))) else {
+                out.push((0, 0.0));
+                continue;
+            };
+            let dir = pose.rotation * ray.into_inner();
+            let mut best = (0u8, f64::INFINITY);
+            for (hand, mesh) in meshes.iter().enumerate() {
+                for t in 0..mesh.triangles.len() {
+                    let [a, b, c] = mesh.corners(t);
+                    let (e1, e2) = (b - a, c - a);
+                    let p = dir.cross(&e2);
+                    let det = e1.dot(&p);
+                    if det.abs() < 1e-12 {
+                        continue;
+                    }
+                    let s = origin - a;
+                    let (bu, q) = (s.dot(&p) / det, s.cross(&e1));
+                    let bv = dir.dot(&q) / det;
+                    let dist = e2.dot(&q) / det;
+                    if bu >= 0.0 && bv >= 0.0 && bu + bv <= 1.0 && dist > 0.0 && dist < best.1 {
+                        best = (hand as u8 + 1, dist);
+                    }
+                }
+            }
+            out.push(if best.0 == 0 { (0, 0.0) } else { (best.0, (best.1 * ray.z) as f32) });
+        }
+    }
+    out
+}
+
+fn read_mask(path: &Path) -> Vec<u8> {
+    image::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).to_luma8().into_raw()
+}
+
+fn read_depth(path: &Path) -> (usize, usize, Vec<f32>) {
+    let image = exr::prelude::read_first_flat_layer_from_file(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let layer = image.layer_data;
+    let channel = &layer.channel_data.list[0];
+    assert_eq!(channel.name.to_string(), "V", "{}: depth channel", path.display());
+    let exr::prelude::FlatSamples::F32(samples) = &channel.sample_data else {
+        panic!("{}: depth is not float32", path.display())
+    };
+    (layer.size.0, layer.size.1, samples.clone())
+}
+
+fn iou(rendered: &[u8], expected: &[(u8, f32)], label: u8) -> f64 {
+    let (mut both, mut either) = (0usize, 0usize);
+    for (r, (e, _)) in rendered.iter().zip(expected) {
+        let (r, e) = (*r == label, *e == label);
+        both += usize::from(r && e);
+        either += usize::from(r || e);
+    }
+    assert!(either >= 30, "label {label} covers only {either} pixels: the test scene is wrong");
+    both as f64 / either as f64
+}
+
+/// Renders one frame with one worker and compares every camera with the ray-cast reference;
+/// returns the smallest IoU over hands and cameras.
+fn render_and_compare(cameras: &[Camera], render: RenderSettings, check_depth: bool) -> f64 {
+    let tb = test_blender();
+    let dir = tempfile::tempdir().unwrap();
+    let meshes = spheres();
+    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log")).unwrap();
+    worker.setup(&setup(&meshes, cameras, render)).unwrap();
+    let request = frame(0, &meshes, cameras, dir.path());
+    let done = worker.render(&request).unwrap();
+    assert_eq!(done.render_s.len(), cameras.len());
+    let mut worst = 1.0f64;
+    for (camera, out) in cameras.iter().zip(&request.cameras) {
+        let k = camera.intrinsics();
+        let expected = ray_cast(camera, &meshes);
+        let mask = read_mask(&out.outputs.mask);
+        assert_eq!(mask.len(), expected.len(), "{}: mask size", camera.name());
+        assert!(mask.iter().all(|&m| m <= MASK_RIGHT), "{}: mask values beyond 0, 1, 2", camera.name());
+        for label in [MASK_LEFT, MASK_RIGHT] {
+            let value = iou(&mask, &expected, label);
+            eprintln!("{}: hand {label}: IoU {value:.4}", camera.name());
+            worst = worst.min(value);
+        }
+        if check_depth {
+            let (w, h, depth) = read_depth(&out.outputs.depth);
+            assert_eq!((w, h), (k.width as usize, k.height as usize), "{}: depth size", camera.name());
+            let (mut agree, mut close) = (0, 0);
+            for ((d, (label, z)), m) in depth.iter().zip(&expected).zip(&mask) {
+                if *label == 0 && *m == 0 {
+                    assert_eq!(*d, 0.0, "{}: background depth", camera.name());
+                } else if label == m {
+                    agree += 1;
+                    close += usize::from((d - z).abs() < 1e-3);
+                }
+            }
+            assert!(close as f64 >= 0.99 * agree as f64, "{}: depth within 1 mm at {close} of {agree} pixels", camera.name());
+        }
+    }
+    worker.shutdown();
+    worst
+}
+
+#[test]
+fn pinhole_mask_and_depth_match_the_rust_camera() {
+    let camera = pinhole();
+    let worst = render_and_compare(std::slice::from_ref(&camera), exact_settings(), true);
+    assert!(worst >= 0.98, "IoU {worst}");
+}
+
+#[test]
+fn pinhole_depth_at_the_centre_is_the_distance_along_the_axis() {
+    // A sphere straight ahead on a centred camera: the centre pixel sees its nearest point.
+    let tb = test_blender();
+    let dir = tempfile::tempdir().unwrap();
+    let cameras = [camera("centred", "pinhole", [60.0, 60.0, 31.5, 23.5], [64, 48], None, [0.0, 0.0, 0.0])];
+    let meshes = [icosphere([0.0, 0.0, 0.7], 0.1, 3), icosphere([0.3, 0.0, 0.9], 0.1, 2)];
+    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log")).unwrap();
+    worker.setup(&setup(&meshes, &cameras, exact_settings())).unwrap();
+    let request = frame(0, &meshes, &cameras, dir.path());
+    worker.render(&request).unwrap();
+    let (w, h, depth) = read_depth(&request.cameras[0].outputs.depth);
+    // Pixels (31, 23) to (32, 24) surround the axis; the icosphere has a vertex on it at z = 0.6.
+    for (u, v) in [(31, 23), (32, 23), (31, 24), (32, 24)] {
+        let z = depth[v * w + u];
+        assert!((z - 0.6).abs() < 2e-3, "depth {z} at ({u}, {v}) of {w}×{h}, expected 0.6");
+    }
+}
+
+#[test]
+fn fisheye_masks_and_depth_match_the_rust_camera() {
+    let worst = render_and_compare(&fisheyes(), exact_settings(), true);
+    assert!(worst >= 0.98, "IoU {worst}");
+}
+
+#[test]
+fn masks_at_the_default_settings_match_the_rust_cameras() {
+    // Default 1.5 px pixel filter, adaptive sampling, denoising: the mask still matches.
+    let render = RenderSettings { samples: 8, threads: 2, ..RenderSettings::default() };
+    let mut cameras = vec![pinhole()];
+    cameras.extend(fisheyes());
+    let worst = render_and_compare(&cameras, render, false);
+    assert!(worst >= 0.98, "IoU {worst}");
+}
+
+#[test]
+fn the_same_frame_renders_to_identical_files() {
+    let tb = test_blender();
+    let dir = tempfile::tempdir().unwrap();
+    let meshes = spheres();
+    let cameras = [pinhole()];
+    let render = RenderSettings { samples: 8, threads: 2, ..RenderSettings::default() };
+    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log")).unwrap();
+    worker.setup(&setup(&meshes, &cameras, render)).unwrap();
+    let first = frame(1, &meshes, &cameras, dir.path());
+    let second = frame(2, &meshes, &cameras, dir.path());
+    // A different frame in between, so the second render really re-syncs the scene.
+    let moved: [TriMesh; 2] = meshes.clone().map(|m| TriMesh::new(m.positions.iter().map(|p| [p[0], p[1] + 0.05, p[2]]).collect(), m.triangles));
+    worker.render(&first).unwrap();
+    worker.render(&frame(3, &moved, &cameras, dir.path())).unwrap();
+    worker.render(&second).unwrap();
+    let (a, b) = (&first.cameras[0].outputs, &second.cameras[0].outputs);
+    for (x, y) in [(&a.rgb, &b.rgb), (&a.depth, &b.depth), (&a.mask, &b.mask)] {
+        assert!(std::fs::read(x).unwrap() == std::fs::read(y).unwrap(), "{} and {} differ", x.display(), y.display());
+    }
+    let moved_rgb = dir.path().join("3_pinhole.png");
+    assert!(std::fs::read(&moved_rgb).unwrap() != std::fs::read(&a.rgb).unwrap(), "moving the meshes changed nothing");
+}
+
+fn kill(pid: u32) {
+    let status = std::process::Command::new("kill").args(["-9", &pid.to_string()]).status().unwrap();
+    assert!(status.success(), "kill -9 {pid}");
+}
+
+fn pool(dir: &Path) -> RenderPool {
+    let tb = test_blender();
+    let meshes = spheres();
+    let config = PoolConfig { workers: 1, total_threads: 2, frames_per_worker: 2, max_attempts: 3, log_dir: dir.join("logs") };
+    RenderPool::new(tb.blender.clone(), tb.script.clone(), setup(&meshes, &[pinhole()], exact_settings()), config)
+}
+
+#[test]
+fn a_crashed_worker_is_replaced_and_its_frame_retried() {
+    let dir = tempfile::tempdir().unwrap();
+    let pool = pool(dir.path());
+    let meshes = spheres();
+    let frames: Vec<_> = (0..5).map(|i| frame(i, &meshes, &[pinhole()], dir.path())).collect();
+    let (mut killed, mut failures, mut rendered) = (false, Vec::new(), Vec::new());
+    let summary = pool
+        .render(frames.clone(), |event| match event {
+            PoolEvent::WorkerStarted { pid, .. } if !killed => {
+                kill(*pid);
+                killed = true;
+            }
+            PoolEvent::FrameFailed { error, .. } => failures.push(error.to_string()),
+            PoolEvent::FrameRendered { done, .. } => rendered.push(done.frame_id),
+            _ => {}
+        })
+        .unwrap();
+    assert_eq!(rendered, vec![0, 1, 2, 3, 4]);
+    assert_eq!(failures.len(), 1, "{failures:?}");
+    assert!(failures[0].contains("signal 9") && failures[0].contains("worker-0.log"), "{}", failures[0]);
+    // 1 killed + 1 replacement + recycling after every 2 frames for 5 frames.
+    assert_eq!(summary.worker_starts, 4);
+    assert_eq!(summary.frames, 5);
+    for f in &frames {
+        assert!(f.cameras[0].outputs.mask.exists());
+    }
+}
+
+#[test]
+fn a_frame_that_fails_three_times_stops_rendering_and_names_the_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let pool = pool(dir.path());
+    let meshes = spheres();
+    let frames = (0..3).map(|i| frame(i, &meshes, &[pinhole()], dir.path()));
+    let error = pool
+        .render(frames, |event| {
+            if let PoolEvent::WorkerStarted { pid, .. } = event {
+                kill(*pid);
+            }
+        })
+        .unwrap_err();
+    let log = dir.path().join("logs").join("worker-0.log");
+    let message = error.to_string();
+    assert!(matches!(&error, RenderError::FrameFailed { frame_id: 0, attempts: 3, last: WorkerError::Exited { .. }, .. }), "{message}");
+    assert!(message.contains(&log.display().to_string()), "{message}");
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert_eq!(text.matches("=== synthgen: starting").count(), 3, "{text}");
+}
+
+#[test]
+fn a_python_error_is_reported_with_its_message() {
+    let tb = test_blender();
+    let dir = tempfile::tempdir().unwrap();
+    let meshes = spheres();
+    let cameras = [pinhole()];
+    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log")).unwrap();
+    worker.setup(&setup(&meshes, &cameras, exact_settings())).unwrap();
+    let mut request = frame(0, &meshes, &cameras, dir.path());
+    request.world.hdri = dir.path().join("missing.exr");
+    let error = worker.render(&request).unwrap_err();
+    let message = error.to_string();
+    assert!(matches!(error, WorkerError::Python { .. }) && message.contains("missing.exr"), "{message}");
+}
