@@ -7,5 +7,6 @@
 
 pub mod assets;
 pub mod fsutil;
+pub mod rig;
 
 

@@ -4,6 +4,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod assets;
+mod rigs;
 
 /// Synthetic egocentric two-hand dataset generator and its reference model.
 #[derive(Debug, Parser)]
@@ -17,10 +18,13 @@ pub struct Cli {
 pub enum Command {
     /// Bake, inspect and export the hand templates.
     Assets(assets::AssetsArgs),
+    /// Camera rigs: list the presets, print or check a rig file.
+    Rigs(rigs::RigsArgs),
 }
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Assets(args) => assets::run(args),
+        Command::Rigs(args) => rigs::run(args),
 }
 }
