@@ -8,9 +8,9 @@
 //!
 //! - [`projection`] holds the only implementation of projection and unprojection; labels,
 //!   tests and the model's 2D loss all go through it.
-//! - [`presets`] holds the built-in rigs (`stereo-headset`, the default; `quad-headset`;
+//! - [`mod@presets`] holds the built-in rigs (`stereo-headset`, the default; `quad-headset`;
 //!   `studio-18`) and resolves a user's `NAME|FILE` argument.
-//! - [`file`] reads custom rigs from TOML or JSON and validates them with errors that name the
+//! - [`mod@file`] reads custom rigs from TOML or JSON and validates them with errors that name the
 //!   file, the camera and the field.
 //! - [`blender`] converts a camera into the Blender camera settings that render the same
 //!   pixels.
