@@ -128,6 +128,15 @@ pub enum CollisionError {
     },
 }
 
+impl CollisionError {
+    /// Index of the mesh the error is about.
+    pub fn mesh(&self) -> usize {
+        match self {
+            Self::Mesh { index, .. } | Self::Arap { index, .. } => *index,
+        }
+    }
+}
+
 /// Builds the [`Solid`] of every mesh, naming the mesh that fails.
 pub fn solids(meshes: &[TriMesh]) -> Result<Vec<Solid>, CollisionError> {
     meshes

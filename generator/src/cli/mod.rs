@@ -4,6 +4,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod assets;
+mod refine;
 mod rigs;
 
 /// Synthetic egocentric two-hand dataset generator and its reference model.
@@ -20,11 +21,14 @@ pub enum Command {
     Assets(assets::AssetsArgs),
     /// Camera rigs: list the presets, print or check a rig file.
     Rigs(rigs::RigsArgs),
+    /// Remove self- and hand–hand penetration from OBJ meshes (ARAP refinement).
+    Refine(refine::RefineArgs),
 }
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Assets(args) => assets::run(args),
         Command::Rigs(args) => rigs::run(args),
+        Command::Refine(args) => refine::run(args),
 }
 }
