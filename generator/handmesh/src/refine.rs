@@ -67,7 +67,7 @@ pub struct RefineConfig {
 impl Default for RefineConfig {
     fn default() -> Self {
         Self {
-            max_iterations: 50,
+            max_iterations: 100,
             arap_rounds: 2,
             weights: ArapWeights::Cotangent,
             collision_weight: 3.0,
