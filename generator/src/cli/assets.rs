@@ -162,7 +162,7 @@ fn export(args: ExportArgs) -> Result<()> {
     let hand = HandAsset::load(&args.hand)?;
     let pose = match args.pose.as_str() {
         "rest" => skinning::Pose::rest(hand.skeleton.bones.len()),
-        other => bail!("unknown pose {other:?}: only `rest` exists until the key poses land"),
+        name => synthgen::poses::default_key_poses().get(name)?.pose(&hand),
     };
     let posed = hand.pose(&pose, &skinning::Shape::default());
     let mesh = handmesh::TriMesh::new(posed.vertices, hand.mesh.triangles.clone());

@@ -4,6 +4,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod assets;
+mod poses;
 mod refine;
 mod rigs;
 
@@ -19,6 +20,8 @@ pub struct Cli {
 pub enum Command {
     /// Bake, inspect and export the hand templates.
     Assets(assets::AssetsArgs),
+    /// Make and list the key poses.
+    Poses(poses::PosesArgs),
     /// Camera rigs: list the presets, print or check a rig file.
     Rigs(rigs::RigsArgs),
     /// Remove self- and hand–hand penetration from OBJ meshes (ARAP refinement).
@@ -28,6 +31,7 @@ pub enum Command {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Assets(args) => assets::run(args),
+        Command::Poses(args) => poses::run(args),
         Command::Rigs(args) => rigs::run(args),
         Command::Refine(args) => refine::run(args),
 }

@@ -1,0 +1,195 @@
+//! Key poses of the hand skeleton, in anatomical joint angles with limits.
+//!
+//! A [`KeyPose`] gives every bone of the hand its [`JointAngles`] (flexion,
+//! abduction, twist). [`JOINT_LIMITS`] is the one place where the anatomical
+//! range of each degree of freedom is written down, with its sources.
+//! [`KeyPose::pose`] turns angles into the local bone rotations that
+//! [`crate::assets::skinning`] poses a mesh with, for either hand. The default
+//! set of 100 key poses (named everyday and grasp poses plus samples spread
+//! over the joint space) is made by [`generate`] and embedded from `poses/`.
+
+pub mod generate;
+
+use nalgebra::{UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::assets::skinning::Pose;
+use crate::assets::{HandAsset, HandSide, BONE_NAMES};
+
+/// Angles of one joint, in degrees (as in the files), signed anatomically so
+/// that the same numbers mean the same motion on both hands:
+///
+/// * `flexion`: curling toward the palm is positive (extension negative).
+///   For the wrist: palmar flexion positive, dorsiflexion negative.
+/// * `abduction`: for fingers, spreading away from the middle finger is
+///   positive (for the middle finger itself, toward the thumb); for the
+///   thumb CMC, palmar abduction (out of the palm's plane) is positive; for
+///   the wrist, radial deviation is positive.
+/// * `twist`: rotation about the bone; for the thumb CMC, pronation into
+///   opposition is positive.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointAngles {
+    pub flexion: f64,
+    pub abduction: f64,
+    pub twist: f64,
+}
+
+/// Range of each degree of freedom of one bone, in degrees.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointLimits {
+    pub flexion: (f64, f64),
+    pub abduction: (f64, f64),
+    pub twist: (f64, f64),
+}
+
+const fn lim(flexion: (f64, f64), abduction: (f64, f64), twist: (f64, f64)) -> JointLimits {
+    JointLimits { flexion, abduction, twist }
+}
+const FIXED: JointLimits = lim((0.0, 0.0), (0.0, 0.0), (0.0, 0.0));
+const MCP: JointLimits = lim((-25.0, 90.0), (-20.0, 20.0), (-5.0, 5.0));
+const PIP: JointLimits = lim((0.0, 105.0), (0.0, 0.0), (0.0, 0.0));
+const DIP: JointLimits = lim((-5.0, 80.0), (0.0, 0.0), (0.0, 0.0));
+
+/// Anatomical range of motion per bone, in the order of [`BONE_NAMES`].
+///
+/// Sources: active range-of-motion norms of the American Academy of
+/// Orthopaedic Surgeons (*Joint Motion: Method of Measuring and Recording*,
+/// 1965) for the wrist, MCP, PIP, DIP and thumb joints; Hume et al., *Functional
+/// range of motion of the joints of the hand*, J. Hand Surg. 15A (1990) for
+/// the thumb MCP/IP; Cobos et al., *Efficient human hand kinematics for
+/// manipulation tasks*, IROS 2008 for the abduction and thumb CMC ranges and
+/// the small CMC flexion of the ring and little metacarpals. The forearm bones
+/// are fixed here: the forearm's orientation is global motion.
+pub const JOINT_LIMITS: [JointLimits; 22] = [
+    FIXED,                                             // lowerarm01
+    FIXED,                                             // lowerarm02
+    lim((-70.0, 75.0), (-30.0, 20.0), (0.0, 0.0)),     // wrist: flexion/extension, radial/ulnar deviation
+    lim((0.0, 3.0), (0.0, 0.0), (0.0, 0.0)),           // metacarpal1 (index)
+    lim((0.0, 3.0), (0.0, 0.0), (0.0, 0.0)),           // metacarpal2 (middle)
+    lim((0.0, 10.0), (0.0, 0.0), (0.0, 0.0)),          // metacarpal3 (ring): palm arching
+    lim((0.0, 15.0), (0.0, 0.0), (0.0, 0.0)),          // metacarpal4 (little): palm arching
+    lim((-20.0, 45.0), (-10.0, 50.0), (-20.0, 30.0)),  // finger1-1: thumb CMC
+    lim((-10.0, 60.0), (-5.0, 5.0), (0.0, 0.0)),       // finger1-2: thumb MCP
+    lim((-20.0, 80.0), (0.0, 0.0), (0.0, 0.0)),        // finger1-3: thumb IP
+    MCP, PIP, DIP,                                     // index
+    lim((-25.0, 90.0), (-15.0, 15.0), (-5.0, 5.0)), PIP, DIP, // middle
+    MCP, PIP, DIP,                                     // ring
+    lim((-25.0, 90.0), (-20.0, 30.0), (-5.0, 5.0)), PIP, DIP, // little
+];
+
+/// How each anatomical angle maps onto the bone's local axes in the MakeHuman
+/// rig of the right hand: `(flexion about x, abduction about z)` signs.
+/// Measured on the baked rig (see the `poses` tests): positive x curls every
+/// finger and the thumb toward the palm but extends the wrist; positive z
+/// moves every finger toward the little finger, moves the thumb dorsally and
+/// deviates the wrist radially.
+fn axis_signs(bone: usize) -> (f64, f64) {
+    match BONE_NAMES[bone] {
+        "wrist" => (-1.0, 1.0),
+        "finger1-1" | "finger1-2" | "finger1-3" => (1.0, -1.0),
+        // Spread away from the middle finger: index and middle toward the thumb, ring and little toward the little finger.
+        n if n.starts_with("finger2") || n.starts_with("finger3") => (1.0, -1.0),
+        _ => (1.0, 1.0),
+    }
+}
+
+/// One key pose: angles for every bone of the skeleton.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KeyPose {
+    pub name: String,
+    /// Per bone, in the order of [`BONE_NAMES`].
+    pub joints: Vec<JointAngles>,
+}
+
+impl KeyPose {
+    /// The rest pose (all angles zero) under a name.
+    pub fn flat(name: &str) -> Self {
+        Self { name: name.to_string(), joints: vec![JointAngles::default(); BONE_NAMES.len()] }
+    }
+
+    /// Local bone rotations of the right hand, `R_x(flexion) · R_z(abduction) · R_y(twist)`.
+    pub fn right_hand_rotations(&self) -> Vec<UnitQuaternion<f64>> {
+        self.joints
+            .iter()
+            .enumerate()
+            .map(|(b, a)| {
+                let (sx, sz) = axis_signs(b);
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), (sx * a.flexion).to_radians())
+                    * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), (sz * a.abduction).to_radians())
+                    * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), a.twist.to_radians())
+            })
+            .collect()
+    }
+
+    /// The pose for `asset`'s side, with the root at the identity.
+    pub fn pose(&self, asset: &HandAsset) -> Pose {
+        let right = Pose { rotations: self.right_hand_rotations(), root: nalgebra::Isometry3::identity() };
+        match asset.side {
+            HandSide::Right => right,
+            HandSide::Left => right.mirrored(),
+        }
+    }
+
+    /// The first degree of freedom outside [`JOINT_LIMITS`], as `(bone, dof, value)`.
+    pub fn limit_violation(&self) -> Option<(&'static str, &'static str, f64)> {
+        const EPS: f64 = 1e-9;
+        self.joints.iter().zip(JOINT_LIMITS.iter()).zip(BONE_NAMES).find_map(|((a, l), bone)| {
+            [("flexion", a.flexion, l.flexion), ("abduction", a.abduction, l.abduction), ("twist", a.twist, l.twist)]
+                .into_iter()
+                .find(|&(_, v, (lo, hi))| v < lo - EPS || v > hi + EPS || !v.is_finite())
+                .map(|(dof, v, _)| (bone, dof, v))
+        })
+    }
+}
+
+/// The key poses as stored in `poses/key_poses.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KeyPoseSet {
+    /// How the set was made, so `poses generate` can reproduce it.
+    pub seed: u64,
+    pub count: usize,
+    pub generator: String,
+    pub poses: Vec<KeyPose>,
+}
+
+#[derive(Debug, Error)]
+pub enum PoseError {
+    #[error("{path}: {problem}")]
+    Invalid { path: String, problem: String },
+    #[error("no key pose named {name:?}{}", suggestion.as_ref().map(|s| format!("; did you mean {s:?}?")).unwrap_or_default())]
+    Unknown { name: String, suggestion: Option<String> },
+}
+
+impl KeyPoseSet {
+    /// Parses and checks a key pose file: 22 bones each, every angle within its limits.
+    pub fn from_json(text: &str, path: &str) -> Result<Self, PoseError> {
+        let invalid = |problem: String| PoseError::Invalid { path: path.to_string(), problem };
+        let set: KeyPoseSet = serde_json::from_str(text).map_err(|e| invalid(e.to_string()))?;
+        for p in &set.poses {
+            if p.joints.len() != BONE_NAMES.len() {
+                return Err(invalid(format!("pose {:?} has {} joints, expected {}", p.name, p.joints.len(), BONE_NAMES.len())));
+            }
+            if let Some((bone, dof, v)) = p.limit_violation() {
+                return Err(invalid(format!("pose {:?}: {bone} {dof} {v}° is outside its limits", p.name)));
+            }
+        }
+        Ok(set)
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("poses serialise") + "\n"
+    }
+
+    pub fn get(&self, name: &str) -> Result<&KeyPose, PoseError> {
+        self.poses.iter().find(|p| p.name == name).ok_or_else(|| PoseError::Unknown {
+            name: name.to_string(),
+            suggestion: self.poses.iter().map(|p| &p.name).min_by_key(|n| strsim::levenshtein(n, name)).cloned(),
+        })
+    }
+}
+
+/// The default key poses, embedded from `poses/key_poses.json`.
+pub fn default_key_poses() -> KeyPoseSet {
+    KeyPoseSet::from_json(include_str!("../../../poses/key_poses.json"), "poses/key_poses.json").expect("the committed key poses are valid")
+}
