@@ -7,6 +7,7 @@
 
 pub mod assets;
 pub mod fsutil;
+pub mod render;
 pub mod poses;
 pub mod rig;
 

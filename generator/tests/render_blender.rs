@@ -7,8 +7,9 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use handmesh::shapes::icosphere;
 use handmesh::TriMesh;
-use nalgebra::{Isometry3, Point2, Vector3};
+use nalgebra::{Isometry3, Point2};
 use synthgen::render::{
     Blender, CameraFrame, CameraSetup, FrameRequest, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner,
     RenderError, RenderPool, RenderSettings, SceneSetup, SkinParams, Worker, WorkerError, WorldParams, MASK_LEFT,
@@ -36,42 +37,6 @@ fn test_blender() -> &'static TestBlender {
         let hdri = hdris.into_iter().find(|p| p.ends_with("forest.exr")).expect("Blender ships forest.exr");
         TestBlender { blender, script, hdri }
     })
-}
-
-/// A closed, outward-facing sphere: an octahedron subdivided `levels` times and projected
-/// onto the sphere.
-fn icosphere(centre: [f32; 3], radius: f32, levels: u32) -> TriMesh {
-    let mut positions: Vec<Vector3<f32>> = [
-        [1.0, 0.0, 0.0],
-        [-1.0, 0.0, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.0, -1.0, 0.0],
-        [0.0, 0.0, 1.0],
-        [0.0, 0.0, -1.0],
-    ]
-    .map(Vector3::from)
-    .to_vec();
-    let mut triangles: Vec<[u32; 3]> =
-        vec![[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
-    for _ in 0..levels {
-        let mut midpoints = std::collections::HashMap::new();
-        let mut midpoint = |a: u32, b: u32, positions: &mut Vec<Vector3<f32>>| {
-            *midpoints.entry((a.min(b), a.max(b))).or_insert_with(|| {
-                positions.push((positions[a as usize] + positions[b as usize]).normalize());
-                positions.len() as u32 - 1
-            })
-        };
-        triangles = triangles
-            .iter()
-            .flat_map(|&[a, b, c]| {
-                let (ab, bc, ca) =
-                    (midpoint(a, b, &mut positions), midpoint(b, c, &mut positions), midpoint(c, a, &mut positions));
-                [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]
-            })
-            .collect();
-    }
-    let centre = Vector3::from(centre);
-    TriMesh::new(positions.iter().map(|p| (centre + p * radius).into()).collect(), triangles)
 }
 
 /// Two spheres standing in for the hands: the left partly in front of the right.
@@ -278,20 +243,24 @@ fn pinhole_mask_and_depth_match_the_rust_camera() {
 
 #[test]
 fn pinhole_depth_at_the_centre_is_the_distance_along_the_axis() {
-    // A sphere straight ahead on a centred camera: the centre pixel sees its nearest point.
+    // A square facing a centred camera at z = 0.7: every pixel on it has depth 0.7.
     let tb = test_blender();
     let dir = tempfile::tempdir().unwrap();
     let cameras = [camera("centred", "pinhole", [60.0, 60.0, 31.5, 23.5], [64, 48], None, [0.0, 0.0, 0.0])];
-    let meshes = [icosphere([0.0, 0.0, 0.7], 0.1, 3), icosphere([0.3, 0.0, 0.9], 0.1, 2)];
+    let square = TriMesh::new(
+        vec![[-0.1, -0.1, 0.7], [0.1, -0.1, 0.7], [0.1, 0.1, 0.7], [-0.1, 0.1, 0.7]],
+        vec![[0, 2, 1], [0, 3, 2]], // facing −z, towards the camera
+    );
+    let meshes = [square, icosphere([0.3, 0.0, 0.9], 0.1, 2)];
     let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log")).unwrap();
     worker.setup(&setup(&meshes, &cameras, exact_settings())).unwrap();
     let request = frame(0, &meshes, &cameras, dir.path());
     worker.render(&request).unwrap();
     let (w, h, depth) = read_depth(&request.cameras[0].outputs.depth);
-    // Pixels (31, 23) to (32, 24) surround the axis; the icosphere has a vertex on it at z = 0.6.
+    // Pixels (31, 23) to (32, 24) surround the optical axis.
     for (u, v) in [(31, 23), (32, 23), (31, 24), (32, 24)] {
         let z = depth[v * w + u];
-        assert!((z - 0.6).abs() < 2e-3, "depth {z} at ({u}, {v}) of {w}×{h}, expected 0.6");
+        assert!((z - 0.7).abs() < 1e-5, "depth {z} at ({u}, {v}) of {w}×{h}, expected 0.7");
     }
 }
 

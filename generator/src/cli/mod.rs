@@ -4,6 +4,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod assets;
+mod blender;
 mod poses;
 mod refine;
 mod rigs;
@@ -24,6 +25,8 @@ pub enum Command {
     Poses(poses::PosesArgs),
     /// Camera rigs: list the presets, print or check a rig file.
     Rigs(rigs::RigsArgs),
+    /// Find or install Blender (bpy 4.5) and show what it ships.
+    Blender(blender::BlenderArgs),
     /// Remove self- and hand–hand penetration from OBJ meshes (ARAP refinement).
     Refine(refine::RefineArgs),
 }
@@ -33,6 +36,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Assets(args) => assets::run(args),
         Command::Poses(args) => poses::run(args),
         Command::Rigs(args) => rigs::run(args),
+        Command::Blender(args) => blender::run(args),
         Command::Refine(args) => refine::run(args),
 }
 }

@@ -21,6 +21,7 @@ use std::path::PathBuf;
 use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
+use crate::assets::{HandAsset, HandSide};
 use crate::rig::blender::BlenderCamera;
 use crate::rig::{unproject, Camera, CameraModel};
 
@@ -122,6 +123,24 @@ pub struct MeshSetup {
     /// Rest-pose positions, metres: the skin texture's coordinates, so that it moves with
     /// the skin.
     pub rest_positions: Vec<[f32; 3]>,
+}
+
+impl MeshSetup {
+    /// The mesh of a hand asset in its rest pose: `hand_left` with mask value 1 or
+    /// `hand_right` with 2.
+    pub fn from_hand(asset: &HandAsset) -> MeshSetup {
+        let (name, pass_index) = match asset.side {
+            HandSide::Left => ("hand_left", super::MASK_LEFT),
+            HandSide::Right => ("hand_right", super::MASK_RIGHT),
+        };
+        MeshSetup {
+            name: name.to_owned(),
+            pass_index,
+            triangles: asset.mesh.triangles.clone(),
+            corner_uvs: asset.corner_uvs.iter().flatten().copied().collect(),
+            rest_positions: asset.mesh.positions.clone(),
+        }
+    }
 }
 
 /// One camera of the rig, sent once.
