@@ -1,0 +1,135 @@
+//! Soft-attention fusion of multi-view volumetric features into K region features.
+
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::interpolate::{Interpolate2d, Interpolate2dConfig, InterpolateMode};
+use burn::nn::{BatchNorm, BatchNormConfig, Relu};
+use burn::prelude::*;
+use burn::tensor::activation::softmax;
+use serde::{Deserialize, Serialize};
+
+/// Settings of the fusion block.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FusionConfig {
+    /// C, the channel width of f' (and of the region features).
+    pub channels: usize,
+    /// Separate upsampling branches for f' and for the mask, as the paper's table lists layers
+    /// 2–9 twice "performed in parallel" (literal reading, default); `false` computes the mask
+    /// from f' itself and halves the block's parameters.
+    pub separate_mask_branch: bool,
+}
+
+impl Default for FusionConfig {
+    fn default() -> Self {
+        Self { channels: 256, separate_mask_branch: true }
+    }
+}
+
+/// Bilinear ×2 upsampling (burn's `Linear` mode on a 2D input), 3×3 convolution (no padding, as the table's 14 → 12 says), batch
+/// norm, ReLU.
+#[derive(Module, Debug)]
+pub struct UpBlock {
+    up: Interpolate2d,
+    conv: Conv2d,
+    bn: BatchNorm,
+    relu: Relu,
+}
+
+impl UpBlock {
+    fn new(cin: usize, cout: usize, device: &Device) -> Self {
+        Self {
+            up: Interpolate2dConfig::new()
+                .with_scale_factor(Some([2.0, 2.0]))
+                .with_mode(InterpolateMode::Linear)
+                .with_align_corners(false)
+                .init(),
+            conv: Conv2dConfig::new([cin, cout], [3, 3]).init(device),
+            bn: BatchNormConfig::new(cout).init(device),
+            relu: Relu::new(),
+        }
+    }
+
+    /// # Shapes
+    /// `[B, C_in, H, W]` → `[B, C_out, 2H − 2, 2W − 2]`
+    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        self.relu.forward(self.bn.forward(self.conv.forward(self.up.forward(x))))
+    }
+}
+
+/// Two up-blocks in sequence.
+#[derive(Module, Debug)]
+pub struct Branch {
+    first: UpBlock,
+    second: UpBlock,
+}
+
+impl Branch {
+    fn new(cin: usize, c: usize, device: &Device) -> Self {
+        Self { first: UpBlock::new(cin, c, device), second: UpBlock::new(c, c, device) }
+    }
+
+    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        self.second.forward(self.first.forward(x))
+    }
+}
+
+/// f' from two up-blocks, a mask M from K 1×1 filters and a spatial softmax, f'' = Mᵀ f' per
+/// view, and a max over the views.
+#[derive(Module, Debug)]
+pub struct SoftAttentionFusion {
+    features: Branch,
+    mask_branch: Option<Branch>,
+    mask: Conv2d,
+}
+
+impl SoftAttentionFusion {
+    pub fn new(config: &FusionConfig, in_channels: usize, clusters: usize, device: &Device) -> Self {
+        let c = config.channels;
+        Self {
+            features: Branch::new(in_channels, c, device),
+            mask_branch: config.separate_mask_branch.then(|| Branch::new(in_channels, c, device)),
+            mask: Conv2dConfig::new([c, clusters], [1, 1]).init(device),
+        }
+    }
+
+    /// Region features and the attention masks.
+    ///
+    /// # Shapes
+    /// - `volumetric`: `[B·N, C_backbone, h, w]` (views of a sample consecutive)
+    /// - returns region features `[B, K, C]` and masks `[B, N, K, H'·W']`
+    pub fn forward(&self, volumetric: Tensor<4>, views: usize) -> (Tensor<3>, Tensor<4>) {
+        let f = self.features.forward(volumetric.clone());
+        let [bn, c, h, w] = f.dims();
+        let m_in = match &self.mask_branch {
+            Some(branch) => branch.forward(volumetric),
+            None => f.clone(),
+        };
+        let logits = self.mask.forward(m_in); // [B·N, K, H', W']
+        let k = logits.dims()[1];
+        let mask = softmax(logits.reshape([bn, k, h * w]), 2); // spatial softmax per region
+        let f = f.reshape([bn, c, h * w]).swap_dims(1, 2); // [B·N, H'W', C]
+        let per_view = mask.clone().matmul(f); // Mᵀ f' : [B·N, K, C]
+        let b = bn / views;
+        let regions = per_view.reshape([b, views, k, c]).max_dim(1).reshape([b, k, c]);
+        (regions, mask.reshape([b, views, k, h * w]))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shapes_and_literal_parameter_count() {
+        let device = Device::default();
+        let fusion = SoftAttentionFusion::new(&FusionConfig::default(), 2048, 7, &device);
+        // Two branches of (3×3 2048→256 + BN, 3×3 256→256 + BN) and a 1×1 256→7.
+        assert_eq!(crate::summary::parameter_count(&fusion), 10_621_703);
+        let small = SoftAttentionFusion::new(&FusionConfig { channels: 8, separate_mask_branch: false }, 16, 3, &device);
+        let (regions, mask) = small.forward(Tensor::random([4, 16, 7, 7], burn::tensor::Distribution::Default, &device), 2);
+        assert_eq!(regions.dims(), [2, 3, 8]);
+        assert_eq!(mask.dims(), [2, 2, 3, 22 * 22]);
+        let sums = mask.sum_dim(3).into_data().try_into_vec::<f32>().unwrap();
+        assert!(sums.iter().all(|s| (s - 1.0).abs() < 1e-4), "spatial softmax sums to one");
+    }
+}

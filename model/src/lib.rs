@@ -1,0 +1,57 @@
+//! The Spectral Graphormer: two-hand mesh regression from multi-view images, in burn, with
+//! the paper's baselines, losses, training pieces and metrics.
+//!
+//! - [`template`]: precomputation from the two template meshes (spectral clustering, coarse
+//!   token template, decoder graph hierarchy and spectral filters), cached by mesh hash.
+//! - [`backbone`] (ResNet-18/34/50), [`fusion`] (soft attention → K region features),
+//!   [`transformer`] (METRO-style encoder 259 → 130 → 65 → 3), [`decoder`] (vertex-axis FC
+//!   upsampling with spectral filtering), assembled in [`model::SpectralGraphormer`];
+//!   [`baselines`] holds multi-view METRO and the PCA baseline; [`model::HandNet`] is any of
+//!   the three, selected by [`model::ModelConfig`].
+//! - [`loss`] (L1 3D, L1 2D reprojection, edge length), [`train`] (Adam steps, checkpoints,
+//!   JSON-lines log, evaluation), [`metrics`] (MPVE, PA-MPVPE, MPJPE in mm), [`summary`]
+//!   (parameters per part against the paper's numbers).
+//!
+//! The backend is chosen at run time by the [`burn::prelude::Device`] passed in; the crate's
+//! `flex` (default), `cuda` and `wgpu` features make backends available.
+
+pub mod backbone;
+pub mod baselines;
+pub mod decoder;
+pub mod fusion;
+pub mod loss;
+pub mod metrics;
+pub mod model;
+pub mod summary;
+pub mod template;
+pub mod train;
+pub mod transformer;
+
+use std::path::PathBuf;
+
+/// Errors of building, training, saving and loading models.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error(transparent)]
+    Template(#[from] template::TemplateError),
+    #[error(transparent)]
+    Heads(#[from] transformer::HeadsError),
+    #[error("the model's template config {model} differs from the templates' {templates}")]
+    TemplateMismatch { model: String, templates: String },
+    #[error("shared_decoder needs both hands to have the same vertex count and decoder graphs")]
+    SharedDecoder,
+    #[error("the parametric baseline needs a PCA model fitted on training meshes")]
+    MissingPca,
+    #[error("PCA of {samples} meshes cannot give {components} components: expected more meshes than components")]
+    PcaSamples { samples: usize, components: usize },
+    #[error("PCA mesh {index} has {len} values: expected {expected} (both hands' vertices × 3)")]
+    PcaShape { index: usize, len: usize, expected: usize },
+    #[error("PCA eigen-decomposition failed: {0}")]
+    Pca(String),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: invalid JSON: {reason}")]
+    Json { path: PathBuf, reason: String },
+    #[error("{path}: cannot save or load weights: {reason}")]
+    Record { path: PathBuf, reason: String },
+}

@@ -1,0 +1,249 @@
+//! The Spectral Graphormer and the configuration that selects it or a baseline.
+
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::backbone::{ResNet, ResNetDepth};
+use crate::baselines::{Metro, MetroConfig, Parametric, ParametricConfig, PcaModel};
+use crate::decoder::SpectralDecoder;
+use crate::fusion::{FusionConfig, SoftAttentionFusion};
+use crate::template::{TemplateConfig, TemplateSet};
+use crate::transformer::{Encoder, EncoderConfig};
+use crate::ModelError;
+
+/// Settings of the Spectral Graphormer.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct GraphormerConfig {
+    pub backbone: ResNetDepth,
+    /// What the templates are precomputed with (clusters K, subsampling, levels, filter).
+    pub template: TemplateConfig,
+    pub fusion: FusionConfig,
+    pub encoder: EncoderConfig,
+    /// One decoder for both hands instead of one per hand (needs identical hand topologies).
+    pub shared_decoder: bool,
+}
+
+impl Default for GraphormerConfig {
+    fn default() -> Self {
+        Self {
+            backbone: ResNetDepth::ResNet50,
+            template: TemplateConfig::default(),
+            fusion: FusionConfig::default(),
+            encoder: EncoderConfig::default(),
+            shared_decoder: false,
+        }
+    }
+}
+
+impl GraphormerConfig {
+    /// A layout that lands on the paper's 58.3M total: one decoder shared by both hands and
+    /// transformer hidden widths 384/192/96 with 3 heads. Nothing in the paper confirms it;
+    /// it is offered so that the totals can be compared like for like.
+    pub fn paper_totals() -> Self {
+        Self {
+            encoder: EncoderConfig::with_widths(&[384, 192, 96], &[3, 3, 3], &[130, 65, 3], 4),
+            shared_decoder: true,
+            ..Self::default()
+        }
+    }
+}
+
+/// Which network, with its settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "architecture", rename_all = "snake_case")]
+pub enum ModelConfig {
+    SpectralGraphormer(GraphormerConfig),
+    Metro(MetroConfig),
+    Parametric(ParametricConfig),
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        ModelConfig::SpectralGraphormer(GraphormerConfig::default())
+    }
+}
+
+impl ModelConfig {
+    /// The template precomputation this model needs.
+    pub fn template(&self) -> &TemplateConfig {
+        match self {
+            ModelConfig::SpectralGraphormer(c) => &c.template,
+            ModelConfig::Metro(c) => &c.template,
+            ModelConfig::Parametric(c) => &c.template,
+        }
+    }
+}
+
+/// Constants that turn the K region features into V' tokens.
+#[derive(Module, Debug)]
+pub struct TokenTemplate {
+    /// One-hot cluster of every coarse vertex of both hands, `[V', K]`.
+    clusters: Tensor<2>,
+    /// Coarse template positions of both hands, `[V', 3]`.
+    positions: Tensor<2>,
+    /// Coarse vertex count of the left hand (where the right hand's tokens start).
+    pub split: usize,
+}
+
+impl TokenTemplate {
+    pub fn new(templates: &TemplateSet, device: &Device) -> Self {
+        let k = templates.config.clusters;
+        let mut onehot = Vec::new();
+        let mut positions = Vec::new();
+        for hand in &templates.hands {
+            for c in hand.coarse_clusters() {
+                onehot.extend((0..k).map(|j| if j as u32 == c { 1.0f32 } else { 0.0 }));
+            }
+            positions.extend(hand.coarse_positions().into_iter().flatten());
+        }
+        let v = positions.len() / 3;
+        Self {
+            clusters: Tensor::from_data(TensorData::new(onehot, [v, k]), device),
+            positions: Tensor::from_data(TensorData::new(positions, [v, 3]), device),
+            split: templates.hands[0].coarse_indices.len(),
+        }
+    }
+
+    /// Number of tokens V'.
+    pub fn len(&self) -> usize {
+        self.positions.dims()[0]
+    }
+
+    /// Whether there are no tokens.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Each coarse vertex gets the feature of its cluster, concatenated with its position.
+    ///
+    /// # Shapes
+    /// `[B, K, C]` → `[B, V', C + 3]`
+    pub fn tokens(&self, regions: Tensor<3>) -> Tensor<3> {
+        let b = regions.dims()[0];
+        let per_vertex = self.clusters.clone().unsqueeze_dim::<3>(0).repeat_dim(0, b).matmul(regions);
+        let pos = self.positions.clone().unsqueeze_dim::<3>(0).repeat_dim(0, b);
+        Tensor::cat(vec![per_vertex, pos], 2)
+    }
+
+    /// Positions of all coarse vertices repeated over the batch, `[B, V', 3]`.
+    pub fn positions(&self, batch: usize) -> Tensor<3> {
+        self.positions.clone().unsqueeze_dim::<3>(0).repeat_dim(0, batch)
+    }
+}
+
+/// Views of a batch folded into the batch axis for the shared backbone.
+///
+/// # Shapes
+/// `[B, N, 3, H, W]` → `[B·N, 3, H, W]`
+pub(crate) fn fold_views(images: Tensor<5>) -> Tensor<4> {
+    let [b, n, c, h, w] = images.dims();
+    images.reshape([b * n, c, h, w])
+}
+
+/// The Spectral Graphormer.
+#[derive(Module, Debug)]
+pub struct SpectralGraphormer {
+    pub backbone: ResNet,
+    pub fusion: SoftAttentionFusion,
+    pub encoder: Encoder,
+    /// One per hand, or a single shared one.
+    pub decoders: Vec<SpectralDecoder>,
+    tokens: TokenTemplate,
+}
+
+impl SpectralGraphormer {
+    pub fn new(config: &GraphormerConfig, templates: &TemplateSet, device: &Device) -> Result<Self, ModelError> {
+        check_templates(&config.template, templates)?;
+        let tokens = TokenTemplate::new(templates, device);
+        let filter = &config.template.filter;
+        let decoders = if config.shared_decoder {
+            if templates.hands[0].levels != templates.hands[1].levels
+                || templates.hands[0].coarse_indices.len() != templates.hands[1].coarse_indices.len()
+                || templates.hands[0].vertex_count() != templates.hands[1].vertex_count()
+            {
+                return Err(ModelError::SharedDecoder);
+            }
+            vec![SpectralDecoder::new(&templates.hands[0], filter, 3, device)]
+        } else {
+            templates.hands.iter().map(|h| SpectralDecoder::new(h, filter, 3, device)).collect()
+        };
+        Ok(Self {
+            backbone: ResNet::new(config.backbone, device),
+            fusion: SoftAttentionFusion::new(&config.fusion, config.backbone.out_channels(), config.template.clusters, device),
+            encoder: Encoder::new(&config.encoder, config.fusion.channels + 3, tokens.len(), device)?,
+            decoders,
+            tokens,
+        })
+    }
+
+    /// The coarse mesh f_c from the transformer (before the decoder).
+    ///
+    /// # Shapes
+    /// `[B, N, 3, H, W]` → `[B, V', 3]`
+    pub fn coarse(&self, images: Tensor<5>) -> Tensor<3> {
+        let views = images.dims()[1];
+        let volumetric = self.backbone.forward(fold_views(images)); // [B·N, 2048, h, w]
+        let (regions, _masks) = self.fusion.forward(volumetric, views); // [B, K, C]
+        self.encoder.forward(self.tokens.tokens(regions)) // [B, V', 3]
+    }
+
+    /// # Shapes
+    /// `images`: `[B, N, 3, H, W]` → vertices of both hands `[B, V_left + V_right, 3]`
+    pub fn forward(&self, images: Tensor<5>) -> Tensor<3> {
+        let coarse = self.coarse(images);
+        let [b, v, f] = coarse.dims();
+        let split = self.tokens.split;
+        let left = coarse.clone().slice([0..b, 0..split, 0..f]);
+        let right = coarse.slice([0..b, split..v, 0..f]);
+        let decoder = |hand: usize| &self.decoders[hand.min(self.decoders.len() - 1)];
+        Tensor::cat(vec![decoder(0).forward(left), decoder(1).forward(right)], 1)
+    }
+}
+
+pub(crate) fn check_templates(expected: &TemplateConfig, templates: &TemplateSet) -> Result<(), ModelError> {
+    if &templates.config != expected {
+        return Err(ModelError::TemplateMismatch {
+            model: serde_json::to_string(expected).unwrap_or_default(),
+            templates: serde_json::to_string(&templates.config).unwrap_or_default(),
+        });
+    }
+    Ok(())
+}
+
+/// Any of the three networks behind one type, for training and evaluation.
+#[derive(Module, Debug)]
+pub enum HandNet {
+    SpectralGraphormer(SpectralGraphormer),
+    Metro(Metro),
+    Parametric(Parametric),
+}
+
+impl HandNet {
+    /// Builds the network `config` names. The parametric baseline needs its PCA model, fitted
+    /// on training meshes ([`PcaModel::fit`]).
+    pub fn new(
+        config: &ModelConfig,
+        templates: &TemplateSet,
+        pca: Option<&PcaModel>,
+        device: &Device,
+    ) -> Result<Self, ModelError> {
+        Ok(match config {
+            ModelConfig::SpectralGraphormer(c) => HandNet::SpectralGraphormer(SpectralGraphormer::new(c, templates, device)?),
+            ModelConfig::Metro(c) => HandNet::Metro(Metro::new(c, templates, device)?),
+            ModelConfig::Parametric(c) => {
+                HandNet::Parametric(Parametric::new(c, templates, pca.ok_or(ModelError::MissingPca)?, device)?)
+            }
+        })
+    }
+
+    /// # Shapes
+    /// `images`: `[B, N, 3, H, W]` → vertices of both hands `[B, V_left + V_right, 3]`
+    pub fn forward(&self, images: Tensor<5>) -> Tensor<3> {
+        match self {
+            HandNet::SpectralGraphormer(m) => m.forward(images),
+            HandNet::Metro(m) => m.forward(images),
+            HandNet::Parametric(m) => m.forward(images),
+        }
+    }
+}

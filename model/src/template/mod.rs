@@ -1,0 +1,487 @@
+//! Template precomputation: everything the network derives from the two template meshes
+//! before training, computed once and cached.
+//!
+//! From each hand's template mesh (given as plain data, because at train time it comes from
+//! the dataset itself) [`TemplateSet::compute`] derives
+//!
+//! - the graph Laplacian L = D − A and its eigen-decomposition (dense, `faer`), and from its
+//!   smallest non-trivial eigenvectors a **spectral clustering** into K regions (k-means);
+//! - the **coarse token template**: the mesh uniformly subsampled by a stride (10 → 402
+//!   vertices per hand for the 4023-vertex templates);
+//! - the **decoder hierarchy**: coarsened graphs of the configured sizes (617, 1234, 2468),
+//!   obtained by Graclus-style matching ([`Graph::coarsen`]), each with the operator of the
+//!   configured [`SpectralFilter`].
+//!
+//! [`TemplateSet::load_or_compute`] keeps the result in a cache file named by a SHA-256 of the
+//! meshes and the configuration, so changing either recomputes.
+
+mod graph;
+mod kmeans;
+pub mod testmesh;
+
+use std::path::{Path, PathBuf};
+
+use faer::Side;
+use handmesh::TriMesh;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+pub use graph::Graph;
+pub use kmeans::KMeans;
+
+/// Errors of the template precomputation.
+#[derive(Debug, thiserror::Error)]
+pub enum TemplateError {
+    #[error("triangle {triangle} names a vertex outside the mesh's {vertices} vertices")]
+    BadTriangle { triangle: usize, vertices: usize },
+    #[error("cannot coarsen a graph of {from} vertices to {size}: expected 0 < size ≤ {from}")]
+    BadLevelSize { size: usize, from: usize },
+    #[error("graph of {size} vertices has no edges left to merge on the way to {target} vertices")]
+    CannotCoarsen { size: usize, target: usize },
+    #[error("eigen-decomposition of a {size}×{size} Laplacian failed: {reason}")]
+    Eigen { size: usize, reason: String },
+    #[error("template config field `{field}` = {value}: expected {expected}")]
+    BadConfig { field: &'static str, value: String, expected: String },
+    #[error("template cache {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("template cache {path} is unreadable: {reason}")]
+    Decode { path: PathBuf, reason: String },
+}
+
+/// The filter applied to the vertex signal after each upsampling step of the decoder.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum SpectralFilter {
+    /// Learnable Chebyshev polynomial of the rescaled Laplacian L̃ = 2L/λ_max − I with `order`
+    /// terms T_0 … T_{order−1} (Defferrard et al.'s K; the paper's "third order" is 3), so each
+    /// filter has `order · F · F + F` parameters.
+    Chebyshev { order: usize },
+    /// Fixed g(λ) = exp(−λ² / 2σ²).
+    Gaussian { sigma: f64 },
+    /// Fixed g(λ) = max(λ, tolerance)^(−1/2); the tolerance keeps the zero (and round-off
+    /// negative) eigenvalues finite instead of NaN.
+    Laplacian { tolerance: f64 },
+    /// No filtering: FC upsampling only (the "without graph decoder" ablation).
+    None,
+}
+
+impl Default for SpectralFilter {
+    fn default() -> Self {
+        SpectralFilter::Chebyshev { order: 3 }
+    }
+}
+
+impl SpectralFilter {
+    /// The spectral response g(λ) of the fixed filters; `None` for those that are not a fixed
+    /// function of λ.
+    pub fn response(&self, lambda: f64) -> Option<f64> {
+        match *self {
+            SpectralFilter::Gaussian { sigma } => Some((-lambda * lambda / (2.0 * sigma * sigma)).exp()),
+            SpectralFilter::Laplacian { tolerance } => Some(lambda.max(tolerance).powf(-0.5)),
+            SpectralFilter::Chebyshev { .. } | SpectralFilter::None => None,
+        }
+    }
+}
+
+/// Settings of the precomputation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TemplateConfig {
+    /// K, the number of spectral clusters (regions, tokens features).
+    pub clusters: usize,
+    /// Uniform subsampling stride of the token template (every `stride`-th vertex).
+    pub subsample_stride: usize,
+    /// Sizes of the decoder's coarsened graphs per hand, coarse to fine.
+    pub level_sizes: Vec<usize>,
+    /// Filter after each upsampling step.
+    pub filter: SpectralFilter,
+    /// Seed of the k-means++ initialisation.
+    pub kmeans_seed: u64,
+    /// k-means restarts; the lowest inertia wins.
+    pub kmeans_restarts: usize,
+}
+
+impl Default for TemplateConfig {
+    fn default() -> Self {
+        Self {
+            clusters: 7,
+            subsample_stride: 10,
+            level_sizes: vec![617, 1234, 2468],
+            filter: SpectralFilter::default(),
+            kmeans_seed: 0x5EED,
+            kmeans_restarts: 10,
+        }
+    }
+}
+
+/// The filter operator of one decoder level.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum FilterOperator {
+    /// The Chebyshev filter is learnable; the level keeps λ_max to build L̃ from its graph.
+    Chebyshev { lambda_max: f64 },
+    /// A fixed filter U g(Λ) Uᵀ as a dense row-major `size × size` matrix.
+    Dense { matrix: Vec<f32> },
+    /// No filtering.
+    Identity,
+}
+
+/// One graph of the decoder hierarchy.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Level {
+    /// The coarsened graph (weights are the summed fine edge weights).
+    pub graph: Graph,
+    /// For every vertex of the full template, its vertex in this level.
+    pub assignment: Vec<u32>,
+    pub operator: FilterOperator,
+}
+
+impl Level {
+    /// Number of vertices of the level.
+    pub fn size(&self) -> usize {
+        self.graph.size
+    }
+
+    /// The rescaled Laplacian L̃ = 2L/λ_max − I (spectrum in [−1, 1]) as a dense row-major
+    /// matrix, for the Chebyshev recurrence; `None` for other operators.
+    pub fn rescaled_laplacian(&self) -> Option<Vec<f32>> {
+        let FilterOperator::Chebyshev { lambda_max } = self.operator else { return None };
+        let n = self.size();
+        let l = self.graph.laplacian();
+        let scale = if lambda_max > 0.0 { 2.0 / lambda_max } else { 0.0 };
+        Some(
+            (0..n * n)
+                .map(|k| {
+                    let (i, j) = (k / n, k % n);
+                    (l[(i, j)] * scale - if i == j { 1.0 } else { 0.0 }) as f32
+                })
+                .collect(),
+        )
+    }
+}
+
+/// Everything precomputed for one hand.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HandTemplate {
+    /// Template vertex positions (metres).
+    pub positions: Vec<[f32; 3]>,
+    /// Mesh edges (a < b), for the edge-length loss.
+    pub edges: Vec<[u32; 2]>,
+    /// Spectral cluster of every template vertex, in `0..K`.
+    pub clusters: Vec<u32>,
+    /// Template vertices kept for the coarse token template.
+    pub coarse_indices: Vec<u32>,
+    /// Decoder graphs, coarse to fine (sizes = `TemplateConfig::level_sizes`).
+    pub levels: Vec<Level>,
+}
+
+impl HandTemplate {
+    /// Number of template vertices V.
+    pub fn vertex_count(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// Positions of the coarse token template.
+    pub fn coarse_positions(&self) -> Vec<[f32; 3]> {
+        self.coarse_indices.iter().map(|&i| self.positions[i as usize]).collect()
+    }
+
+    /// Cluster of every coarse template vertex.
+    pub fn coarse_clusters(&self) -> Vec<u32> {
+        self.coarse_indices.iter().map(|&i| self.clusters[i as usize]).collect()
+    }
+}
+
+/// The precomputation for both hands (index 0 = left, 1 = right).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TemplateSet {
+    pub config: TemplateConfig,
+    /// SHA-256 (hex) of the meshes and the config; names the cache file.
+    pub key: String,
+    pub hands: [HandTemplate; 2],
+}
+
+/// What depends only on a hand's graph (shared by mirrored templates).
+struct TopologyResult {
+    clusters: Vec<u32>,
+    levels: Vec<Level>,
+}
+
+/// Bumped whenever the cached layout or the algorithms change.
+const CACHE_FORMAT: u32 = 1;
+
+impl TemplateSet {
+    /// The cache key of `meshes` under `config`.
+    pub fn cache_key(meshes: [&TriMesh; 2], config: &TemplateConfig) -> String {
+        let mut h = Sha256::new();
+        h.update(CACHE_FORMAT.to_le_bytes());
+        h.update(serde_json::to_vec(config).expect("config serialises"));
+        for mesh in meshes {
+            h.update((mesh.positions.len() as u64).to_le_bytes());
+            for p in &mesh.positions {
+                for c in p {
+                    h.update(c.to_le_bytes());
+                }
+            }
+            h.update((mesh.triangles.len() as u64).to_le_bytes());
+            for t in &mesh.triangles {
+                for c in t {
+                    h.update(c.to_le_bytes());
+                }
+            }
+        }
+        h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    }
+
+    fn validate(meshes: [&TriMesh; 2], config: &TemplateConfig) -> Result<(), TemplateError> {
+        let bad = |field, value: String, expected: String| Err(TemplateError::BadConfig { field, value, expected });
+        let v = meshes[0].positions.len().min(meshes[1].positions.len());
+        if config.clusters < 1 {
+            return bad("clusters", config.clusters.to_string(), "at least 1".into());
+        }
+        if config.subsample_stride < 1 || config.subsample_stride > v {
+            return bad("subsample_stride", config.subsample_stride.to_string(), format!("1..={v}"));
+        }
+        let ascending = config.level_sizes.windows(2).all(|w| w[0] < w[1]);
+        if !ascending || config.level_sizes.first() == Some(&0) || config.level_sizes.last().is_some_and(|&s| s >= v) {
+            return bad(
+                "level_sizes",
+                format!("{:?}", config.level_sizes),
+                format!("strictly increasing sizes between 1 and the template's {v} vertices"),
+            );
+        }
+        match config.filter {
+            SpectralFilter::Chebyshev { order } if order < 1 => bad("filter.order", order.to_string(), "at least 1".into()),
+            SpectralFilter::Gaussian { sigma } if !(sigma > 0.0) => bad("filter.sigma", sigma.to_string(), "> 0".into()),
+            SpectralFilter::Laplacian { tolerance } if !(tolerance > 0.0) => {
+                bad("filter.tolerance", tolerance.to_string(), "> 0".into())
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// Runs the whole precomputation.
+    pub fn compute(meshes: [&TriMesh; 2], config: &TemplateConfig) -> Result<Self, TemplateError> {
+        Self::validate(meshes, config)?;
+        let graphs = [Graph::from_mesh(meshes[0])?, Graph::from_mesh(meshes[1])?];
+        let first = Self::compute_topology(&graphs[0], config)?;
+        let second = if graphs[1] == graphs[0] {
+            TopologyResult { clusters: first.clusters.clone(), levels: first.levels.clone() }
+        } else {
+            Self::compute_topology(&graphs[1], config)?
+        };
+        let hand = |mesh: &TriMesh, graph: &Graph, topo: TopologyResult| {
+            let stride = config.subsample_stride;
+            HandTemplate {
+                positions: mesh.positions.clone(),
+                edges: graph.edges.iter().map(|&(a, b, _)| [a, b]).collect(),
+                clusters: topo.clusters,
+                coarse_indices: (0..mesh.positions.len() / stride).map(|i| (i * stride) as u32).collect(),
+                levels: topo.levels,
+            }
+        };
+        Ok(Self {
+            config: config.clone(),
+            key: Self::cache_key(meshes, config),
+            hands: [hand(meshes[0], &graphs[0], first), hand(meshes[1], &graphs[1], second)],
+        })
+    }
+
+    fn compute_topology(graph: &Graph, config: &TemplateConfig) -> Result<TopologyResult, TemplateError> {
+        let clusters = spectral_clustering(graph, config)?;
+        let mut levels = Vec::with_capacity(config.level_sizes.len());
+        let mut current = graph.clone();
+        let mut to_current: Vec<u32> = (0..graph.size as u32).collect();
+        for &size in config.level_sizes.iter().rev() {
+            let (coarse, assignment) = current.coarsen(size)?;
+            to_current = to_current.iter().map(|&c| assignment[c as usize]).collect();
+            let operator = filter_operator(&coarse, &config.filter)?;
+            levels.push(Level { graph: coarse.clone(), assignment: to_current.clone(), operator });
+            current = coarse;
+        }
+        levels.reverse();
+        Ok(TopologyResult { clusters, levels })
+    }
+
+    /// Writes the set to `path` (postcard).
+    pub fn save(&self, path: &Path) -> Result<(), TemplateError> {
+        let bytes = postcard::to_stdvec(self)
+            .map_err(|e| TemplateError::Decode { path: path.into(), reason: e.to_string() })?;
+        std::fs::write(path, bytes).map_err(|source| TemplateError::Io { path: path.into(), source })
+    }
+
+    /// Reads a set written by [`TemplateSet::save`].
+    pub fn load(path: &Path) -> Result<Self, TemplateError> {
+        let bytes = std::fs::read(path).map_err(|source| TemplateError::Io { path: path.into(), source })?;
+        postcard::from_bytes(&bytes).map_err(|e| TemplateError::Decode { path: path.into(), reason: e.to_string() })
+    }
+
+    /// The cached precomputation for these meshes and config from `cache_dir`, computed and
+    /// stored there first if it is missing (or stale, i.e. its recorded key differs).
+    pub fn load_or_compute(
+        meshes: [&TriMesh; 2],
+        config: &TemplateConfig,
+        cache_dir: &Path,
+    ) -> Result<Self, TemplateError> {
+        let key = Self::cache_key(meshes, config);
+        let path = cache_dir.join(format!("template-{}.bin", &key[..16]));
+        if path.exists() {
+            if let Ok(set) = Self::load(&path) {
+                if set.key == key {
+                    return Ok(set);
+                }
+            }
+        }
+        let set = Self::compute(meshes, config)?;
+        std::fs::create_dir_all(cache_dir).map_err(|source| TemplateError::Io { path: cache_dir.into(), source })?;
+        // Write then rename, so a concurrent reader never sees half a file.
+        let tmp = path.with_extension(format!("tmp{}", std::process::id()));
+        set.save(&tmp)?;
+        std::fs::rename(&tmp, &path).map_err(|source| TemplateError::Io { path: path.clone(), source })?;
+        Ok(set)
+    }
+}
+
+/// Spectral clustering of the mesh graph: k-means on the rows of the K − 1 smallest
+/// eigenvectors of L after the trivial ones (one constant eigenvector per connected component).
+fn spectral_clustering(graph: &Graph, config: &TemplateConfig) -> Result<Vec<u32>, TemplateError> {
+    let k = config.clusters;
+    if k == 1 {
+        return Ok(vec![0; graph.size]);
+    }
+    let eig = graph
+        .laplacian()
+        .self_adjoint_eigen(Side::Lower)
+        .map_err(|e| TemplateError::Eigen { size: graph.size, reason: format!("{e:?}") })?;
+    let u = eig.U();
+    let skip = graph.connected_components();
+    let dims = (k - 1).min(graph.size.saturating_sub(skip)).max(1);
+    let mut points = Vec::with_capacity(graph.size * dims);
+    for i in 0..graph.size {
+        for d in 0..dims {
+            points.push(u[(i, skip + d)]);
+        }
+    }
+    // Fix each eigenvector's sign (largest-magnitude entry positive) so the embedding does not
+    // depend on the solver's arbitrary sign choice.
+    for d in 0..dims {
+        let col: Vec<f64> = (0..graph.size).map(|i| points[i * dims + d]).collect();
+        let peak = col.iter().copied().max_by(|a, b| a.abs().total_cmp(&b.abs())).unwrap_or(1.0);
+        if peak < 0.0 {
+            for i in 0..graph.size {
+                points[i * dims + d] = -points[i * dims + d];
+            }
+        }
+    }
+    let km = KMeans { clusters: k.min(graph.size), seed: config.kmeans_seed, restarts: config.kmeans_restarts, max_iterations: 300 };
+    Ok(km.fit(&points, dims))
+}
+
+fn filter_operator(graph: &Graph, filter: &SpectralFilter) -> Result<FilterOperator, TemplateError> {
+    Ok(match filter {
+        SpectralFilter::None => FilterOperator::Identity,
+        SpectralFilter::Chebyshev { .. } => FilterOperator::Chebyshev { lambda_max: graph.lambda_max()? },
+        fixed => {
+            let eig = graph
+                .laplacian()
+                .self_adjoint_eigen(Side::Lower)
+                .map_err(|e| TemplateError::Eigen { size: graph.size, reason: format!("{e:?}") })?;
+            let (u, s) = (eig.U(), eig.S().column_vector());
+            let n = graph.size;
+            let g: Vec<f64> = (0..n).map(|j| fixed.response(s[j]).unwrap_or(1.0)).collect();
+            let ug = faer::Mat::<f64>::from_fn(n, n, |i, j| u[(i, j)] * g[j]);
+            let m = &ug * u.transpose();
+            FilterOperator::Dense { matrix: (0..n * n).map(|k| m[(k / n, k % n)] as f32).collect() }
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::testmesh::{grid, mirrored, tube};
+    use super::*;
+
+    fn small_config() -> TemplateConfig {
+        TemplateConfig { clusters: 4, subsample_stride: 5, level_sizes: vec![20, 45, 90], ..Default::default() }
+    }
+
+    #[test]
+    fn sizes_are_exact_and_mirrored_hands_share_topology() {
+        let right = tube(12, 12); // 144 vertices
+        let left = mirrored(&right);
+        let set = TemplateSet::compute([&left, &right], &small_config()).unwrap();
+        for hand in &set.hands {
+            assert_eq!(hand.vertex_count(), 144);
+            assert_eq!(hand.coarse_indices.len(), 144 / 5);
+            let sizes: Vec<usize> = hand.levels.iter().map(Level::size).collect();
+            assert_eq!(sizes, vec![20, 45, 90]);
+            assert!(hand.clusters.iter().all(|&c| c < 4));
+            let mut seen = [false; 4];
+            hand.clusters.iter().for_each(|&c| seen[c as usize] = true);
+            assert!(seen.iter().all(|&s| s), "every cluster is used");
+        }
+        assert_eq!(set.hands[0].clusters, set.hands[1].clusters);
+    }
+
+    #[test]
+    fn clustering_is_deterministic() {
+        let mesh = grid(15, 9);
+        let cfg = small_config();
+        let a = TemplateSet::compute([&mesh, &mesh], &cfg).unwrap();
+        let b = TemplateSet::compute([&mesh, &mesh], &cfg).unwrap();
+        assert_eq!(a.hands[0].clusters, b.hands[0].clusters);
+        // Spectral clusters of a grid are contiguous: most edges stay inside a cluster.
+        let h = &a.hands[0];
+        let inside = h.edges.iter().filter(|e| h.clusters[e[0] as usize] == h.clusters[e[1] as usize]).count();
+        assert!(inside as f64 > 0.8 * h.edges.len() as f64, "{inside} of {}", h.edges.len());
+    }
+
+    #[test]
+    fn fixed_filters_equal_their_spectral_definition() {
+        let mesh = grid(6, 5);
+        let cfg = TemplateConfig {
+            level_sizes: vec![8, 16],
+            filter: SpectralFilter::Gaussian { sigma: 0.5 },
+            ..small_config()
+        };
+        let set = TemplateSet::compute([&mesh, &mesh], &cfg).unwrap();
+        let level = &set.hands[0].levels[1];
+        let FilterOperator::Dense { matrix } = &level.operator else { panic!("dense operator expected") };
+        // The Gaussian filter keeps constants (g(0) = 1) and is symmetric.
+        let n = level.size();
+        for i in 0..n {
+            let row: f32 = (0..n).map(|j| matrix[i * n + j]).sum();
+            assert!((row - 1.0).abs() < 1e-4, "row {i} sums to {row}");
+            for j in 0..n {
+                assert!((matrix[i * n + j] - matrix[j * n + i]).abs() < 1e-5);
+            }
+        }
+        let lap = SpectralFilter::Laplacian { tolerance: 1e-3 };
+        assert!((lap.response(0.0).unwrap() - 1e-3f64.powf(-0.5)).abs() < 1e-9);
+        assert!((lap.response(-1e-12).unwrap()).is_finite());
+        assert!((lap.response(4.0).unwrap() - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn cache_round_trips_and_is_keyed_by_meshes() {
+        let dir = tempfile::tempdir().unwrap();
+        let mesh = grid(10, 10);
+        let cfg = small_config();
+        let a = TemplateSet::load_or_compute([&mesh, &mesh], &cfg, dir.path()).unwrap();
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+        let b = TemplateSet::load_or_compute([&mesh, &mesh], &cfg, dir.path()).unwrap();
+        assert_eq!(a, b);
+        let mut moved = mesh.clone();
+        moved.positions[0][0] += 0.001;
+        let c = TemplateSet::load_or_compute([&moved, &mesh], &cfg, dir.path()).unwrap();
+        assert_ne!(c.key, a.key);
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
+    }
+
+    #[test]
+    fn bad_level_sizes_are_rejected_naming_the_field() {
+        let mesh = grid(5, 5);
+        let cfg = TemplateConfig { level_sizes: vec![10, 30], ..small_config() };
+        let err = TemplateSet::compute([&mesh, &mesh], &cfg).unwrap_err();
+        assert!(err.to_string().contains("level_sizes"), "{err}");
+    }
+}

@@ -1,0 +1,141 @@
+//! METRO-style multi-layer transformer encoder with progressive dimensionality reduction.
+//!
+//! Each block (as in METRO's `METRO_Encoder`) embeds its input with a linear layer, adds a
+//! learned position embedding per token, runs post-LN BERT layers (burn's
+//! `TransformerEncoder` with `norm_first = false`, GELU, feed-forward 4 × hidden), and maps to
+//! the next width with a linear head plus a linear residual of its input.
+
+use burn::nn::transformer::{TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput};
+use burn::nn::{Dropout, DropoutConfig, Embedding, EmbeddingConfig, Linear, LinearConfig};
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// One block of the encoder.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BlockConfig {
+    /// Output width of the block (the next block's input).
+    pub out: usize,
+    /// Hidden width of its attention layers (must be a multiple of `heads`).
+    pub hidden: usize,
+    pub heads: usize,
+    pub layers: usize,
+}
+
+/// The whole encoder.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct EncoderConfig {
+    pub blocks: Vec<BlockConfig>,
+    /// Dropout of embeddings, attention and feed-forward (BERT's 0.1).
+    pub dropout: f64,
+}
+
+impl EncoderConfig {
+    /// Blocks with hidden widths `hidden` and output widths `outs`, `layers` each.
+    pub fn with_widths(hidden: &[usize], heads: &[usize], outs: &[usize], layers: usize) -> Self {
+        Self {
+            blocks: hidden
+                .iter()
+                .zip(heads)
+                .zip(outs)
+                .map(|((&hidden, &heads), &out)| BlockConfig { out, hidden, heads, layers })
+                .collect(),
+            dropout: 0.1,
+        }
+    }
+}
+
+impl Default for EncoderConfig {
+    /// The literal reading of the paper's table: 259 → 130 → 65 → 3 with hidden widths equal to
+    /// each block's input width and 4 layers per block. The paper's "3 heads" divides none of
+    /// 259, 130, 65, so each block takes the smallest head count ≥ 3 that divides its width.
+    fn default() -> Self {
+        Self::with_widths(&[259, 130, 65], &[7, 5, 5], &[130, 65, 3], 4)
+    }
+}
+
+/// One METRO block.
+#[derive(Module, Debug)]
+pub struct EncoderBlock {
+    embedding: Linear,
+    position: Embedding,
+    dropout: Dropout,
+    encoder: TransformerEncoder,
+    head: Linear,
+    residual: Linear,
+}
+
+impl EncoderBlock {
+    /// # Shapes
+    /// `[B, T, in]` → `[B, T, out]`
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        let [_, t, _] = x.dims();
+        let pos = self.position.weight.val().slice(0..t).unsqueeze_dim(0);
+        let h = self.dropout.forward(self.embedding.forward(x.clone()) + pos);
+        let h = self.encoder.forward(TransformerEncoderInput::new(h));
+        self.head.forward(h) + self.residual.forward(x)
+    }
+}
+
+/// Errors in the encoder configuration.
+#[derive(Debug, thiserror::Error)]
+#[error("encoder block {block}: hidden width {hidden} is not a multiple of its {heads} heads")]
+pub struct HeadsError {
+    pub block: usize,
+    pub hidden: usize,
+    pub heads: usize,
+}
+
+/// The stack of blocks.
+#[derive(Module, Debug)]
+pub struct Encoder {
+    blocks: Vec<EncoderBlock>,
+}
+
+impl Encoder {
+    /// An encoder for `tokens` tokens of width `input`.
+    pub fn new(config: &EncoderConfig, input: usize, tokens: usize, device: &Device) -> Result<Self, HeadsError> {
+        let mut width = input;
+        let mut blocks = Vec::new();
+        for (i, b) in config.blocks.iter().enumerate() {
+            if b.heads == 0 || b.hidden % b.heads != 0 {
+                return Err(HeadsError { block: i, hidden: b.hidden, heads: b.heads });
+            }
+            blocks.push(EncoderBlock {
+                embedding: LinearConfig::new(width, b.hidden).init(device),
+                position: EmbeddingConfig::new(tokens, b.hidden).init(device),
+                dropout: DropoutConfig::new(config.dropout).init(),
+                encoder: TransformerEncoderConfig::new(b.hidden, 4 * b.hidden, b.heads, b.layers)
+                    .with_dropout(config.dropout)
+                    .with_norm_first(false)
+                    .init(device),
+                head: LinearConfig::new(b.hidden, b.out).init(device),
+                residual: LinearConfig::new(width, b.out).init(device),
+            });
+            width = b.out;
+        }
+        Ok(Self { blocks })
+    }
+
+    /// # Shapes
+    /// `[B, T, input]` → `[B, T, out of the last block]`
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        self.blocks.iter().fold(x, |x, b| b.forward(x))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reduces_width_block_by_block() {
+        let device = Device::default();
+        let cfg = EncoderConfig::with_widths(&[16, 8], &[2, 2], &[6, 3], 1);
+        let enc = Encoder::new(&cfg, 10, 5, &device).unwrap();
+        let y = enc.forward(Tensor::zeros([2, 5, 10], &device));
+        assert_eq!(y.dims(), [2, 5, 3]);
+        let bad = EncoderConfig::with_widths(&[259], &[3], &[3], 1);
+        assert!(Encoder::new(&bad, 10, 5, &device).unwrap_err().to_string().contains("259"));
+    }
+}

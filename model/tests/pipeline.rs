@@ -1,0 +1,165 @@
+//! End-to-end behaviour of the networks at small sizes: shapes through every architecture,
+//! training on one fixed batch, checkpoint round trips.
+
+use burn::prelude::*;
+use synthgen_model::baselines::{MetroConfig, ParametricConfig, PcaModel};
+use synthgen_model::backbone::ResNetDepth;
+use synthgen_model::fusion::FusionConfig;
+use synthgen_model::loss::{Batch, Cameras};
+use synthgen_model::model::{GraphormerConfig, HandNet, ModelConfig};
+use synthgen_model::template::testmesh::{mirrored, tube};
+use synthgen_model::template::{SpectralFilter, TemplateConfig, TemplateSet};
+use synthgen_model::train::{load_model, MetricsLog, TrainConfig, Trainer};
+use synthgen_model::transformer::EncoderConfig;
+
+fn template_config(filter: SpectralFilter) -> TemplateConfig {
+    TemplateConfig { clusters: 3, subsample_stride: 4, level_sizes: vec![16, 36, 72], filter, ..Default::default() }
+}
+
+/// Two mirrored 144-vertex tubes: 36 tokens and levels 16/36/72 per hand.
+fn templates(filter: SpectralFilter) -> TemplateSet {
+    let right = tube(12, 12);
+    TemplateSet::compute([&mirrored(&right), &right], &template_config(filter)).unwrap()
+}
+
+fn tiny_encoder() -> EncoderConfig {
+    EncoderConfig { dropout: 0.0, ..EncoderConfig::with_widths(&[16, 16, 8], &[2, 2, 2], &[16, 8, 3], 1) }
+}
+
+fn graphormer(filter: SpectralFilter) -> GraphormerConfig {
+    GraphormerConfig {
+        backbone: ResNetDepth::ResNet18,
+        template: template_config(filter),
+        fusion: FusionConfig { channels: 16, separate_mask_branch: true },
+        encoder: tiny_encoder(),
+        shared_decoder: false,
+    }
+}
+
+/// A fixed batch: B = 2 samples of N = 2 views at 64×64, hands 40 cm in front of the rig.
+fn batch(set: &TemplateSet, device: &Device) -> Batch {
+    let (b, n, s) = (2, 2, 64);
+    let images: Vec<f32> = (0..b * n * 3 * s * s).map(|i| (i as f32 * 0.618).sin() * (i % 97) as f32 / 97.0).collect();
+    let mut vertices = Vec::new();
+    for sample in 0..b {
+        for hand in &set.hands {
+            for p in &hand.positions {
+                vertices.extend([p[0] + 0.05 * sample as f32, p[1] - 0.02 * sample as f32, p[2] + 0.4]);
+            }
+        }
+    }
+    let v = vertices.len() / 3 / b;
+    let eye: Vec<f32> = (0..b * n).flat_map(|_| [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]).collect();
+    let t: Vec<f32> = (0..b * n).flat_map(|i| [if i % 2 == 0 { 0.03 } else { -0.03 }, 0.0, 0.0]).collect();
+    let k: Vec<f32> = (0..b * n).flat_map(|_| [64.0, 64.0, 32.0, 32.0]).collect();
+    Batch {
+        images: Tensor::from_data(TensorData::new(images, [b, n, 3, s, s]), device),
+        vertices: Tensor::from_data(TensorData::new(vertices, [b, v, 3]), device),
+        cameras: Cameras {
+            rotation: Tensor::from_data(TensorData::new(eye, [b, n, 3, 3]), device),
+            translation: Tensor::from_data(TensorData::new(t, [b, n, 3]), device),
+            intrinsics: Tensor::from_data(TensorData::new(k, [b, n, 4]), device),
+        },
+    }
+}
+
+fn pca(set: &TemplateSet, count: usize) -> PcaModel {
+    let meshes: Vec<Vec<f32>> = (0..count + 2)
+        .map(|i| {
+            set.hands.iter().flat_map(|h| h.positions.iter()).flat_map(|p| [p[0], p[1] * (1.0 + 0.05 * i as f32), p[2] + 0.4 + 0.01 * i as f32]).collect()
+        })
+        .collect();
+    PcaModel::fit(&meshes, count).unwrap()
+}
+
+#[test]
+fn every_architecture_maps_views_to_both_hands_vertices() {
+    let device = Device::default();
+    let set = templates(SpectralFilter::default());
+    let b = batch(&set, &device);
+    let configs = [
+        ModelConfig::SpectralGraphormer(graphormer(SpectralFilter::default())),
+        ModelConfig::Metro(MetroConfig {
+            backbone: ResNetDepth::ResNet18,
+            template: template_config(SpectralFilter::default()),
+            encoder: tiny_encoder(),
+            ..Default::default()
+        }),
+        ModelConfig::Parametric(ParametricConfig {
+            backbone: ResNetDepth::ResNet18,
+            template: template_config(SpectralFilter::default()),
+            hidden: vec![32, 16],
+            components: 4,
+        }),
+    ];
+    let pca = pca(&set, 4);
+    for config in &configs {
+        let net = HandNet::new(config, &set, Some(&pca), &device).unwrap();
+        assert_eq!(net.forward(b.images.clone()).dims(), [2, 288, 3], "{config:?}");
+    }
+    // The fixed filters and the FC-only decoder build and run as well.
+    for filter in [SpectralFilter::Gaussian { sigma: 0.5 }, SpectralFilter::Laplacian { tolerance: 1e-3 }, SpectralFilter::None] {
+        let set = templates(filter.clone());
+        let net = HandNet::new(&ModelConfig::SpectralGraphormer(graphormer(filter)), &set, None, &device).unwrap();
+        assert_eq!(net.forward(b.images.clone()).dims(), [2, 288, 3]);
+    }
+}
+
+#[test]
+fn training_on_a_fixed_batch_drives_the_loss_down_tenfold() {
+    let device = Device::default();
+    let set = templates(SpectralFilter::default());
+    let b = batch(&set, &device);
+    let config = TrainConfig {
+        model: ModelConfig::SpectralGraphormer(graphormer(SpectralFilter::default())),
+        learning_rate: 1e-3,
+        ..Default::default()
+    };
+    let mut trainer = Trainer::new(config, &set, None, &device).unwrap();
+    let first = trainer.step(&b).loss;
+    let mut best = first;
+    for _ in 0..300 {
+        best = best.min(trainer.step(&b).loss);
+        if best < first / 10.0 {
+            break;
+        }
+    }
+    assert!(best < first / 10.0, "loss went from {first} to {best} in {} steps", trainer.step);
+}
+
+#[test]
+fn checkpoint_save_then_load_gives_identical_outputs() {
+    let device = Device::default();
+    let set = templates(SpectralFilter::default());
+    let b = batch(&set, &device);
+    let dir = tempfile::tempdir().unwrap();
+    let config = TrainConfig {
+        model: ModelConfig::Parametric(ParametricConfig {
+            backbone: ResNetDepth::ResNet18,
+            template: template_config(SpectralFilter::default()),
+            hidden: vec![32, 16],
+            components: 4,
+        }),
+        ..Default::default()
+    };
+    for model in [ModelConfig::SpectralGraphormer(graphormer(SpectralFilter::default())), config.model.clone()] {
+        let mut trainer = Trainer::new(TrainConfig { model, ..config.clone() }, &set, Some(pca(&set, 4)), &device).unwrap();
+        let mut log = MetricsLog::open(dir.path()).unwrap();
+        for _ in 0..2 {
+            log.append(&trainer.step(&b)).unwrap();
+        }
+        trainer.save(dir.path()).unwrap();
+        let before = trainer.predict(b.images.clone()).into_data().try_into_vec::<f32>().unwrap();
+
+        let loaded = load_model(dir.path(), &set, &device).unwrap();
+        let after = loaded.forward(b.images.clone()).into_data().try_into_vec::<f32>().unwrap();
+        assert_eq!(before, after);
+
+        let resumed = Trainer::resume(dir.path(), &set, &device).unwrap();
+        assert_eq!(resumed.step, 2);
+        assert_eq!(resumed.predict(b.images.clone()).into_data().try_into_vec::<f32>().unwrap(), before);
+    }
+    let log = std::fs::read_to_string(dir.path().join("metrics.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 4);
+    assert!(log.lines().all(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["loss"].is_number()));
+}
