@@ -7,8 +7,11 @@
 
 pub mod assets;
 pub mod fsutil;
+pub mod labels;
+pub mod motion;
 pub mod render;
 pub mod poses;
 pub mod rig;
+pub mod scene;
 
 

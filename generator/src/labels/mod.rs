@@ -1,0 +1,343 @@
+//! Every label of a frame, computed in Rust: [`FrameLabels`].
+//!
+//! [`LabelGenerator`] holds what does not change between frames (the two hand
+//! assets, the key poses, the rig, the configs) and makes a frame as a pure
+//! function of `(seed, sequence, frame)`:
+//!
+//! 1. [`crate::motion`] gives each hand's pose and shape and the head pose;
+//! 2. both hands are skinned, and [`collision::resolve`] pushes them apart
+//!    if they interpenetrate;
+//! 3. for every camera, [`visibility::camera_view`] projects the vertices
+//!    and keypoints and ray-casts their visibility against both meshes;
+//! 4. the scene parameters of the sequence ([`crate::scene`]) are attached.
+//!
+//! [`LabelGenerator::frame`] computes one frame alone; [`LabelGenerator::sequence_frames`]
+//! iterates a sequence (sharing the per-sequence plan). Both give identical frames.
+//! `dataset_spec/SPEC.md` documents the JSON form of [`FrameLabels`].
+
+pub mod collision;
+pub mod visibility;
+
+use nalgebra::{Isometry3, Matrix4, Point2, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::assets::{HandAsset, Keypoint};
+use crate::motion::keyframes::{KeyPoseBlend, KeyPoseLibrary};
+use crate::motion::{MotionConfig, MotionContext, MotionError, SequencePlan, ShapeParams};
+use crate::poses::JointAngles;
+use crate::rig::{CameraModel, Rig};
+use crate::scene::{SceneConfig, SceneError, SceneParams};
+use collision::{BoneClusters, CollisionHand};
+use visibility::{HandGeometry, Keypoints, OneRing};
+
+/// The whole label-stage configuration; recorded in `dataset.json`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LabelConfig {
+    pub motion: MotionConfig,
+    pub scene: SceneConfig,
+}
+
+/// Why a label generator cannot be built or a frame not made.
+#[derive(Debug, thiserror::Error)]
+pub enum LabelError {
+    #[error(transparent)]
+    Motion(#[from] MotionError),
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error("frame {frame} of sequence {sequence}: {source}")]
+    Collision { sequence: u32, frame: u32, source: collision::CollisionError },
+    #[error("the hand assets must be [left, right]")]
+    Sides,
+}
+
+/// A 4×4 rigid transform, row-major, as JSON writes it.
+pub type Matrix4Rows = [[f64; 4]; 4];
+
+fn rows(m: &Isometry3<f64>) -> Matrix4Rows {
+    let h: Matrix4<f64> = m.to_homogeneous();
+    std::array::from_fn(|r| std::array::from_fn(|c| h[(r, c)]))
+}
+
+/// A pixel in the dataset convention: origin at the top-left *corner* of the
+/// image, so the centre of the top-left pixel is (0.5, 0.5) (SPEC.md). The rig
+/// module puts pixel centres at integers; this adds the half pixel.
+fn spec_pixel(p: &Point2<f64>) -> [f64; 2] {
+    [p.x + 0.5, p.y + 0.5]
+}
+
+/// Per-vertex flags of one hand, serialised as a string of `0`/`1`
+/// characters (a JSON array of 4023 booleans is five times larger).
+mod bits {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(flags: &[Vec<bool>; 2], s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeTuple;
+        let mut t = s.serialize_tuple(2)?;
+        for hand in flags {
+            t.serialize_element(&hand.iter().map(|&b| if b { '1' } else { '0' }).collect::<String>())?;
+        }
+        t.end()
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[Vec<bool>; 2], D::Error> {
+        let [a, b] = <[String; 2]>::deserialize(d)?;
+        let parse = |s: String| {
+            s.chars()
+                .map(|c| match c {
+                    '0' => Ok(false),
+                    '1' => Ok(true),
+                    other => Err(serde::de::Error::custom(format!("visibility flag {other:?}, expected '0' or '1'"))),
+                })
+                .collect::<Result<Vec<bool>, D::Error>>()
+        };
+        Ok([parse(a)?, parse(b)?])
+    }
+}
+
+/// What one camera sees in one frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CameraLabels {
+    pub name: String,
+    pub width: u32,
+    pub height: u32,
+    /// Intrinsics, row-major, in the dataset pixel convention (principal point shifted by half a pixel from the rig's).
+    #[serde(rename = "K")]
+    pub k: [[f64; 3]; 3],
+    /// `"pinhole"` or `"fisheye_equidistant"` (r = f·θ).
+    pub distortion: String,
+    /// Full opening angle of a fisheye's image circle (degrees); `None` for pinhole.
+    pub fov_max_deg: Option<f64>,
+    /// World → camera (OpenCV), 4×4 row-major.
+    #[serde(rename = "T_cam_world")]
+    pub t_cam_world: Matrix4Rows,
+    /// Pixel of each keypoint `[hand][keypoint]`, `None` where the camera has no image of it.
+    pub keypoints_2d: [[Option<[f64; 2]>; 21]; 2],
+    pub keypoints_visible: [[bool; 21]; 2],
+    /// Pixel of every vertex `[hand][vertex]`. Not in the JSON (it would triple its size);
+    /// recompute it from `verts.npy` with `K`, `T_cam_world` and `distortion`.
+    #[serde(skip)]
+    pub verts_2d: [Vec<Option<[f64; 2]>>; 2],
+    /// Per hand, one flag per vertex: in the image and not occluded by either hand.
+    #[serde(with = "bits")]
+    pub verts_visible: [Vec<bool>; 2],
+    /// Per hand `[x_min, y_min, x_max, y_max]` of its vertices' pixels, clipped to the image; `None` if none is in it.
+    pub bbox: [Option<[f64; 4]>; 2],
+}
+
+/// Pose and shape of one hand in one frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HandLabels {
+    /// Local rotation of each bone (skeleton order), quaternions `[w, x, y, z]`, for this hand's asset.
+    pub rotations: Vec<[f64; 4]>,
+    /// The same pose as anatomical joint angles (degrees), identical for both sides.
+    pub joint_angles: Vec<JointAngles>,
+    /// Model → world of the hand (4×4 row-major), collision push included.
+    pub root: Matrix4Rows,
+    /// The five shape parameters in [−1, 1] (`motion::SHAPE_PARAMETERS` order).
+    pub shape: ShapeParams,
+    /// Weights of the asset's shape targets that the parameters give.
+    pub shape_target_weights: Vec<f32>,
+    /// Key poses being interpolated (indices into `key_pose_names`) and the weight of `to`.
+    pub key_poses: KeyPoseBlend,
+    /// Names of `key_poses.from` and `.to`.
+    pub key_pose_names: [String; 2],
+}
+
+/// Every label of one frame. Vertices and keypoints go to `verts.npy` and
+/// `joints.npy` and are not repeated in the JSON.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FrameLabels {
+    pub sequence: u32,
+    pub frame: u32,
+    /// World vertices `[hand][vertex]` (m).
+    #[serde(skip)]
+    pub vertices: [Vec<[f32; 3]>; 2],
+    /// World keypoints `[hand][keypoint]` (m).
+    #[serde(skip)]
+    pub keypoints: [[[f32; 3]; 21]; 2],
+    /// Headset pose, world ← head, 4×4 row-major.
+    pub head: Matrix4Rows,
+    pub cameras: Vec<CameraLabels>,
+    pub hands: [HandLabels; 2],
+    /// Distance (m) the hands were pushed apart to stop them interpenetrating (0: they did not touch).
+    pub collision_push_m: f64,
+    pub scene: SceneParams,
+}
+
+/// Everything about one hand asset that every frame uses.
+struct HandData<'a> {
+    asset: &'a HandAsset,
+    one_ring: OneRing,
+    clusters: BoneClusters,
+    keypoint_vertex: [Option<u32>; 21],
+}
+
+impl<'a> HandData<'a> {
+    fn new(asset: &'a HandAsset) -> Self {
+        let dominant = asset
+            .skin
+            .iter()
+            .map(|s| {
+                let k = (0..4).max_by(|&a, &b| s.weights[a].total_cmp(&s.weights[b])).expect("four slots");
+                s.bones[k]
+            })
+            .collect();
+        let keypoint_vertex = std::array::from_fn(|k| match asset.keypoints[k] {
+            Keypoint::Vertex(v) => Some(v),
+            Keypoint::BoneHead(_) => None,
+        });
+        HandData {
+            asset,
+            one_ring: OneRing::new(asset.mesh.positions.len(), &asset.mesh.triangles),
+            clusters: BoneClusters::new(dominant),
+            keypoint_vertex,
+        }
+    }
+}
+
+/// Makes the labels of any frame of a dataset.
+pub struct LabelGenerator<'a> {
+    seed: u64,
+    config: &'a LabelConfig,
+    rig: &'a Rig,
+    hands: [HandData<'a>; 2],
+    key_pose_names: Vec<String>,
+    motion: MotionContext<'a>,
+}
+
+impl<'a> LabelGenerator<'a> {
+    /// `assets` are `[left, right]`; `library` is made from the key pose set with [`KeyPoseLibrary::new`].
+    pub fn new(seed: u64, config: &'a LabelConfig, rig: &'a Rig, assets: [&'a HandAsset; 2], library: &'a KeyPoseLibrary) -> Result<Self, LabelError> {
+        if assets[0].side != crate::assets::HandSide::Left || assets[1].side != crate::assets::HandSide::Right {
+            return Err(LabelError::Sides);
+        }
+        config.scene.validate()?;
+        Ok(LabelGenerator {
+            seed,
+            config,
+            rig,
+            hands: assets.map(HandData::new),
+            key_pose_names: library.names.clone(),
+            motion: MotionContext::new(&config.motion, library, assets)?,
+        })
+    }
+
+    /// The labels of frame `frame` of `sequence`, computed alone.
+    pub fn frame(&self, sequence: u32, frame: u32) -> Result<FrameLabels, LabelError> {
+        self.frame_of(&SequencePlan::new(self.seed, sequence), &SceneParams::sample(&self.config.scene, self.seed, sequence), frame)
+    }
+
+    /// Every frame of `sequence`, in order.
+    pub fn sequence_frames(&self, sequence: u32) -> impl Iterator<Item = Result<FrameLabels, LabelError>> + '_ {
+        let plan = SequencePlan::new(self.seed, sequence);
+        let scene = SceneParams::sample(&self.config.scene, self.seed, sequence);
+        (0..self.config.motion.sequence_length).map(move |k| self.frame_of(&plan, &scene, k))
+    }
+
+    fn frame_of(&self, plan: &SequencePlan, scene: &SceneParams, frame: u32) -> Result<FrameLabels, LabelError> {
+        let states = plan.hands_at(&self.motion, frame);
+        let shapes = std::array::from_fn::<_, 2, _>(|h| states[h].shape.to_shape(self.hands[h].asset));
+        let mut posed = std::array::from_fn::<_, 2, _>(|h| self.hands[h].asset.pose(&states[h].pose, &shapes[h]));
+
+        let collision_hands: [CollisionHand; 2] = std::array::from_fn(|h| CollisionHand {
+            vertices: &posed[h].vertices,
+            triangles: &self.hands[h].asset.mesh.triangles,
+            clusters: &self.hands[h].clusters,
+            keypoints: &posed[h].keypoints,
+        });
+        let push = collision::resolve(&collision_hands).map_err(|source| LabelError::Collision { sequence: plan.sequence, frame, source })?;
+        let mut roots = [states[0].pose.root, states[1].pose.root];
+        if push.collided {
+            for (h, sign) in [(0, 1.0), (1, -1.0)] {
+                let d: Vector3<f64> = push.shift * sign;
+                let df = [d.x as f32, d.y as f32, d.z as f32];
+                let hand = &mut posed[h];
+                for p in hand.vertices.iter_mut().chain(hand.keypoints.iter_mut()) {
+                    for i in 0..3 {
+                        p[i] += df[i];
+                    }
+                }
+                roots[h].translation.vector += d;
+            }
+        }
+
+        let head = plan.head_at(&self.config.motion, f64::from(frame));
+        let geometry: [HandGeometry; 2] = std::array::from_fn(|h| HandGeometry {
+            vertices: &posed[h].vertices,
+            triangles: &self.hands[h].asset.mesh.triangles,
+            one_ring: &self.hands[h].one_ring,
+        });
+        let keypoints = Keypoints {
+            positions: [&posed[0].keypoints, &posed[1].keypoints],
+            vertex: [&self.hands[0].keypoint_vertex, &self.hands[1].keypoint_vertex],
+        };
+        let cameras = self
+            .rig
+            .cameras()
+            .iter()
+            .map(|camera| {
+                let camera_from_world = self.rig.world_from_camera(camera, &head).inverse();
+                let view = visibility::camera_view(camera, &camera_from_world, &geometry, &keypoints);
+                let i = camera.intrinsics();
+                let (width, height) = (i.width, i.height);
+                let bbox = std::array::from_fn(|h| {
+                    let mut b: Option<[f64; 4]> = None;
+                    for px in view.vertex_pixels[h].iter().flatten().filter(|p| i.contains(p)) {
+                        let [x, y] = spec_pixel(px);
+                        let e = b.get_or_insert([x, y, x, y]);
+                        *e = [e[0].min(x), e[1].min(y), e[2].max(x), e[3].max(y)];
+                    }
+                    b
+                });
+                CameraLabels {
+                    name: camera.name().to_string(),
+                    width,
+                    height,
+                    k: [[i.fx, 0.0, i.cx + 0.5], [0.0, i.fy, i.cy + 0.5], [0.0, 0.0, 1.0]],
+                    distortion: camera.model().name().to_string(),
+                    fov_max_deg: match camera.model() {
+                        CameraModel::Pinhole => None,
+                        CameraModel::FisheyeEquidistant { fov_max_deg } => Some(fov_max_deg),
+                    },
+                    t_cam_world: rows(&camera_from_world),
+                    keypoints_2d: view.keypoint_pixels.map(|hand| hand.map(|p| p.as_ref().map(spec_pixel))),
+                    keypoints_visible: view.keypoint_visible,
+                    verts_2d: view.vertex_pixels.map(|hand| hand.iter().map(|p| p.as_ref().map(spec_pixel)).collect()),
+                    verts_visible: view.vertex_visible,
+                    bbox,
+                }
+            })
+            .collect();
+
+        let hands = std::array::from_fn(|h| {
+            let state = &states[h];
+            // Joint angles are the same numbers for both sides; the left pose is the mirrored right one.
+            let right = match self.hands[h].asset.side {
+                crate::assets::HandSide::Right => state.pose.clone(),
+                crate::assets::HandSide::Left => state.pose.mirrored(),
+            };
+            HandLabels {
+                rotations: state.pose.rotations.iter().map(|q| [q.w, q.i, q.j, q.k]).collect(),
+                joint_angles: self.motion.key_poses.joint_angles(&right.rotations),
+                root: rows(&roots[h]),
+                shape: state.shape,
+                shape_target_weights: shapes[h].target_weights.clone(),
+                key_poses: state.blend.clone(),
+                key_pose_names: [self.key_pose_names[state.blend.from as usize].clone(), self.key_pose_names[state.blend.to as usize].clone()],
+            }
+        });
+        let [left, right] = posed;
+        Ok(FrameLabels {
+            sequence: plan.sequence,
+            frame,
+            keypoints: [left.keypoints, right.keypoints],
+            vertices: [left.vertices, right.vertices],
+            head: rows(&head),
+            cameras,
+            hands,
+            collision_push_m: 2.0 * push.shift.norm(),
+            scene: scene.clone(),
+        })
+    }
+}

@@ -1,0 +1,178 @@
+//! Key-pose interpolation: which two key poses a hand is between at a frame,
+//! and the eased per-bone slerp between them, kept within the joint limits.
+//!
+//! Segment `s` of a sequence covers frames `s·P … s·P + P − 1` (`P` =
+//! `segment_frames`); in it a hand moves from key pose `key(s)` to
+//! `key(s + 1)`, where `key(s)` is drawn uniformly from the set by the stream
+//! `(seed, KeyPose, sequence, hand, s)`. The blend weight is the smoothstep
+//! `3x² − 2x³` of `x = (frame − s·P) / P`, so a hand reaches each key pose
+//! with zero speed (no jumps in velocity either) and the largest change of
+//! any bone between frames is at most `1.5 / P` of the angle between the two
+//! key poses (smoothstep's largest slope is 1.5).
+//!
+//! Slerp of two rotations inside the joint limits can leave them slightly for
+//! bones with two or three degrees of freedom (the limits are boxes in
+//! flexion/abduction/twist angles, not in rotation space), so the result is
+//! decomposed into those angles ([`decompose`], the inverse of
+//! [`KeyPose::right_hand_rotations`]) and clamped to [`JOINT_LIMITS`].
+
+use nalgebra::{UnitQuaternion, Vector3};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::random::{stream, Tag};
+use crate::poses::{JointAngles, KeyPose, KeyPoseSet, JOINT_LIMITS};
+
+/// Which key poses a hand is between and how far along (labels record this).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KeyPoseBlend {
+    /// Index into the key pose set of the pose the segment starts from.
+    pub from: u32,
+    /// Index of the pose it moves to.
+    pub to: u32,
+    /// Eased weight of `to`, in [0, 1).
+    pub weight: f64,
+}
+
+/// The key poses, as right-hand local rotations, ready to interpolate.
+#[derive(Clone, Debug)]
+pub struct KeyPoseLibrary {
+    pub names: Vec<String>,
+    rotations: Vec<Vec<UnitQuaternion<f64>>>,
+    /// Per bone: the sign with which flexion and abduction enter the rotations about x and z.
+    signs: Vec<(f64, f64)>,
+}
+
+/// The rotation angles `(α, β, γ)` (radians) with `q = R_x(α) · R_z(β) · R_y(γ)`,
+/// for `|β| < 90°` (all joint limits are far inside).
+pub fn decompose(q: &UnitQuaternion<f64>) -> (f64, f64, f64) {
+    let m = q.to_rotation_matrix();
+    let m = m.matrix();
+    // R = Rx(α)Rz(β)Ry(γ) has R01 = −sin β, R21/R11 = tan α, R02/R00 = tan γ.
+    let beta = (-m[(0, 1)]).clamp(-1.0, 1.0).asin();
+    let alpha = m[(2, 1)].atan2(m[(1, 1)]);
+    let gamma = m[(0, 2)].atan2(m[(0, 0)]);
+    (alpha, beta, gamma)
+}
+
+/// The rotation of angles `(α, β, γ)`, the inverse of [`decompose`].
+fn compose(alpha: f64, beta: f64, gamma: f64) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_axis_angle(&Vector3::x_axis(), alpha)
+        * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), beta)
+        * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), gamma)
+}
+
+/// Smoothstep easing: 0 → 0, 1 → 1, zero slope at both ends.
+pub fn ease(x: f64) -> f64 {
+    x * x * (3.0 - 2.0 * x)
+}
+
+impl KeyPoseLibrary {
+    /// Prepares a key pose set. The signs of flexion and abduction about each
+    /// bone's axes are read off [`KeyPose::right_hand_rotations`] itself (a
+    /// positive unit angle per degree of freedom), so this inverse always
+    /// matches the poses module's convention.
+    pub fn new(set: &KeyPoseSet) -> Result<Self, super::MotionError> {
+        if set.poses.is_empty() {
+            return Err(super::MotionError::NoKeyPoses);
+        }
+        let bones = JOINT_LIMITS.len();
+        let probe = |dof: fn(&mut JointAngles)| {
+            let mut pose = KeyPose::flat("probe");
+            pose.joints.iter_mut().for_each(dof);
+            pose.right_hand_rotations()
+        };
+        let flex = probe(|a| a.flexion = 1.0);
+        let abd = probe(|a| a.abduction = 1.0);
+        let signs = (0..bones).map(|b| (flex[b].i.signum(), abd[b].k.signum())).collect();
+        Ok(KeyPoseLibrary {
+            names: set.poses.iter().map(|p| p.name.clone()).collect(),
+            rotations: set.poses.iter().map(KeyPose::right_hand_rotations).collect(),
+            signs,
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.names.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.names.is_empty()
+    }
+
+    /// The key pose of `hand` at the start of `segment`.
+    fn key(&self, seed: u64, sequence: u32, hand: usize, segment: u32) -> u32 {
+        let mut rng = stream(seed, Tag::KeyPose, &[u64::from(sequence), hand as u64, u64::from(segment)]);
+        rng.random_range(0..self.names.len() as u32)
+    }
+
+    /// Where `hand` is in the key-pose schedule at `frame`.
+    pub fn blend_at(&self, seed: u64, sequence: u32, hand: usize, frame: u32, segment_frames: u32) -> KeyPoseBlend {
+        let segment = frame / segment_frames;
+        let x = f64::from(frame % segment_frames) / f64::from(segment_frames);
+        KeyPoseBlend { from: self.key(seed, sequence, hand, segment), to: self.key(seed, sequence, hand, segment + 1), weight: ease(x) }
+    }
+
+    /// The joint angles (degrees, anatomical signs) of right-hand local rotations.
+    pub fn joint_angles(&self, rotations: &[UnitQuaternion<f64>]) -> Vec<JointAngles> {
+        rotations
+            .iter()
+            .zip(&self.signs)
+            .map(|(q, (sx, sz))| {
+                let (a, b, c) = decompose(q);
+                JointAngles { flexion: sx * a.to_degrees(), abduction: sz * b.to_degrees(), twist: c.to_degrees() }
+            })
+            .collect()
+    }
+
+    /// Right-hand local rotations of a blend: per-bone slerp, clamped to the joint limits.
+    pub fn right_hand_rotations(&self, blend: &KeyPoseBlend) -> Vec<UnitQuaternion<f64>> {
+        let (a, b) = (&self.rotations[blend.from as usize], &self.rotations[blend.to as usize]);
+        a.iter()
+            .zip(b)
+            .zip(JOINT_LIMITS.iter().zip(&self.signs))
+            .map(|((qa, qb), (limits, (sx, sz)))| {
+                let q = qa.try_slerp(qb, blend.weight, 1e-12).unwrap_or(*qa);
+                let (al, be, ga) = decompose(&q);
+                let clamp = |v: f64, s: f64, (lo, hi): (f64, f64)| (s * v.to_degrees()).clamp(lo, hi).to_radians() * s;
+                let (cl, cb, cg) = (clamp(al, *sx, limits.flexion), clamp(be, *sz, limits.abduction), clamp(ga, 1.0, limits.twist));
+                if (cl, cb, cg) == (al, be, ga) {
+                    q
+                } else {
+                    compose(cl, cb, cg)
+                }
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::poses::default_key_poses;
+
+    #[test]
+    fn decomposition_recovers_every_key_pose() {
+        let set = default_key_poses();
+        let lib = KeyPoseLibrary::new(&set).unwrap();
+        for (pose, rotations) in set.poses.iter().zip(&lib.rotations) {
+            for (b, (want, got)) in pose.joints.iter().zip(lib.joint_angles(rotations)).enumerate() {
+                let err = (want.flexion - got.flexion).abs().max((want.abduction - got.abduction).abs()).max((want.twist - got.twist).abs());
+                assert!(err < 1e-9, "{} bone {b}: {want:?} vs {got:?}", pose.name);
+            }
+        }
+    }
+
+    #[test]
+    fn segments_start_at_their_key_pose_and_end_at_the_next() {
+        let lib = KeyPoseLibrary::new(&default_key_poses()).unwrap();
+        let start = lib.blend_at(3, 5, 1, 40, 10);
+        assert_eq!(start.weight, 0.0);
+        let previous = lib.blend_at(3, 5, 1, 39, 10);
+        assert_eq!(previous.to, start.from, "a segment ends where the next begins");
+        assert!(previous.weight > 0.97 && previous.weight < 1.0);
+        for (q, key) in lib.right_hand_rotations(&start).iter().zip(&lib.rotations[start.from as usize]) {
+            assert!(q.angle_to(key) < 1e-9, "weight 0 is the key pose itself");
+        }
+    }
+}
