@@ -6,6 +6,7 @@
 //! land. The `synthgen` binary is a thin CLI over these modules.
 
 pub mod assets;
+pub mod dataset;
 pub mod fsutil;
 pub mod labels;
 pub mod motion;

@@ -5,6 +5,10 @@ use clap::{Parser, Subcommand};
 
 mod assets;
 mod blender;
+mod index;
+mod progress;
+mod split;
+mod verify;
 mod poses;
 mod refine;
 mod rigs;
@@ -29,6 +33,12 @@ pub enum Command {
     Blender(blender::BlenderArgs),
     /// Remove self- and hand–hand penetration from OBJ meshes (ARAP refinement).
     Refine(refine::RefineArgs),
+    /// Build shardindex.json from the shards present and report what is missing.
+    Index(index::IndexArgs),
+    /// Verify a dataset: checksums, samples, images, arrays, labels.
+    Verify(verify::VerifyArgs),
+    /// Split a dataset into train and test by whole sequences.
+    Split(split::SplitArgs),
 }
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -38,5 +48,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Rigs(args) => rigs::run(args),
         Command::Blender(args) => blender::run(args),
         Command::Refine(args) => refine::run(args),
+        Command::Index(args) => index::run(args),
+        Command::Verify(args) => verify::run(args),
+        Command::Split(args) => split::run(args),
 }
 }

@@ -1,0 +1,46 @@
+//! [`DatasetError`]: what can go wrong planning, resuming, indexing, verifying or splitting
+//! a dataset. Format-level problems stay [`dataset_spec::Error`]s (with their file, key and
+//! member) and travel as the source.
+
+use std::path::PathBuf;
+
+/// An error of the dataset stage. Messages name the flag, variable, file or field and say
+/// what was expected.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    /// A frame count (`--frames`) that is not a positive whole number with an optional
+    /// `k`/`M`/`G` suffix.
+    #[error("bad frame count {text:?}: {reason} (expected a positive whole number such as 200, 10k, 2.5k or 1M)")]
+    BadFrames { text: String, reason: String },
+    /// Counts that the format cannot hold (zero frames per sequence, too many sequences).
+    #[error("cannot plan the dataset")]
+    Plan(#[source] dataset_spec::Error),
+    /// A task index or count (flag or scheduler variable) that is not usable.
+    #[error("bad task assignment: {detail}")]
+    BadTask { detail: String },
+    /// The output directory holds a dataset with a different description.
+    #[error(
+        "{} holds a dataset of a different configuration; nothing was changed. Differing fields: {}. \
+         Use another --out directory, or delete that one to start over",
+        root.display(), fields.join(", ")
+    )]
+    ConfigMismatch { root: PathBuf, fields: Vec<String> },
+    /// A file or directory could not be read or written.
+    #[error("{}: {what}", path.display())]
+    Io { path: PathBuf, what: &'static str, #[source] source: std::io::Error },
+    /// The dataset format reported an error (it names the file, key and member).
+    #[error(transparent)]
+    Format(#[from] dataset_spec::Error),
+    /// A dataset without `shardindex.json` where one is needed.
+    #[error("{} has no shardindex.json; run `synthgen index {}` first", root.display(), root.display())]
+    NoIndex { root: PathBuf },
+    /// A test-split size outside what the dataset allows.
+    #[error("bad test split {text:?}: {reason}")]
+    BadSplit { text: String, reason: String },
+}
+
+impl DatasetError {
+    pub(crate) fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
+        DatasetError::Io { path: path.into(), what, source }
+    }
+}
