@@ -11,6 +11,7 @@ mod split;
 mod verify;
 mod poses;
 mod refine;
+mod render;
 mod rigs;
 
 /// Synthetic egocentric two-hand dataset generator and its reference model.
@@ -39,6 +40,8 @@ pub enum Command {
     Verify(verify::VerifyArgs),
     /// Split a dataset into train and test by whole sequences.
     Split(split::SplitArgs),
+    /// Generate a dataset (`--labels-only`: the labels without images, no Blender).
+    Render(render::RenderArgs),
 }
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -51,5 +54,6 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Index(args) => index::run(args),
         Command::Verify(args) => verify::run(args),
         Command::Split(args) => split::run(args),
+        Command::Render(args) => render::run(args),
 }
 }

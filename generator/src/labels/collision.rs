@@ -1,24 +1,33 @@
 //! Hand–hand collision: detect interpenetration of the two posed meshes and
 //! resolve it by pushing the hands apart.
 //!
-//! **Detection** is exact in the sense of [`handmesh::penetration`]: the hands
-//! interpenetrate when a vertex of one lies inside the other's capped solid
-//! (winding number ≥ 1, [`handmesh::Solid::contains`]). A cheap prefilter runs
-//! first: bounding spheres of each bone's vertices (centre and radius from the
-//! posed mesh, grown by [`SPHERE_MARGIN`]). Only vertices of one hand inside an
-//! overlapping sphere of the other are tested, and when no spheres overlap the
-//! solids are never built. Most frames stop there.
+//! **Detection** follows [`handmesh::penetration`]: the hands interpenetrate
+//! when a vertex of one lies inside the other's solid, its mesh with the
+//! forearm cut capped by a fan from the loop's centroid (winding number ≥ 1).
+//! A cheap prefilter runs first: bounding spheres of each bone's vertices
+//! (centre and radius from the posed mesh, grown by [`SPHERE_MARGIN`]). Only
+//! vertices of one hand inside an overlapping sphere of the other are tested,
+//! and when no spheres overlap nothing else is built.
 //!
-//! **Resolution** moves both hands rigidly, each by half the separation, along
-//! the line between the centroids of their keypoints (the hands without their
-//! forearms), in opposite directions. The separation is the smallest found by
+//! The inside test is [`InsideGrid`]: the winding number along the ray in +z,
+//! from triangles binned by their xy footprint. Building it is one pass over
+//! the triangles (≈ 10× cheaper than [`handmesh::Solid`]'s topology, normals and
+//! BVH, which matters because touching hands are common), and the top-left
+//! fill rule counts a ray through a shared edge or vertex exactly once, so one
+//! ray suffices instead of a vote of several. The tests check the result with
+//! `handmesh`'s own penetration test.
+//!
+//! **Resolution** moves both hands rigidly, each by half the separation, in
+//! opposite directions along the line between the centroids of their keypoints
+//! (the hands without their forearms), or along the vertical or the third axis
+//! perpendicular to both when that push is shorter (a forearm lying along the
+//! line between the hands would otherwise need a long push). The separation is the smallest found by
 //! doubling from [`MIN_STEP`] and then bisecting to [`RESOLUTION`]; the value
 //! returned is always one that was tested clear. The solids are built once,
 //! for the unmoved meshes, and the query points are shifted instead, so a
 //! search costs a few rounds of inside tests. Everything is a function of the
 //! two meshes alone, hence deterministic per frame.
 
-use handmesh::{Solid, TriMesh};
 use nalgebra::Vector3;
 
 /// Added to every bone sphere's radius (m), so the spheres bound the skin
@@ -29,7 +38,7 @@ pub const MIN_STEP: f64 = 0.002;
 /// Bisection stops when the bracket is this narrow (m).
 pub const RESOLUTION: f64 = 0.0005;
 /// Separations beyond this (m) mean something else is wrong.
-pub const MAX_SEPARATION: f64 = 0.5;
+pub const MAX_SEPARATION: f64 = 1.0;
 
 type V3 = Vector3<f64>;
 
@@ -74,6 +83,124 @@ pub struct CollisionHand<'a> {
     pub triangles: &'a [[u32; 3]],
     pub clusters: &'a BoneClusters,
     pub keypoints: &'a [[f32; 3]; 21],
+    /// The mesh's boundary loops (the forearm cut), capped for the inside test.
+    pub boundary_loops: &'a [Vec<u32>],
+}
+
+/// Cells per side of an [`InsideGrid`].
+const CELLS: usize = 48;
+
+/// A closed surface's triangles binned by their footprint in the xy plane,
+/// for winding numbers along +z.
+pub struct InsideGrid {
+    lo: [f64; 2],
+    cell: [f64; 2],
+    start: Vec<u32>,
+    items: Vec<u32>,
+    /// Corners of each triangle (mesh triangles, then the caps).
+    triangles: Vec<[V3; 3]>,
+}
+
+/// Twice the signed area of (a, b, p) in xy: > 0 when p is left of a → b.
+fn edge(a: &V3, b: &V3, p: &V3) -> f64 {
+    (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x)
+}
+
+/// Whether a point exactly on edge a → b of a counter-clockwise (in xy)
+/// triangle belongs to it: the top-left rule, so that of two triangles
+/// sharing the edge exactly one owns it.
+fn owns_edge(a: &V3, b: &V3) -> bool {
+    let (dx, dy) = (b.x - a.x, b.y - a.y);
+    dy < 0.0 || (dy == 0.0 && dx > 0.0)
+}
+
+impl InsideGrid {
+    pub fn new(hand: &CollisionHand) -> Self {
+        let mut triangles: Vec<[V3; 3]> = hand.triangles.iter().map(|t| t.map(|v| point(&hand.vertices[v as usize]))).collect();
+        for lp in hand.boundary_loops {
+            let c = lp.iter().map(|&v| point(&hand.vertices[v as usize])).sum::<V3>() / lp.len() as f64;
+            for k in 0..lp.len() {
+                let (a, b) = (point(&hand.vertices[lp[k] as usize]), point(&hand.vertices[lp[(k + 1) % lp.len()] as usize]));
+                triangles.push([b, a, c]);
+            }
+        }
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for p in triangles.iter().flatten() {
+            for i in 0..2 {
+                lo[i] = lo[i].min(p[i]);
+                hi[i] = hi[i].max(p[i]);
+            }
+        }
+        let cell = [(hi[0] - lo[0]).max(1e-9) / CELLS as f64, (hi[1] - lo[1]).max(1e-9) / CELLS as f64];
+        let mut grid = InsideGrid { lo, cell, start: vec![0; CELLS * CELLS + 1], items: Vec::new(), triangles };
+        let rect = |g: &InsideGrid, t: &[V3; 3]| {
+            let r = |i: usize| {
+                let a = t.iter().map(|p| p[i]).fold(f64::INFINITY, f64::min);
+                let b = t.iter().map(|p| p[i]).fold(f64::NEG_INFINITY, f64::max);
+                (g.index(a, i), g.index(b, i))
+            };
+            (r(0), r(1))
+        };
+        let rects: Vec<_> = grid.triangles.iter().map(|t| rect(&grid, t)).collect();
+        for &((x0, x1), (y0, y1)) in &rects {
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    grid.start[y * CELLS + x + 1] += 1;
+                }
+            }
+        }
+        for i in 0..CELLS * CELLS {
+            grid.start[i + 1] += grid.start[i];
+        }
+        let mut fill = grid.start.clone();
+        grid.items = vec![0; grid.start[CELLS * CELLS] as usize];
+        for (t, &((x0, x1), (y0, y1))) in rects.iter().enumerate() {
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    grid.items[fill[y * CELLS + x] as usize] = t as u32;
+                    fill[y * CELLS + x] += 1;
+                }
+            }
+        }
+        grid
+    }
+
+    fn index(&self, v: f64, axis: usize) -> usize {
+        (((v - self.lo[axis]) / self.cell[axis]).floor().max(0.0) as usize).min(CELLS - 1)
+    }
+
+    /// The winding number of the surface around `p`: exits minus entries of the ray `p + t·z`, `t > 0`.
+    pub fn winding(&self, p: V3) -> i32 {
+        if p.x < self.lo[0] || p.y < self.lo[1] || p.x > self.lo[0] + self.cell[0] * CELLS as f64 || p.y > self.lo[1] + self.cell[1] * CELLS as f64 {
+            return 0;
+        }
+        let c = self.index(p.y, 1) * CELLS + self.index(p.x, 0);
+        let mut w = 0;
+        for &t in &self.items[self.start[c] as usize..self.start[c + 1] as usize] {
+            let [a, b, d] = &self.triangles[t as usize];
+            let area = edge(a, b, d);
+            if area == 0.0 {
+                continue; // Edge-on in xy: the ray runs along it, not through it.
+            }
+            // Counter-clockwise corners in xy; a clockwise triangle faces −z.
+            let (a, b, d, facing) = if area > 0.0 { (a, b, d, 1) } else { (a, d, b, -1) };
+            let inside = |u: &V3, v: &V3| {
+                let e = edge(u, v, &p);
+                e > 0.0 || (e == 0.0 && owns_edge(u, v))
+            };
+            if !(inside(a, b) && inside(b, d) && inside(d, a)) {
+                continue;
+            }
+            // Height of the triangle's plane above p, by barycentric weights.
+            let (wa, wb, wd) = (edge(b, d, &p), edge(d, a, &p), edge(a, b, &p));
+            let z = (wa * a.z + wb * b.z + wd * d.z) / (wa + wb + wd);
+            if z > p.z {
+                // A counter-clockwise (in xy) outward triangle has its normal along +z: the ray exits there.
+                w += facing;
+            }
+        }
+        w
+    }
 }
 
 /// How a collision was resolved.
@@ -88,9 +215,7 @@ pub struct Resolution {
 /// Why a collision could not be resolved.
 #[derive(Debug, thiserror::Error)]
 pub enum CollisionError {
-    #[error("hand {hand}'s posed mesh is not a valid solid: {source}")]
-    Solid { hand: usize, source: handmesh::inside::SolidError },
-    #[error("the hands still interpenetrate when pushed MAX_SEPARATION (0.5 m) apart; the posed meshes are broken")]
+    #[error("the hands still interpenetrate when pushed MAX_SEPARATION (1 m) apart along any of the tried axes; the posed meshes are broken")]
     Unresolvable,
 }
 
@@ -130,12 +255,12 @@ fn candidates(hands: &[CollisionHand; 2], shift: V3) -> [Vec<usize>; 2] {
 }
 
 /// Whether any candidate vertex of one hand, moved by its shift, lies inside the other (unmoved) solid.
-fn penetrates(hands: &[CollisionHand; 2], solids: &[Solid; 2], shift: V3) -> bool {
+fn penetrates(hands: &[CollisionHand; 2], solids: &[InsideGrid; 2], shift: V3) -> bool {
     let cand = candidates(hands, shift);
     (0..2).any(|h| {
         let sign = if h == 0 { 1.0 } else { -1.0 };
         // Hand h moves by sign·shift and the other by −sign·shift: relative to the other, 2·sign·shift.
-        cand[h].iter().any(|&v| solids[1 - h].contains(point(&hands[h].vertices[v]) + shift * (2.0 * sign)))
+        cand[h].iter().any(|&v| solids[1 - h].winding(point(&hands[h].vertices[v]) + shift * (2.0 * sign)) >= 1)
     })
 }
 
@@ -145,32 +270,48 @@ pub fn resolve(hands: &[CollisionHand; 2]) -> Result<Resolution, CollisionError>
     if candidates(hands, V3::zeros()).iter().all(Vec::is_empty) {
         return Ok(none);
     }
-    let solid = |h: usize| {
-        Solid::new(&TriMesh::new(hands[h].vertices.to_vec(), hands[h].triangles.to_vec())).map_err(|source| CollisionError::Solid { hand: h, source })
-    };
-    let solids = [solid(0)?, solid(1)?];
+    let solids = [InsideGrid::new(&hands[0]), InsideGrid::new(&hands[1])];
     if !penetrates(hands, &solids, V3::zeros()) {
         return Ok(none);
     }
     let centroid = |h: usize| hands[h].keypoints.iter().map(point).sum::<V3>() / 21.0;
     // Unit direction from hand 1 to hand 0; each hand moves half the separation.
-    let dir = (centroid(0) - centroid(1)).try_normalize(1e-9).unwrap_or_else(V3::x);
-    let shift = |separation: f64| dir * (0.5 * separation);
+    let line = (centroid(0) - centroid(1)).try_normalize(1e-9).unwrap_or_else(V3::x);
+    // The line between the hands first; a forearm lying along it can make that push long,
+    // so the vertical and the third axis are tried too and the shortest push wins.
+    let vertical = (V3::y() - line * line.y).try_normalize(1e-9).unwrap_or_else(V3::z);
+    let third = line.cross(&vertical);
+    let mut best: Option<(f64, V3)> = None;
+    for axis in [line, vertical, -vertical, third, -third] {
+        let limit = best.map_or(MAX_SEPARATION, |(d, _)| d);
+        if let Some(d) = separation(hands, &solids, axis, limit) {
+            if best.is_none_or(|(b, _)| d < b) {
+                best = Some((d, axis));
+            }
+        }
+    }
+    let (d, axis) = best.ok_or(CollisionError::Unresolvable)?;
+    Ok(Resolution { shift: axis * (0.5 * d), collided: true })
+}
+
+/// The smallest separation (to [`RESOLUTION`]) along `axis` that clears the hands, if one up to `limit` does.
+fn separation(hands: &[CollisionHand; 2], solids: &[InsideGrid; 2], axis: V3, limit: f64) -> Option<f64> {
+    let shift = |separation: f64| axis * (0.5 * separation);
     let (mut lo, mut hi) = (0.0, MIN_STEP);
-    while penetrates(hands, &solids, shift(hi)) {
+    while penetrates(hands, solids, shift(hi)) {
         lo = hi;
         hi *= 2.0;
-        if hi > MAX_SEPARATION {
-            return Err(CollisionError::Unresolvable);
+        if lo >= limit {
+            return None;
         }
     }
     while hi - lo > RESOLUTION {
         let mid = 0.5 * (lo + hi);
-        if penetrates(hands, &solids, shift(mid)) {
+        if penetrates(hands, solids, shift(mid)) {
             lo = mid;
         } else {
             hi = mid;
         }
     }
-    Ok(Resolution { shift: shift(hi), collided: true })
+    Some(hi)
 }

@@ -171,6 +171,7 @@ struct HandData<'a> {
     one_ring: OneRing,
     clusters: BoneClusters,
     keypoint_vertex: [Option<u32>; 21],
+    boundary_loops: Vec<Vec<u32>>,
 }
 
 impl<'a> HandData<'a> {
@@ -192,6 +193,7 @@ impl<'a> HandData<'a> {
             one_ring: OneRing::new(asset.mesh.positions.len(), &asset.mesh.triangles),
             clusters: BoneClusters::new(dominant),
             keypoint_vertex,
+            boundary_loops: handmesh::Topology::new(&asset.mesh).boundary_loops(),
         }
     }
 }
@@ -245,6 +247,7 @@ impl<'a> LabelGenerator<'a> {
             triangles: &self.hands[h].asset.mesh.triangles,
             clusters: &self.hands[h].clusters,
             keypoints: &posed[h].keypoints,
+            boundary_loops: &self.hands[h].boundary_loops,
         });
         let push = collision::resolve(&collision_hands).map_err(|source| LabelError::Collision { sequence: plan.sequence, frame, source })?;
         let mut roots = [states[0].pose.root, states[1].pose.root];

@@ -1,0 +1,246 @@
+//! The label stage: determinism, joint limits, smoothness, no hand–hand
+//! interpenetration, hands in view, and the labels-only dataset.
+
+use std::sync::OnceLock;
+
+use handmesh::penetration::penetrations_into;
+use handmesh::{Solid, TriMesh};
+use synthgen::assets::{HandAsset, HandSide};
+use synthgen::labels::{FrameLabels, LabelConfig, LabelGenerator};
+use synthgen::motion::keyframes::{ease, KeyPoseLibrary};
+use synthgen::poses::{default_key_poses, KeyPose};
+use synthgen::rig::{self, Rig};
+
+struct Fixture {
+    assets: [HandAsset; 2],
+    library: KeyPoseLibrary,
+    rig: Rig,
+}
+
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| Fixture {
+        assets: [HandAsset::default_hand(HandSide::Left).unwrap(), HandAsset::default_hand(HandSide::Right).unwrap()],
+        library: KeyPoseLibrary::new(&default_key_poses()).unwrap(),
+        rig: rig::preset("stereo-headset").unwrap(),
+    })
+}
+
+fn config(sequence_length: u32) -> LabelConfig {
+    let mut c = LabelConfig::default();
+    c.motion.sequence_length = sequence_length;
+    c.scene.hdris = vec!["a".into(), "b".into()];
+    c
+}
+
+fn generator<'a>(seed: u64, config: &'a LabelConfig) -> LabelGenerator<'a> {
+    let f = fixture();
+    LabelGenerator::new(seed, config, &f.rig, [&f.assets[0], &f.assets[1]], &f.library).unwrap()
+}
+
+fn frames(seed: u64, config: &LabelConfig, sequences: std::ops::Range<u32>) -> Vec<FrameLabels> {
+    let g = generator(seed, config);
+    sequences.flat_map(|s| g.sequence_frames(s).map(Result::unwrap).collect::<Vec<_>>()).collect()
+}
+
+#[test]
+fn frames_are_pure_functions_of_seed_sequence_and_frame() {
+    let c = config(60);
+    let a = frames(11, &c, 3..4);
+    let b = frames(11, &c, 3..4);
+    assert_eq!(a, b, "two runs give identical frames");
+    let g = generator(11, &c);
+    for k in [0u32, 1, 9, 10, 33, 59] {
+        assert_eq!(g.frame(3, k).unwrap(), a[k as usize], "frame {k} alone equals frame {k} in its sequence");
+    }
+    let other = generator(12, &c).frame(3, 33).unwrap();
+    assert_ne!(other.vertices, a[33].vertices, "another seed gives another frame");
+}
+
+#[test]
+fn joints_stay_within_limits_and_move_smoothly() {
+    let c = config(300);
+    let all = frames(5, &c, 0..2);
+    let lib = &fixture().library;
+    let set = default_key_poses();
+    // Largest per-frame change the schedule allows: smoothstep's largest step times the
+    // largest angle between two key poses of any bone.
+    let p = c.motion.segment_frames;
+    let step = (0..p).map(|j| ease(f64::from(j + 1) / f64::from(p)) - ease(f64::from(j) / f64::from(p))).fold(0.0, f64::max);
+    let rotations: Vec<_> = set.poses.iter().map(KeyPose::right_hand_rotations).collect();
+    let widest = rotations.iter().flat_map(|a| rotations.iter().map(move |b| a.iter().zip(b).map(|(x, y)| x.angle_to(y)).fold(0.0, f64::max))).fold(0.0, f64::max);
+    let bound = step * widest * 1.02;
+    let mut largest = 0f64;
+    for pair in all.windows(2) {
+        let [a, b] = pair else { unreachable!() };
+        for h in 0..2 {
+            let pose = KeyPose { name: "frame".into(), joints: b.hands[h].joint_angles.clone() };
+            assert_eq!(pose.limit_violation(), None, "sequence {} frame {} hand {h}", b.sequence, b.frame);
+            if a.sequence != b.sequence {
+                continue;
+            }
+            for (qa, qb) in a.hands[h].rotations.iter().zip(&b.hands[h].rotations) {
+                let dot = (qa[0] * qb[0] + qa[1] * qb[1] + qa[2] * qb[2] + qa[3] * qb[3]).abs().min(1.0);
+                largest = largest.max(2.0 * dot.acos());
+            }
+        }
+    }
+    assert!(largest <= bound, "largest per-frame joint change {:.2}° exceeds the bound {:.2}°", largest.to_degrees(), bound.to_degrees());
+    assert!(largest.to_degrees() < 30.0, "{:.2}°", largest.to_degrees());
+    assert_eq!(lib.len(), set.poses.len());
+}
+
+fn aabb(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
+    points.iter().fold(([f32::MAX; 3], [f32::MIN; 3]), |(lo, hi), p| (std::array::from_fn(|i| lo[i].min(p[i])), std::array::from_fn(|i| hi[i].max(p[i]))))
+}
+
+#[test]
+fn hands_never_interpenetrate() {
+    let c = config(500);
+    let all = frames(1, &c, 0..4);
+    let f = fixture();
+    let (mut checked, mut pushed) = (0, 0);
+    for frame in &all {
+        if frame.collision_push_m > 0.0 {
+            pushed += 1;
+        }
+        let (a, b) = (aabb(&frame.vertices[0]), aabb(&frame.vertices[1]));
+        if (0..3).any(|i| a.1[i] < b.0[i] || b.1[i] < a.0[i]) {
+            continue; // Disjoint boxes cannot interpenetrate.
+        }
+        checked += 1;
+        let solid = |h: usize| Solid::new(&TriMesh::new(frame.vertices[h].clone(), f.assets[h].mesh.triangles.clone())).unwrap();
+        let (left, right) = (solid(0), solid(1));
+        let inside = penetrations_into(&left, &right).len() + penetrations_into(&right, &left).len();
+        assert_eq!(inside, 0, "sequence {} frame {}: {inside} vertices inside the other hand", frame.sequence, frame.frame);
+    }
+    eprintln!("{} frames, {checked} with overlapping boxes checked exactly, {pushed} pushed apart", all.len());
+    assert!(pushed >= 30, "the hands should often touch and be pushed apart; only {pushed} of {} frames", all.len());
+}
+
+#[test]
+fn keypoints_and_hands_are_in_the_stereo_views() {
+    let c = config(500);
+    let all = frames(2, &c, 0..2);
+    let (mut all_keypoints, mut most_vertices, mut visible_keypoints) = (0usize, 0usize, 0usize);
+    for frame in &all {
+        let mut keypoints_in = true;
+        let mut vertices_in = true;
+        for cam in &frame.cameras {
+            let inside = |p: &Option<[f64; 2]>| p.is_some_and(|[x, y]| x >= 0.0 && y >= 0.0 && x <= f64::from(cam.width) && y <= f64::from(cam.height));
+            keypoints_in &= cam.keypoints_2d.iter().flatten().all(inside);
+            for h in 0..2 {
+                let n = cam.verts_2d[h].iter().filter(|p| inside(p)).count();
+                vertices_in &= n * 2 > cam.verts_2d[h].len();
+                visible_keypoints += cam.keypoints_visible[h].iter().filter(|&&v| v).count();
+            }
+        }
+        all_keypoints += usize::from(keypoints_in);
+        most_vertices += usize::from(vertices_in);
+    }
+    let n = all.len() as f64;
+    let (kp, mv) = (all_keypoints as f64 / n, most_vertices as f64 / n);
+    let vis = visible_keypoints as f64 / (n * 2.0 * 42.0);
+    eprintln!("all 42 keypoints in both views: {:.1}% of frames; over half of each hand's vertices in both views: {:.1}%; keypoints visible: {:.1}%", 100.0 * kp, 100.0 * mv, 100.0 * vis);
+    assert!(kp >= 0.9, "all keypoints in both views in only {:.1}% of frames", 100.0 * kp);
+    assert!(mv >= 0.9, "most of both hands in both views in only {:.1}% of frames", 100.0 * mv);
+    assert!(vis > 0.3 && vis < 0.95, "visible keypoint fraction {vis:.3} is implausible for two hands with self-occlusion");
+}
+
+#[test]
+fn visibility_matches_brute_force_ray_casting() {
+    let c = config(40);
+    let g = generator(3, &c);
+    let f = fixture();
+    for k in [0u32, 17, 39] {
+        let frame = g.frame(0, k).unwrap();
+        for (ci, cam) in frame.cameras.iter().enumerate() {
+            let t = cam.t_cam_world;
+            let to_cam = |p: &[f32; 3]| -> [f64; 3] {
+                let p = p.map(f64::from);
+                std::array::from_fn(|r| t[r][0] * p[0] + t[r][1] * p[1] + t[r][2] * p[2] + t[r][3])
+            };
+            let tris: Vec<(usize, usize, [[f64; 3]; 3])> = (0..2)
+                .flat_map(|h| f.assets[h].mesh.triangles.iter().enumerate().map(move |(i, tri)| (h, i, tri.map(|v| v as usize))))
+                .map(|(h, i, tri)| (h, i, tri.map(|v| to_cam(&frame.vertices[h][v]))))
+                .collect();
+            let mut disagree = 0;
+            let mut tested = 0;
+            for h in 0..2 {
+                for v in (0..frame.vertices[h].len()).step_by(13) {
+                    let Some([x, y]) = cam.verts_2d[h][v] else { continue };
+                    if !(x >= 0.0 && y >= 0.0 && x <= f64::from(cam.width) && y <= f64::from(cam.height)) {
+                        assert!(!cam.verts_visible[h][v]);
+                        continue;
+                    }
+                    let p = to_cam(&frame.vertices[h][v]);
+                    let len = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+                    let own = |i: usize| f.assets[h].mesh.triangles[i].contains(&(v as u32));
+                    let blocked = tris.iter().any(|&(th, i, tri)| !(th == h && own(i)) && hit(p, tri).is_some_and(|s| s < 1.0 - 1e-3 / len));
+                    tested += 1;
+                    disagree += usize::from(blocked == cam.verts_visible[h][v]);
+                }
+            }
+            // f32 against f64 ray tests may differ for rays that graze an edge.
+            assert!(disagree * 200 <= tested, "frame {k} camera {ci}: {disagree} of {tested} vertices disagree with brute force");
+        }
+    }
+}
+
+/// Möller–Trumbore from the origin along `d` (f64 reference).
+fn hit(d: [f64; 3], [a, b, c]: [[f64; 3]; 3]) -> Option<f64> {
+    let sub = |x: [f64; 3], y: [f64; 3]| [x[0] - y[0], x[1] - y[1], x[2] - y[2]];
+    let cross = |x: [f64; 3], y: [f64; 3]| [x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]];
+    let dot = |x: [f64; 3], y: [f64; 3]| x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
+    let (e1, e2) = (sub(b, a), sub(c, a));
+    let p = cross(d, e2);
+    let det = dot(e1, p);
+    if det.abs() < 1e-15 {
+        return None;
+    }
+    let s = [-a[0], -a[1], -a[2]];
+    let u = dot(s, p) / det;
+    let q = cross(s, e1);
+    let v = dot(d, q) / det;
+    let t = dot(e2, q) / det;
+    (u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t > 0.0).then_some(t)
+}
+
+#[test]
+fn labels_only_render_writes_a_readable_dataset() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("data");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_synthgen"))
+        .args(["render", "--labels-only", "--frames", "30", "--sequence-length", "20", "--seed", "9", "--hdri", "a", "--hdri", "b", "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let manifest = dataset_spec::DatasetManifest::read(&out).unwrap();
+    assert_eq!((manifest.seed, manifest.counts.sequences, manifest.counts.frames), (9, 2, 30));
+    let c = config(20);
+    let g = generator(9, &c);
+    for (sequence, frames) in [(0u32, 20usize), (1, 10)] {
+        let mut reader = dataset_spec::ShardReader::open(&dataset_spec::shard_path(&out, sequence)).unwrap();
+        let samples: Vec<_> = reader.by_ref().map(Result::unwrap).collect();
+        assert_eq!(samples.len(), frames);
+        for k in [0, frames - 1] {
+            let sample = &samples[k];
+            let expected = g.frame(sequence, k as u32).unwrap();
+            assert_eq!(sample.verts().unwrap(), expected.vertices);
+            assert_eq!(sample.joints().unwrap(), expected.keypoints.map(|h| h.to_vec()));
+            let labels: FrameLabels = sample.labels().unwrap();
+            assert_eq!((labels.sequence, labels.frame), (sequence, k as u32));
+            assert_eq!(labels.scene, expected.scene);
+            assert_eq!(labels.hands[1].key_poses, expected.hands[1].key_poses);
+            for (a, b) in labels.cameras.iter().zip(&expected.cameras) {
+                assert_eq!((&a.verts_visible, &a.keypoints_visible, &a.name), (&b.verts_visible, &b.keypoints_visible, &b.name));
+            }
+            // Every field, through the same JSON parser (serde_json may round floats by an ulp on parsing).
+            let stored: serde_json::Value = sample.labels().unwrap();
+            let expected_json = dataset_spec::codec::encode_labels(&expected).unwrap();
+            assert_eq!(stored, dataset_spec::codec::decode_labels::<serde_json::Value>(&expected_json).unwrap());
+        }
+        reader.finish().unwrap();
+    }
+}
