@@ -10,9 +10,7 @@ pub mod dataset;
 pub mod fsutil;
 pub mod labels;
 pub mod motion;
-pub mod render;
 pub mod poses;
+pub mod render;
 pub mod rig;
 pub mod scene;
-
-

@@ -4,12 +4,12 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod assets;
+mod poses;
 mod blender;
 mod index;
 mod progress;
 mod split;
 mod verify;
-mod poses;
 mod refine;
 mod render;
 mod rigs;
@@ -55,5 +55,5 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Verify(args) => verify::run(args),
         Command::Split(args) => split::run(args),
         Command::Render(args) => render::run(args),
-}
+    }
 }
