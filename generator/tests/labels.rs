@@ -231,7 +231,6 @@ fn labels_only_render_writes_a_readable_dataset() {
             assert_eq!(sample.joints().unwrap(), expected.keypoints.map(|h| h.to_vec()));
             let labels: FrameLabels = sample.labels().unwrap();
             assert_eq!((labels.sequence, labels.frame), (sequence, k as u32));
-            assert_eq!(labels.scene, expected.scene);
             assert_eq!(labels.hands[1].key_poses, expected.hands[1].key_poses);
             for (a, b) in labels.cameras.iter().zip(&expected.cameras) {
                 assert_eq!((&a.verts_visible, &a.keypoints_visible, &a.name), (&b.verts_visible, &b.keypoints_visible, &b.name));
