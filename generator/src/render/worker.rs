@@ -4,6 +4,7 @@ use std::fs::{File, OpenOptions};
 use std::io::{self, BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, ChildStdout, Stdio};
+use std::time::{Duration, Instant};
 
 use super::protocol::{self, FrameDone, FrameRequest, Hello, Reply, SceneSetup};
 use super::provision::{Blender, BLENDER_SERIES};
@@ -44,6 +45,9 @@ pub enum WorkerError {
     #[error("Blender worker failed {during}: {message}; traceback in its log {}", log.display())]
     Python { message: String, during: &'static str, log: PathBuf },
 }
+
+/// How long a worker whose pipe broke is given to become reapable.
+const EXIT_GRACE: Duration = Duration::from_secs(5);
 
 /// A started worker.
 ///
@@ -151,13 +155,22 @@ impl Worker {
 
     /// The error for a worker whose pipe broke: its exit status when it died, else the I/O
     /// error itself.
+    ///
+    /// A dying process closes its pipes a moment before it can be reaped, so a broken pipe
+    /// waits briefly for the exit status instead of racing it.
     fn broken(&mut self, source: io::Error, during: &'static str) -> WorkerError {
         if source.kind() == io::ErrorKind::InvalidData {
             return WorkerError::Io { during, log: self.log.clone(), source };
         }
-        match self.child.try_wait() {
-            Ok(Some(_)) | Err(_) => self.exited(during),
-            Ok(None) => WorkerError::Io { during, log: self.log.clone(), source },
+        let deadline = Instant::now() + EXIT_GRACE;
+        loop {
+            match self.child.try_wait() {
+                Ok(Some(_)) | Err(_) => return self.exited(during),
+                Ok(None) if Instant::now() >= deadline => {
+                    return WorkerError::Io { during, log: self.log.clone(), source };
+                }
+                Ok(None) => std::thread::sleep(Duration::from_millis(10)),
+            }
         }
     }
 
