@@ -7,11 +7,11 @@
 //! triangle can only block a ray whose pixel lies inside the triangle's
 //! projection, so binning the triangles by the image tiles their projection
 //! covers is an exact broad phase for exactly these rays: each ray is tested
-//! against the few triangles of its tile (the depth complexity there, about
-//! 5–20), with no tree to descend. Building the grid is one pass over the
-//! triangles, cheaper than building a BVH of posed meshes every frame (which
-//! is what a general BVH would need, the meshes deform). The narrow phase is a
-//! plain Möller–Trumbore ray–triangle test in the camera frame.
+//! against the few dozen triangles of its tile, with no tree to descend.
+//! Building the grid is one pass over the triangles, cheaper than building a
+//! BVH of posed meshes every frame (which is what a general BVH would need, the
+//! meshes deform). The narrow phase uses the common origin too: three dot
+//! products with precomputed edge-plane normals decide a hit ([`Prepared`]).
 //!
 //! Projections of a triangle's corners bound its image exactly for a pinhole
 //! camera; for a fisheye the edges bow slightly, covered by a margin of a few
@@ -39,8 +39,10 @@ use crate::rig::{project, Camera, CameraModel};
 /// How far (m) in front of a vertex a surface must be to hide it.
 pub const OCCLUSION_EPSILON: f32 = 1e-3;
 
-/// Tile edge of the broad-phase grid, in pixels.
-const TILE: f64 = 8.0;
+/// Tile edge of the broad-phase grid, in pixels. Hand triangles project to a
+/// few pixels at working distances; 4-pixel tiles keep about 40 triangles per
+/// ray (8-pixel tiles had 350).
+const TILE: f64 = 4.0;
 
 /// One hand as the visibility pass sees it: world vertices and triangles.
 pub struct HandGeometry<'a> {
@@ -94,49 +96,58 @@ pub struct CameraView {
     pub keypoint_visible: [[bool; 21]; 2],
 }
 
-/// A triangle in the camera frame, prepared for the ray test.
+/// A triangle in the camera frame, prepared for rays from the camera centre.
+///
+/// Every ray starts at the origin, so the ray along `dir` crosses the triangle
+/// exactly when `dir` is on the same side of the three planes through the
+/// origin and each edge: three dot products with precomputed edge normals, no
+/// division, rejecting the many triangles of a tile the ray misses. Only a
+/// hit divides, for its distance along the ray.
 #[derive(Clone, Copy)]
 struct Prepared {
-    v0: [f32; 3],
-    e1: [f32; 3],
-    e2: [f32; 3],
+    /// `v0 × v1`, `v1 × v2`, `v2 × v0`.
+    edge_normals: [[f32; 3]; 3],
+    /// The plane `normal · x = offset` of the triangle.
+    normal: [f32; 3],
+    offset: f32,
+    /// Smallest depth (camera z) of the corners, the triangle's nearest depth.
+    min_z: f32,
     /// Hand and triangle index, to skip a vertex's own one-ring.
     hand: u8,
     index: u32,
 }
 
-fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
 fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
     [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
+fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
 
 impl Prepared {
+    fn new(corners: [[f32; 3]; 3], hand: u8, index: u32) -> Self {
+        let [a, b, c] = corners;
+        let normal = cross(sub(b, a), sub(c, a));
+        Prepared { edge_normals: [cross(a, b), cross(b, c), cross(c, a)], normal, offset: dot(normal, a), min_z: a[2].min(b[2]).min(c[2]), hand, index }
+    }
+
     /// The ray parameter `t` where `t · dir` (from the camera centre) crosses
     /// the triangle, if it does for some `t > 0`.
     #[inline]
     fn hit(&self, dir: [f32; 3]) -> Option<f32> {
-        let p = cross(dir, self.e2);
-        let det = dot(self.e1, p);
-        if det.abs() < 1e-12 {
+        let [s0, s1, s2] = self.edge_normals.map(|n| dot(dir, n));
+        let inside = (s0 >= 0.0 && s1 >= 0.0 && s2 >= 0.0) || (s0 <= 0.0 && s1 <= 0.0 && s2 <= 0.0);
+        if !inside {
             return None;
         }
-        let inv = 1.0 / det;
-        let s = [-self.v0[0], -self.v0[1], -self.v0[2]];
-        let u = dot(s, p) * inv;
-        if !(0.0..=1.0).contains(&u) {
-            return None;
+        let facing = dot(self.normal, dir);
+        if facing.abs() < 1e-20 {
+            return None; // The ray runs in the triangle's plane.
         }
-        let q = cross(s, self.e1);
-        let v = dot(dir, q) * inv;
-        if v < 0.0 || u + v > 1.0 {
-            return None;
-        }
-        let t = dot(self.e2, q) * inv;
+        let t = self.offset / facing;
         (t > 0.0).then_some(t)
     }
 }
@@ -147,9 +158,10 @@ struct Grid {
     rows: usize,
     start: Vec<u32>,
     items: Vec<u32>,
-    /// Triangles without a bounded image, tested by every ray.
-    everywhere: Vec<u32>,
+    /// The binned triangles, nearest (smallest corner depth) first.
     triangles: Vec<Prepared>,
+    /// Triangles without a bounded image, tested by every ray.
+    everywhere: Vec<Prepared>,
 }
 
 impl Grid {
@@ -168,38 +180,39 @@ impl Grid {
         let rows = (f64::from(k.height) / TILE).ceil() as usize;
         let fisheye = matches!(camera.model(), CameraModel::FisheyeEquidistant { .. });
         let mut grid = Grid { cols, rows, start: vec![0; cols * rows + 1], items: Vec::new(), everywhere: Vec::new(), triangles: Vec::new() };
-        // Tile rectangle of every kept triangle, for the two passes of the CSR build.
-        let mut rects: Vec<(u32, usize, usize, usize, usize)> = Vec::new();
+        // Binned triangles with their tile rectangles, and those tested by every ray.
+        let mut binned: Vec<(Prepared, [usize; 4])> = Vec::new();
+        let mut everywhere: Vec<Prepared> = Vec::new();
         for (h, hand) in hands.iter().enumerate() {
             let (cv, px) = (&cam_vertices[h], &pixels[h]);
             for (i, t) in hand.triangles.iter().enumerate() {
-                let c = t.map(|v| cv[v as usize]);
-                let id = grid.triangles.len() as u32;
-                let corners = t.map(|v| px[v as usize]);
-                let prepared = Prepared { v0: c[0], e1: sub(c[1], c[0]), e2: sub(c[2], c[0]), hand: h as u8, index: i as u32 };
-                match corners {
+                let prepared = || Prepared::new(t.map(|v| cv[v as usize]), h as u8, i as u32);
+                match t.map(|v| px[v as usize]) {
                     [Some(a), Some(b), Some(d)] => {
                         let (mut x0, mut x1) = (a.x.min(b.x).min(d.x), a.x.max(b.x).max(d.x));
                         let (mut y0, mut y1) = (a.y.min(b.y).min(d.y), a.y.max(b.y).max(d.y));
-                        let pad = 1.0 + if fisheye { 0.05 * (x1 - x0).max(y1 - y0) } else { 0.0 };
+                        // Pinhole: the corners' pixels bound the image exactly; the pad only covers rounding.
+                        let pad = 1e-3 + if fisheye { 0.05 * (x1 - x0).max(y1 - y0) + 1.0 } else { 0.0 };
                         (x0, x1, y0, y1) = (x0 - pad, x1 + pad, y0 - pad, y1 + pad);
                         let (Some((c0, c1)), Some((r0, r1))) = (grid.tile_range(x0, x1, cols), grid.tile_range(y0, y1, rows)) else {
                             continue; // Projects outside the image: blocks no ray to an image pixel.
                         };
-                        grid.triangles.push(prepared);
-                        rects.push((id, c0, c1, r0, r1));
-                        for r in r0..=r1 {
-                            for col in c0..=c1 {
-                                grid.start[r * cols + col + 1] += 1;
-                            }
-                        }
+                        binned.push((prepared(), [c0, c1, r0, r1]));
                     }
                     // No corner has an image: the (small) triangle lies outside the field of view.
                     [None, None, None] => {}
-                    _ => {
-                        grid.triangles.push(prepared);
-                        grid.everywhere.push(id);
-                    }
+                    _ => everywhere.push(prepared()),
+                }
+            }
+        }
+        // Nearest first, so every tile's list is sorted by depth and a ray stops at its target's depth.
+        let mut order: Vec<(f32, u32)> = binned.iter().enumerate().map(|(i, (p, _))| (p.min_z, i as u32)).collect();
+        radsort::sort_by_key(&mut order, |&(z, _)| z);
+        let binned: Vec<&(Prepared, [usize; 4])> = order.iter().map(|&(_, i)| &binned[i as usize]).collect();
+        for (_, [c0, c1, r0, r1]) in &binned {
+            for r in *r0..=*r1 {
+                for col in *c0..=*c1 {
+                    grid.start[r * cols + col + 1] += 1;
                 }
             }
         }
@@ -208,15 +221,17 @@ impl Grid {
         }
         let mut fill = grid.start.clone();
         grid.items = vec![0; grid.start[cols * rows] as usize];
-        for (id, c0, c1, r0, r1) in rects {
-            for r in r0..=r1 {
-                for col in c0..=c1 {
+        for (id, (_, [c0, c1, r0, r1])) in binned.iter().enumerate() {
+            for r in *r0..=*r1 {
+                for col in *c0..=*c1 {
                     let slot = &mut fill[r * cols + col];
-                    grid.items[*slot as usize] = id;
+                    grid.items[*slot as usize] = id as u32;
                     *slot += 1;
                 }
             }
         }
+        grid.triangles = binned.into_iter().map(|(p, _)| *p).collect();
+        grid.everywhere = everywhere;
         grid
     }
 
@@ -230,13 +245,13 @@ impl Grid {
         let cell = &self.items[self.start[tile] as usize..self.start[tile + 1] as usize];
         let length = dot(target, target).sqrt();
         let t_max = 1.0 - epsilon / length;
+        // Along a ray in front of the camera, depth grows with t: a triangle whose nearest
+        // corner is at or beyond the depth of t_max cannot be crossed before it.
+        let depth_max = if target[2] > 0.0 { t_max * target[2] } else { f32::INFINITY };
         let mut count = 0;
-        for &id in cell.iter().chain(&self.everywhere) {
-            let tri = &self.triangles[id as usize];
-            if skip(tri) {
-                continue;
-            }
-            if tri.hit(target).is_some_and(|t| t < t_max) {
+        let near = cell.iter().map(|&id| &self.triangles[id as usize]).take_while(|tri| tri.min_z < depth_max);
+        for tri in near.chain(&self.everywhere) {
+            if tri.hit(target).is_some_and(|t| t < t_max) && !skip(tri) {
                 count += 1;
                 if count >= limit {
                     break;
