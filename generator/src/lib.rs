@@ -1,15 +1,20 @@
 //! `synthgen`: the generator of the synthetic egocentric two-hand dataset.
 //!
 //! The stages, each a module with plain data types, in the order data flows:
-//! [`assets`] (the skinned hand templates and linear blend skinning), then
-//! poses, motion, camera rigs, scene sampling, rendering and sharding as they
-//! land. The `synthgen` binary is a thin CLI over these modules.
+//! [`assets`] (the skinned hand templates and linear blend skinning), [`poses`]
+//! (key poses and joint limits), [`motion`] (sequences), [`rig`] (cameras),
+//! [`scene`] (appearance sampled per sequence), [`labels`] (everything a frame's
+//! labels hold), [`render`] (Blender workers that make the pixels), [`dataset`]
+//! (plans, resume, index, verify, split), and [`pipeline`], which runs labels,
+//! pixels and shards together for `synthgen render`. The `synthgen` binary is a
+//! thin CLI over these modules.
 
 pub mod assets;
 pub mod dataset;
 pub mod fsutil;
 pub mod labels;
 pub mod motion;
+pub mod pipeline;
 pub mod poses;
 pub mod render;
 pub mod rig;

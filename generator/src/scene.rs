@@ -84,6 +84,9 @@ pub struct Skin {
     pub roughness: f64,
     /// Subsurface scattering radius scale in [0.5, 1.5].
     pub subsurface_scale: f64,
+    /// Where this person's skin pattern (blotches, pores) is taken from the
+    /// renderer's noise field: an offset (m) in [0, 10)³ of the rest-pose coordinates.
+    pub pattern_offset_m: [f64; 3],
 }
 
 /// Sleeves over the forearms, or bare arms.
@@ -118,17 +121,20 @@ impl SceneParams {
             strength: rng.random_range(0.5f64.ln()..2f64.ln()).exp(),
         };
         let white_balance = WhiteBalance { temperature_k: rng.random_range(4000.0..8000.0), tint: rng.random_range(-0.1..0.1) };
-        let skin = Skin {
+        let mut skin = Skin {
             melanin: rng.random_range(0.0..1.0),
             haemoglobin: rng.random_range(0.0..1.0),
             roughness: rng.random_range(0.3..0.6),
             subsurface_scale: rng.random_range(0.5..1.5),
+            pattern_offset_m: [0.0; 3],
         };
         let sleeve = rng.random_bool(config.sleeve_probability).then(|| Sleeve {
             cuff_from_wrist_m: rng.random_range(0.03..0.12),
             colour: std::array::from_fn(|_| rng.random_range(0.02..0.9)),
             roughness: rng.random_range(0.5..1.0),
         });
+        // Drawn last so that adding it left every earlier value of a seed as it was.
+        skin.pattern_offset_m = std::array::from_fn(|_| rng.random_range(0.0..10.0));
         SceneParams { environment, white_balance, skin, sleeve }
     }
 }

@@ -29,7 +29,7 @@ fn fixture() -> &'static Fixture {
 fn config(sequence_length: u32) -> LabelConfig {
     let mut c = LabelConfig::default();
     c.motion.sequence_length = sequence_length;
-    c.scene.hdris = vec!["a".into(), "b".into()];
+    c.scene.hdris = synthgen::render::HdriLibrary::new(true, &[]).unwrap().ids();
     c
 }
 
@@ -211,7 +211,7 @@ fn labels_only_render_writes_a_readable_dataset() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("data");
     let status = std::process::Command::new(env!("CARGO_BIN_EXE_synthgen"))
-        .args(["render", "--labels-only", "--frames", "30", "--sequence-length", "20", "--seed", "9", "--hdri", "a", "--hdri", "b", "--out"])
+        .args(["render", "--labels-only", "--frames", "30", "--sequence-length", "20", "--seed", "9", "--out"])
         .arg(&out)
         .status()
         .unwrap();

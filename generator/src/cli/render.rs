@@ -1,19 +1,23 @@
-//! `synthgen render`: generate the dataset. With `--labels-only` it writes the
-//! label stream (verts.npy, joints.npy, json per frame; one shard per sequence)
-//! without Blender.
+//! `synthgen render`: generate the dataset: labels in Rust, pixels from persistent Blender
+//! workers, one WebDataset shard per sequence. With `--labels-only` it writes the label
+//! stream (verts.npy, joints.npy, json per frame) without Blender.
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::Args;
-use dataset_spec::{Member, Sample, SampleKey, ShardWriter, Templates};
+use dataset_spec::{Member, Templates};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use synthgen::assets::{HandAsset, HandSide};
 use synthgen::dataset::{open_output, plan_work, DatasetArgs, DatasetDescription};
-use synthgen::labels::{FrameLabels, LabelConfig, LabelGenerator};
+use synthgen::labels::{LabelConfig, LabelGenerator};
 use synthgen::motion::keyframes::KeyPoseLibrary;
+use synthgen::pipeline::{rgb_format, write_shards, PixelStage};
 use synthgen::poses::default_key_poses;
+use synthgen::render::{
+    CameraSetup, Device, HdriLibrary, ImageFormat, MeshSetup, PoolConfig, Provisioner, RenderPool, RenderSettings, SceneSetup,
+};
 use synthgen::rig::{self, DEFAULT_PRESET};
 
 /// Generate the dataset into a directory (resumable; safe to run as many tasks).
@@ -27,41 +31,88 @@ pub struct RenderArgs {
     /// Camera rig: a preset (see `synthgen rigs list`) or a .toml/.json rig file.
     #[arg(long, default_value = DEFAULT_PRESET)]
     rig: String,
+    /// Resize every camera's image by this factor (same fields of view), e.g. 0.25 for quick looks.
+    #[arg(long, default_value_t = 1.0)]
+    scale: f64,
     /// Master seed: every frame is a function of (seed, sequence, frame).
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Frames between two key-pose draws of a hand.
     #[arg(long, default_value_t = 10)]
     segment_frames: u32,
-    /// Environment map ids the scene sampler draws from (repeat the flag).
-    #[arg(long = "hdri")]
-    hdris: Vec<String>,
+    /// Add every .hdr/.exr in this directory to the environment maps (id DIRNAME/STEM; repeatable).
+    #[arg(long = "hdri-dir", value_name = "DIR")]
+    hdri_dirs: Vec<PathBuf>,
+    /// Leave out the eight HDRIs Blender ships (hdri/manifest.toml); needs --hdri-dir.
+    #[arg(long)]
+    no_default_hdris: bool,
     /// Write only the labels (verts.npy, joints.npy, json), no images; needs no Blender.
     #[arg(long)]
     labels_only: bool,
+    #[command(flatten)]
+    cycles: CyclesArgs,
+}
+
+/// How the pixels are made.
+#[derive(Debug, Args)]
+struct CyclesArgs {
+    /// A Blender 4.5 executable, or a Python with the `bpy` 4.5 module; default: find one or
+    /// install `bpy` into the user cache.
+    #[arg(long, env = "SYNTHGEN_BLENDER", value_name = "PATH")]
+    blender: Option<PathBuf>,
+    /// Cycles samples per pixel (the most, with adaptive sampling).
+    #[arg(long, default_value_t = 64)]
+    samples: u32,
+    /// Adaptive sampling noise threshold; 0 renders every pixel with all samples.
+    #[arg(long, default_value_t = 0.02)]
+    adaptive_threshold: f32,
+    /// Turn off OpenImageDenoise.
+    #[arg(long)]
+    no_denoise: bool,
+    /// Cycles device; GPU kinds need a GPU the worker can see.
+    #[arg(long, value_enum, default_value_t = Device::Cpu)]
+    device: Device,
+    /// RGB image format.
+    #[arg(long, value_enum, default_value_t = ImageFormat::Png)]
+    image_format: ImageFormat,
+    /// JPEG quality (1-100).
+    #[arg(long, default_value_t = 90, value_parser = clap::value_parser!(u8).range(1..=100))]
+    jpeg_quality: u8,
+    /// Worker processes at once; default one per four threads.
+    #[arg(long)]
+    workers: Option<usize>,
+    /// CPU threads of all workers together; default all of this machine's.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Replace each worker after this many frames (bounds Blender's memory growth).
+    #[arg(long, default_value_t = 500)]
+    frames_per_worker: u32,
 }
 
 pub fn run(args: RenderArgs) -> Result<()> {
-    if !args.labels_only {
-        bail!("rendering images is not wired into `synthgen render` yet; pass --labels-only to write the label stream");
-    }
     let plan = args.dataset.plan()?;
     let assignment = args.dataset.assignment()?;
-    let rig = rig::resolve(&args.rig)?;
+    let rig = rig::resolve(&args.rig)?.scaled(args.scale).context("--scale")?;
+    let hdris = HdriLibrary::new(!args.no_default_hdris, &args.hdri_dirs)?;
     let mut config = LabelConfig::default();
     config.motion.sequence_length = plan.frames_per_sequence();
     config.motion.segment_frames = args.segment_frames;
-    config.scene.hdris = args.hdris.clone();
+    config.scene.hdris = hdris.ids();
+    let render = args.cycles.settings();
 
     let assets = [HandAsset::default_hand(HandSide::Left)?, HandAsset::default_hand(HandSide::Right)?];
     let library = KeyPoseLibrary::new(&default_key_poses())?;
     let generator = LabelGenerator::new(args.seed, &config, &rig, [&assets[0], &assets[1]], &library)?;
 
-    let members = vec![Member::Joints, Member::Labels, Member::Verts];
+    let cameras = u8::try_from(rig.cameras().len()).context("rigs of more than 255 cameras")?;
+    let members = match args.labels_only {
+        true => vec![Member::Joints, Member::Labels, Member::Verts],
+        false => Member::full_set(cameras, rgb_format(render.image_format)),
+    };
     let description = DatasetDescription {
         generator: DatasetDescription::this_generator(),
         seed: args.seed,
-        config: serde_json::to_value(&config)?,
+        config: serde_json::json!({ "labels": config, "render": (!args.labels_only).then_some(&render) }),
         rig: serde_json::to_value(&rig)?,
         members: members.clone(),
         plan,
@@ -83,24 +134,44 @@ pub fn run(args: RenderArgs) -> Result<()> {
             .progress_chars("=> "),
     );
     bar.set_message(format!("{assignment}, {} shards done", work.done.len()));
-    for &sequence in &work.todo {
-        let frames = plan.frames_in(sequence).expect("planned");
-        let mut writer = ShardWriter::create(&args.out, sequence, &members)?;
-        for labels in generator.sequence_frames(sequence).take(frames as usize) {
-            writer.write_sample(&sample(&labels?)?)?;
-            bar.inc(1);
-        }
-        writer.finish()?;
+    if args.labels_only || work.todo.is_empty() {
+        write_shards(&args.out, &plan, &work.todo, &generator, &members, None, &bar)?;
+        bar.finish();
+        return Ok(());
     }
+
+    let provisioner = Provisioner::new(args.cycles.blender.clone())?;
+    let blender = bar.suspend(|| provisioner.provide(&mut |line| eprintln!("{line}")))?;
+    let info = blender.probe()?;
+    let hdri_paths = hdris.resolve(&info)?;
+    let setup = SceneSetup {
+        render,
+        meshes: assets.iter().map(MeshSetup::from_hand).collect(),
+        cameras: rig.cameras().iter().map(CameraSetup::for_camera).collect(),
+    };
+    let mut pool_config = PoolConfig::for_machine(args.out.join("logs"));
+    pool_config.total_threads = args.cycles.threads.unwrap_or(pool_config.total_threads);
+    pool_config.workers = args.cycles.workers.unwrap_or(pool_config.total_threads.div_ceil(4));
+    pool_config.frames_per_worker = args.cycles.frames_per_worker;
+    let pool = RenderPool::new(blender, provisioner.worker_script()?, setup, pool_config);
+    let staging = tempfile::Builder::new().prefix(".render-").tempdir_in(&args.out).context("creating the render scratch directory")?;
+    let pixels = PixelStage { pool: &pool, rig: &rig, hdris: &hdri_paths, image_format: args.cycles.image_format, staging: staging.path().to_path_buf() };
+    bar.suspend(|| eprintln!("rendering with Blender {} ({} workers × {} threads)", info.version, pool.config().workers, pool.config().threads_per_worker()));
+    write_shards(&args.out, &plan, &work.todo, &generator, &members, Some(&pixels), &bar)?;
     bar.finish();
     Ok(())
 }
 
-/// The dataset sample of a frame's labels.
-pub fn sample(labels: &FrameLabels) -> Result<Sample> {
-    let mut sample = Sample::new(SampleKey::new(labels.sequence, labels.frame)?);
-    sample.set_verts(&labels.vertices)?;
-    sample.set_joints(&labels.keypoints.map(|hand| hand.to_vec()))?;
-    sample.set_labels(labels)?;
-    Ok(sample)
+impl CyclesArgs {
+    fn settings(&self) -> RenderSettings {
+        RenderSettings {
+            samples: self.samples,
+            adaptive_threshold: (self.adaptive_threshold > 0.0).then_some(self.adaptive_threshold),
+            denoise: !self.no_denoise,
+            device: self.device,
+            image_format: self.image_format,
+            jpeg_quality: self.jpeg_quality,
+            ..RenderSettings::default()
+        }
+    }
 }

@@ -21,11 +21,14 @@
 //! metres (float32 EXR) and an instance mask (8-bit PNG: 0 background, 1 left hand, 2 right
 //! hand), all at the paths the request names.
 
+pub mod hdri;
+pub mod look;
 pub mod pool;
 pub mod protocol;
 pub mod provision;
 pub mod worker;
 
+pub use hdri::{HdriError, HdriLibrary};
 pub use pool::{PoolConfig, PoolEvent, PoolSummary, RenderError, RenderPool};
 pub use protocol::{
     CameraFrame, CameraSetup, Device, FrameDone, FrameRequest, ImageFormat, MeshSetup, OutputPaths, RenderSettings,

@@ -33,7 +33,7 @@ pub const PROTOCOL_VERSION: u32 = 1;
 const MAX_REPLY_BYTES: u32 = 16 << 20;
 
 /// Where Cycles renders.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "UPPERCASE")]
 pub enum Device {
     Cpu,
@@ -44,7 +44,7 @@ pub enum Device {
 }
 
 /// File format of the RGB image.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "UPPERCASE")]
 pub enum ImageFormat {
     Png,

@@ -226,6 +226,25 @@ impl Rig {
         self.cameras.iter().find(|c| c.name == name)
     }
 
+    /// The same rig with every image resized by `scale` (sizes rounded, at least one pixel):
+    /// focal lengths and principal points follow the exact per-axis size ratio, so each
+    /// camera sees the same field of view. For quick previews and tests at tiny sizes.
+    pub fn scaled(&self, scale: f64) -> Result<Rig, InvalidRig> {
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(InvalidRig::Field { camera: "*".into(), field: "scale", problem: format!("{scale}: expected a positive number") });
+        }
+        let mut rig = self.clone();
+        for camera in &mut rig.cameras {
+            let k = &mut camera.intrinsics;
+            let size = |n: u32| ((f64::from(n) * scale).round() as u32).max(1);
+            let (width, height) = (size(k.width), size(k.height));
+            let (sx, sy) = (f64::from(width) / f64::from(k.width), f64::from(height) / f64::from(k.height));
+            // Pixel centres are at integers: the image edge −0.5 stays at −0.5.
+            *k = Intrinsics { fx: k.fx * sx, fy: k.fy * sy, cx: (k.cx + 0.5) * sx - 0.5, cy: (k.cy + 0.5) * sy - 0.5, width, height };
+        }
+        Ok(rig)
+    }
+
     /// The camera's pose in the world for a given head pose (ignored by static rigs).
     ///
     /// Invert it (`.inverse()`) for `camera_from_world`, which takes world points into the

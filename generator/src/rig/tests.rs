@@ -378,3 +378,19 @@ fn resolve_reads_files_and_presets() {
     // A path with a rig extension that does not exist is a file error, not an unknown preset.
     assert!(matches!(resolve("missing-rig.toml"), Err(RigLookupError::File(RigFileError::Read { .. }))));
 }
+
+#[test]
+fn a_scaled_rig_projects_to_the_scaled_pixels() {
+    let rig = resolve("quad-headset").unwrap();
+    let small = rig.scaled(0.25).unwrap();
+    for (a, b) in rig.cameras().iter().zip(small.cameras()) {
+        let (ka, kb) = (a.intrinsics(), b.intrinsics());
+        assert_eq!((kb.width, kb.height), (ka.width / 4, ka.height / 4));
+        let p = Point3::new(0.05, 0.1, 0.4);
+        if let (Some(pa), Some(pb)) = (project(a, &p), project(b, &p)) {
+            // Corner-origin coordinates scale: (u + 0.5) · s − 0.5.
+            assert!(((pa.x + 0.5) * 0.25 - 0.5 - pb.x).abs() < 1e-9 && ((pa.y + 0.5) * 0.25 - 0.5 - pb.y).abs() < 1e-9);
+        }
+    }
+    assert!(rig.scaled(0.0).is_err() && rig.scaled(f64::NAN).is_err());
+}

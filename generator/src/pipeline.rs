@@ -1,0 +1,251 @@
+//! `synthgen render` end to end: each frame's labels (Rust), its pixels (Blender workers),
+//! and the shards they go into (`dataset_spec`).
+//!
+//! Frames are generated lazily, in order, as render workers become free, so at most one
+//! frame per worker is in flight. Workers finish frames out of order; finished samples wait
+//! in a small buffer and are written in frame order, one shard per sequence, each shard
+//! renamed into place when its last frame is in ([`ShardWriter`]). A killed run leaves
+//! complete shards and temporaries only, and re-running resumes (see [`crate::dataset`]).
+
+use std::cell::RefCell;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, Context, Result};
+use dataset_spec::{DepthMap, Member, RgbFormat, Sample, SampleKey, ShardWriter};
+use indicatif::ProgressBar;
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
+
+use crate::dataset::DatasetPlan;
+use crate::labels::{FrameLabels, LabelGenerator, Matrix4Rows};
+use crate::render::look::{skin_params, world_params};
+use crate::render::{CameraFrame, FrameRequest, ImageFormat, OutputPaths, PoolEvent, RenderPool};
+use crate::rig::blender::blender_camera;
+use crate::rig::Rig;
+
+/// The dataset sample of a frame's labels alone (verts, joints, json).
+pub fn label_sample(labels: &FrameLabels) -> Result<Sample> {
+    let mut sample = Sample::new(SampleKey::new(labels.sequence, labels.frame)?);
+    sample.set_verts(&labels.vertices)?;
+    sample.set_joints(&labels.keypoints.map(|hand| hand.to_vec()))?;
+    sample.set_labels(labels)?;
+    Ok(sample)
+}
+
+/// The dataset's RGB encoding for the worker's image format.
+pub fn rgb_format(format: ImageFormat) -> RgbFormat {
+    match format {
+        ImageFormat::Png => RgbFormat::Png,
+        ImageFormat::Jpeg => RgbFormat::Jpeg,
+    }
+}
+
+/// What turns labels into pixels: the pool of workers, the rig they were set up with, the
+/// environment maps by id, and where the workers' files land before they go into a shard.
+pub struct PixelStage<'a> {
+    pub pool: &'a RenderPool,
+    pub rig: &'a Rig,
+    pub hdris: &'a BTreeMap<String, PathBuf>,
+    pub image_format: ImageFormat,
+    /// A scratch directory; every frame's files are removed once they are in its sample.
+    pub staging: PathBuf,
+}
+
+impl PixelStage<'_> {
+    /// The worker request of a frame: both hands' vertices, the sequence's skin and world,
+    /// and every camera at its labelled pose with its own Cycles seed.
+    pub fn request(&self, frame_id: u64, labels: &FrameLabels) -> Result<FrameRequest> {
+        let environment = &labels.scene.environment;
+        let id = environment.hdri.as_deref().context("the scene has no environment map; rendering needs one (an HDRI id)")?;
+        let hdri = self.hdris.get(id).with_context(|| format!("environment map `{id}` of the labels is not among the maps of this run"))?;
+        let skin = skin_params(&labels.scene.skin);
+        let cameras = self
+            .rig
+            .cameras()
+            .iter()
+            .zip(&labels.cameras)
+            .enumerate()
+            .map(|(c, (camera, labelled))| {
+                let world_from_camera = isometry(&labelled.t_cam_world).inverse();
+                let file = |suffix: &str| self.staging.join(format!("f{frame_id}-cam{c}-{suffix}"));
+                Ok(CameraFrame {
+                    blender: blender_camera(camera, &world_from_camera)?,
+                    seed: cycles_seed(labels, c),
+                    outputs: OutputPaths {
+                        rgb: file(&format!("rgb.{}", self.image_format.extension())),
+                        depth: file("depth.exr"),
+                        mask: file("mask.png"),
+                    },
+                })
+            })
+            .collect::<Result<_>>()?;
+        Ok(FrameRequest {
+            frame_id,
+            positions: labels.vertices.to_vec(),
+            skins: vec![skin.clone(), skin],
+            world: world_params(environment, &labels.scene.white_balance, hdri.clone()),
+            cameras,
+        })
+    }
+
+    /// The full sample of a rendered frame: its labels and every camera's files, re-encoded
+    /// in the dataset's formats and checked against the camera's size. Removes the files.
+    pub fn sample(&self, labels: &FrameLabels, request: &FrameRequest) -> Result<Sample> {
+        let mut sample = label_sample(labels)?;
+        for (c, (frame, camera)) in request.cameras.iter().zip(&labels.cameras).enumerate() {
+            let c = u8::try_from(c).context("more than 255 cameras")?;
+            let OutputPaths { rgb, depth, mask } = &frame.outputs;
+            let size = (camera.width, camera.height);
+            let rgb_image = image::open(rgb).with_context(|| format!("reading the worker's image {}", rgb.display()))?.to_rgb8();
+            let mask_image = image::open(mask).with_context(|| format!("reading the worker's mask {}", mask.display()))?.to_luma8();
+            let depth_map = read_depth(depth)?;
+            for (what, got) in [("image", rgb_image.dimensions()), ("mask", mask_image.dimensions()), ("depth", (depth_map.width, depth_map.height))] {
+                anyhow::ensure!(got == size, "camera {}: the worker's {what} is {}×{}, expected {}×{}", camera.name, got.0, got.1, size.0, size.1);
+            }
+            sample.set_rgb(c, rgb_format(self.image_format), &rgb_image)?;
+            sample.set_mask(c, &mask_image)?;
+            sample.set_depth(c, &depth_map)?;
+            for path in [rgb, depth, mask] {
+                std::fs::remove_file(path).with_context(|| format!("removing {}", path.display()))?;
+            }
+        }
+        Ok(sample)
+    }
+}
+
+/// The Cycles seed of camera `camera` in a frame: distinct per frame and camera, a function
+/// of the frame's identity only (so a resumed run renders the same noise).
+fn cycles_seed(labels: &FrameLabels, camera: usize) -> u32 {
+    let mixed = (u64::from(labels.sequence) << 32 | u64::from(labels.frame)).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ camera as u64;
+    (mixed.wrapping_mul(0xBF58_476D_1CE4_E5B9) >> 33) as u32 & 0x7FFF_FFFF
+}
+
+/// A rigid transform from its row-major 4×4 form.
+fn isometry(m: &Matrix4Rows) -> Isometry3<f64> {
+    let r = Matrix3::from_fn(|i, j| m[i][j]);
+    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&r));
+    Isometry3::from_parts(Translation3::new(m[0][3], m[1][3], m[2][3]), rotation)
+}
+
+/// A single-channel float32 EXR (the worker's depth) as a depth map.
+fn read_depth(path: &Path) -> Result<DepthMap> {
+    let image = exr::prelude::read_first_flat_layer_from_file(path).with_context(|| format!("reading the worker's depth {}", path.display()))?;
+    let size = image.layer_data.size;
+    let [channel] = image.layer_data.channel_data.list.as_slice() else {
+        return Err(anyhow!("{}: expected one depth channel", path.display()));
+    };
+    let exr::prelude::FlatSamples::F32(metres) = &channel.sample_data else {
+        return Err(anyhow!("{}: the depth channel is not float32", path.display()));
+    };
+    Ok(DepthMap { width: size.width() as u32, height: size.height() as u32, metres: metres.clone() })
+}
+
+/// Shards written as samples arrive in frame order; a shard is finished as soon as its last
+/// frame is in.
+struct ShardSink<'a> {
+    out: &'a Path,
+    plan: &'a DatasetPlan,
+    members: &'a [Member],
+    open: Option<(u32, u32, ShardWriter)>,
+}
+
+impl ShardSink<'_> {
+    fn write(&mut self, sample: &Sample) -> Result<()> {
+        let sequence = sample.key().sequence();
+        if self.open.as_ref().is_none_or(|(s, _, _)| *s != sequence) {
+            anyhow::ensure!(self.open.is_none(), "internal: sequence {sequence} started before the previous shard was complete");
+            self.open = Some((sequence, 0, ShardWriter::create(self.out, sequence, self.members)?));
+        }
+        let (_, written, writer) = self.open.as_mut().expect("opened above");
+        writer.write_sample(sample)?;
+        *written += 1;
+        if *written == self.plan.frames_in(sequence).context("sequence outside the plan")? {
+            let (_, _, writer) = self.open.take().expect("open");
+            writer.finish()?;
+        }
+        Ok(())
+    }
+}
+
+/// Writes the shards of `sequences`: labels only when `pixels` is `None`, else rendered.
+/// `progress` counts frames.
+pub fn write_shards(
+    out: &Path,
+    plan: &DatasetPlan,
+    sequences: &[u32],
+    generator: &LabelGenerator,
+    members: &[Member],
+    pixels: Option<&PixelStage>,
+    progress: &ProgressBar,
+) -> Result<()> {
+    let mut sink = ShardSink { out, plan, members, open: None };
+    let frames = sequences.iter().flat_map(|&s| {
+        let n = plan.frames_in(s).expect("planned sequences have frames") as usize;
+        generator.sequence_frames(s).take(n)
+    });
+    let Some(pixels) = pixels else {
+        for labels in frames {
+            sink.write(&label_sample(&labels?)?)?;
+            progress.inc(1);
+        }
+        return Ok(());
+    };
+
+    // Pool thread only: the frame source and the event handler share these.
+    struct InFlight {
+        frames: HashMap<u64, (FrameLabels, FrameRequest)>,
+        done: BTreeMap<u64, Sample>,
+        next_to_write: u64,
+        error: Option<anyhow::Error>,
+    }
+    let state = RefCell::new(InFlight { frames: HashMap::new(), done: BTreeMap::new(), next_to_write: 0, error: None });
+    let requests = frames.enumerate().map_while(|(id, labels)| {
+        let id = id as u64;
+        let made = labels.map_err(anyhow::Error::from).and_then(|labels| Ok((pixels.request(id, &labels)?, labels)));
+        let mut s = state.borrow_mut();
+        if s.error.is_some() {
+            return None;
+        }
+        match made {
+            Ok((request, labels)) => {
+                s.frames.insert(id, (labels, request.clone()));
+                Some(request)
+            }
+            Err(e) => {
+                s.error = Some(e);
+                None
+            }
+        }
+    });
+    let mut on_done = |id: u64| -> Result<()> {
+        let mut s = state.borrow_mut();
+        let (labels, request) = s.frames.remove(&id).context("internal: a frame finished that was not sent")?;
+        let sample = pixels.sample(&labels, &request)?;
+        s.done.insert(id, sample);
+        loop {
+            let next = s.next_to_write;
+            let Some(sample) = s.done.remove(&next) else { break };
+            sink.write(&sample)?;
+            s.next_to_write += 1;
+            progress.inc(1);
+        }
+        Ok(())
+    };
+    let rendered = pixels.pool.render(requests, |event| match event {
+        PoolEvent::FrameRendered { done, .. } => {
+            if let Err(e) = on_done(done.frame_id) {
+                state.borrow_mut().error.get_or_insert(e);
+            }
+        }
+        PoolEvent::FrameFailed { frame_id, attempt, error, .. } => {
+            progress.suspend(|| eprintln!("frame {frame_id}: try {attempt} failed, retrying on a fresh worker: {error}"));
+        }
+        PoolEvent::WorkerStarted { .. } => {}
+    });
+    if let Some(error) = state.into_inner().error {
+        return Err(error);
+    }
+    rendered?;
+    anyhow::ensure!(sink.open.is_none(), "internal: the last shard was left incomplete");
+    Ok(())
+}

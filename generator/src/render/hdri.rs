@@ -1,0 +1,199 @@
+//! The environment maps that light the scenes and form their backgrounds.
+//!
+//! The default set is `hdri/manifest.toml` (embedded): the eight CC0 maps that Blender
+//! ships, looked up in the Blender that renders. User directories add every `.hdr`/`.exr`
+//! they hold under the id `DIRNAME/STEM`. Ids are what the scene sampler draws and the
+//! labels record, so the label stage needs only [`HdriLibrary::ids`]; paths are resolved
+//! once Blender is known ([`HdriLibrary::resolve`]).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::BlenderInfo;
+
+const MANIFEST: &str = include_str!("../../../hdri/manifest.toml");
+
+/// Where a map's file is.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum HdriSource {
+    /// A file in Blender's `datafiles/studiolights/world`.
+    Blender { file: String },
+    /// A file the user named (through a directory).
+    File(PathBuf),
+}
+
+/// One environment map.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct HdriEntry {
+    pub id: String,
+    pub source: HdriSource,
+}
+
+/// Why the environment maps cannot be listed or found.
+#[derive(Debug, thiserror::Error)]
+pub enum HdriError {
+    #[error("the embedded hdri/manifest.toml is invalid: {0}")]
+    Manifest(#[from] toml::de::Error),
+    #[error("hdri/manifest.toml: source {kind:?} of `{id}` is unknown; expected \"blender\"")]
+    Source { id: String, kind: String },
+    #[error("cannot list HDRI directory {}", dir.display())]
+    ReadDir {
+        dir: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("HDRI directory {} holds no .hdr or .exr file", .0.display())]
+    EmptyDir(PathBuf),
+    #[error("HDRI id `{id}` is given twice ({first} and {second}); rename one of the files or directories")]
+    DuplicateId { id: String, first: String, second: String },
+    #[error("no environment maps: --no-default-hdris needs at least one --hdri-dir")]
+    None,
+    #[error("environment map `{id}`: {} does not exist{hint}", path.display())]
+    Missing { id: String, path: PathBuf, hint: &'static str },
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Manifest {
+    hdri: Vec<ManifestEntry>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ManifestEntry {
+    id: String,
+    source: String,
+    file: String,
+}
+
+/// The environment maps of a run, in draw order: the defaults, then each directory's files
+/// sorted by name.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct HdriLibrary {
+    entries: Vec<HdriEntry>,
+}
+
+impl HdriLibrary {
+    /// The manifest's maps (when `defaults`) and those of `dirs`.
+    pub fn new(defaults: bool, dirs: &[PathBuf]) -> Result<HdriLibrary, HdriError> {
+        let mut entries = Vec::new();
+        if defaults {
+            let manifest: Manifest = toml::from_str(MANIFEST)?;
+            for e in manifest.hdri {
+                if e.source != "blender" {
+                    return Err(HdriError::Source { id: e.id, kind: e.source });
+                }
+                entries.push(HdriEntry { id: e.id, source: HdriSource::Blender { file: e.file } });
+            }
+        }
+        for dir in dirs {
+            entries.extend(directory_entries(dir)?);
+        }
+        if entries.is_empty() {
+            return Err(HdriError::None);
+        }
+        let mut seen: BTreeMap<&str, &HdriEntry> = BTreeMap::new();
+        for e in &entries {
+            if let Some(first) = seen.insert(&e.id, e) {
+                return Err(HdriError::DuplicateId { id: e.id.clone(), first: describe(first), second: describe(e) });
+            }
+        }
+        Ok(HdriLibrary { entries })
+    }
+
+    pub fn entries(&self) -> &[HdriEntry] {
+        &self.entries
+    }
+
+    /// The ids, in draw order: what [`crate::scene::SceneConfig::hdris`] takes.
+    pub fn ids(&self) -> Vec<String> {
+        self.entries.iter().map(|e| e.id.clone()).collect()
+    }
+
+    /// The file of every map, checked to exist, with Blender's maps found in `blender`.
+    pub fn resolve(&self, blender: &BlenderInfo) -> Result<BTreeMap<String, PathBuf>, HdriError> {
+        let world = blender.datafiles.join("studiolights").join("world");
+        self.entries
+            .iter()
+            .map(|e| {
+                let (path, hint) = match &e.source {
+                    HdriSource::Blender { file } => (world.join(file), " (it should ship with Blender; is this Blender complete?)"),
+                    HdriSource::File(path) => (path.clone(), ""),
+                };
+                if !path.is_file() {
+                    return Err(HdriError::Missing { id: e.id.clone(), path, hint });
+                }
+                Ok((e.id.clone(), path))
+            })
+            .collect()
+    }
+}
+
+fn describe(e: &HdriEntry) -> String {
+    match &e.source {
+        HdriSource::Blender { file } => format!("Blender's {file}"),
+        HdriSource::File(path) => path.display().to_string(),
+    }
+}
+
+/// The `.hdr`/`.exr` files of `dir`, sorted by name, as `DIRNAME/STEM`.
+fn directory_entries(dir: &Path) -> Result<Vec<HdriEntry>, HdriError> {
+    let read_dir = |source| HdriError::ReadDir { dir: dir.to_path_buf(), source };
+    let prefix = dir
+        .canonicalize()
+        .map_err(read_dir)?
+        .file_name()
+        .map_or_else(|| "hdri".to_owned(), |n| n.to_string_lossy().into_owned());
+    let mut files = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(read_dir)? {
+        let path = entry.map_err(read_dir)?.path();
+        let map = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("hdr") || e.eq_ignore_ascii_case("exr"));
+        if map && path.is_file() {
+            files.push(path);
+        }
+    }
+    if files.is_empty() {
+        return Err(HdriError::EmptyDir(dir.to_path_buf()));
+    }
+    files.sort();
+    Ok(files
+        .into_iter()
+        .map(|path| {
+            let stem = path.file_stem().map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+            HdriEntry { id: format!("{prefix}/{stem}"), source: HdriSource::File(path) }
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_are_blenders_eight_maps() {
+        let library = HdriLibrary::new(true, &[]).unwrap();
+        assert_eq!(library.ids(), ["city", "courtyard", "forest", "interior", "night", "studio", "sunrise", "sunset"]);
+    }
+
+    #[test]
+    fn directories_add_their_maps_sorted_and_bad_ones_are_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let maps = dir.path().join("mine");
+        std::fs::create_dir(&maps).unwrap();
+        for name in ["b.exr", "a.HDR", "notes.txt"] {
+            std::fs::write(maps.join(name), b"").unwrap();
+        }
+        let library = HdriLibrary::new(false, std::slice::from_ref(&maps)).unwrap();
+        assert_eq!(library.ids(), ["mine/a", "mine/b"]);
+
+        let empty = dir.path().join("empty");
+        std::fs::create_dir(&empty).unwrap();
+        let error = HdriLibrary::new(true, &[empty.clone()]).unwrap_err().to_string();
+        assert!(error.contains(&empty.display().to_string()) && error.contains("no .hdr or .exr"), "{error}");
+        let error = HdriLibrary::new(true, &[maps.clone(), maps]).unwrap_err().to_string();
+        assert!(error.contains("`mine/a` is given twice"), "{error}");
+        assert!(matches!(HdriLibrary::new(false, &[]), Err(HdriError::None)));
+    }
+}

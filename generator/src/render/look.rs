@@ -1,0 +1,103 @@
+//! From the scene parameters the labels record ([`crate::scene::SceneParams`], physical
+//! quantities drawn per sequence) to the material and world values the worker applies
+//! ([`SkinParams`], [`WorldParams`]). Kept in Rust so that Blender makes no decisions and the
+//! mapping is tested without it.
+
+use std::path::PathBuf;
+
+use crate::scene::{Environment, Skin, WhiteBalance};
+
+use super::{SkinParams, WorldParams};
+
+/// Linear-RGB diffuse albedo of the lightest and darkest skin the melanin axis spans
+/// (Fitzpatrick I and VI, from measured skin reflectance averaged over each channel's band;
+/// Jacques 1998, Weyrich et al. 2006).
+const ALBEDO_LIGHT: [f64; 3] = [0.80, 0.58, 0.46];
+const ALBEDO_DARK: [f64; 3] = [0.060, 0.035, 0.025];
+/// How much full haemoglobin absorbs in green and blue (redder skin), as a factor.
+const HAEMOGLOBIN_ABSORPTION: [f64; 3] = [0.0, 0.14, 0.10];
+
+/// Skin albedo for a melanin fraction and a haemoglobin level, both in [0, 1]: geometric
+/// interpolation between the two ends (melanin absorbs multiplicatively), then haemoglobin's
+/// green and blue absorption.
+pub fn skin_albedo(melanin: f64, haemoglobin: f64) -> [f32; 3] {
+    std::array::from_fn(|c| {
+        let tone = ALBEDO_LIGHT[c].powf(1.0 - melanin) * ALBEDO_DARK[c].powf(melanin);
+        (tone * (1.0 - HAEMOGLOBIN_ABSORPTION[c] * haemoglobin)) as f32
+    })
+}
+
+/// The worker's skin material for one sequence's skin.
+pub fn skin_params(skin: &Skin) -> SkinParams {
+    let base = SkinParams::default();
+    let base_color = skin_albedo(skin.melanin, skin.haemoglobin);
+    SkinParams {
+        base_color,
+        // Blotches: the same skin with more blood and a little more melanin.
+        blotch_color: skin_albedo((skin.melanin + 0.1).min(1.0), 1.0),
+        blotch_strength: (0.15 + 0.25 * skin.haemoglobin) as f32,
+        noise_offset: skin.pattern_offset_m.map(|x| x as f32),
+        roughness: skin.roughness as f32,
+        subsurface_scale: base.subsurface_scale * skin.subsurface_scale as f32,
+        ..base
+    }
+}
+
+/// Tint units of Blender's white balance per unit of [`WhiteBalance::tint`]: Blender's
+/// slider spans ±150 for the strongest correction; ±0.1 maps to ±15, a mild cast.
+const BLENDER_TINT_PER_UNIT: f64 = 150.0;
+
+/// The worker's world for one sequence's environment, lit by `hdri`.
+///
+/// synthgen's world is the head frame at rest (x right, y down, z forward); an environment
+/// texture's up is Blender's +z. The lookup rotation first turns world up (−y) to +z (−90°
+/// about x), then spins the map about its vertical by `rotation_deg` (Blender applies Euler
+/// XYZ as x, then y, then z).
+pub fn world_params(environment: &Environment, white_balance: &WhiteBalance, hdri: PathBuf) -> WorldParams {
+    WorldParams {
+        hdri,
+        rotation_euler: [-std::f32::consts::FRAC_PI_2, 0.0, environment.rotation_deg.to_radians() as f32],
+        strength: environment.strength as f32,
+        white_balance_temperature: white_balance.temperature_k as f32,
+        white_balance_tint: (white_balance.tint * BLENDER_TINT_PER_UNIT) as f32,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Rotation3, Vector3};
+
+    use super::*;
+
+    #[test]
+    fn melanin_darkens_and_haemoglobin_reddens() {
+        let light = skin_albedo(0.0, 0.0);
+        let dark = skin_albedo(1.0, 0.0);
+        for c in 0..3 {
+            assert!((f64::from(light[c]) - ALBEDO_LIGHT[c]).abs() < 1e-6);
+            assert!((f64::from(dark[c]) - ALBEDO_DARK[c]).abs() < 1e-6);
+        }
+        let mid = skin_albedo(0.5, 0.0);
+        assert!(mid.iter().zip(&light).zip(&dark).all(|((m, l), d)| m < l && m > d));
+        let red = skin_albedo(0.5, 1.0);
+        assert_eq!(red[0], mid[0]);
+        assert!(red[1] < mid[1] && red[2] < mid[2]);
+    }
+
+    #[test]
+    fn the_world_rotation_turns_up_to_blenders_up() {
+        let env = Environment { hdri: None, rotation_deg: 90.0, strength: 1.0 };
+        let wb = WhiteBalance { temperature_k: 6500.0, tint: 0.0 };
+        let w = world_params(&env, &wb, PathBuf::new());
+        let [x, y, z] = w.rotation_euler.map(f64::from);
+        // Blender's Euler XYZ: R = Rz · Ry · Rx.
+        let r = Rotation3::from_axis_angle(&Vector3::z_axis(), z)
+            * Rotation3::from_axis_angle(&Vector3::y_axis(), y)
+            * Rotation3::from_axis_angle(&Vector3::x_axis(), x);
+        let up = r * Vector3::new(0.0, -1.0, 0.0);
+        assert!((up - Vector3::z()).norm() < 1e-6, "{up}");
+        // Forward (+z) is horizontal in the map, turned by the rotation about the vertical.
+        let forward = r * Vector3::z();
+        assert!(forward.z.abs() < 1e-6 && (forward - Vector3::new(-1.0, 0.0, 0.0)).norm() < 1e-6, "{forward}");
+    }
+}
