@@ -27,7 +27,7 @@ import traceback
 # ---------------------------------------------------------------------------------------------
 
 MAGIC = b"\x00SYNTHGEN-WORKER-1\n"
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 
 # Keep the real stdout for protocol messages; send every other write to fd 1 into the log.
 PROTO_OUT = os.fdopen(os.dup(1), "wb", buffering=0)
@@ -161,7 +161,23 @@ def build_skin_material(name):
     out = nodes.new("ShaderNodeOutputMaterial")
     bsdf = nodes.new("ShaderNodeBsdfPrincipled")
     bsdf.subsurface_method = "RANDOM_WALK"
-    links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
+
+    # Sleeve: fabric wherever the vertex attribute "arm" (distance toward the elbow) passes the cuff.
+    fabric = nodes.new("ShaderNodeBsdfPrincipled")
+    fabric.name = "sleeve"
+    fabric.inputs["Sheen Weight"].default_value = 0.5
+    arm = nodes.new("ShaderNodeAttribute")
+    arm.attribute_type = "GEOMETRY"
+    arm.attribute_name = "arm"
+    cuff = nodes.new("ShaderNodeMath")
+    cuff.name = "cuff"
+    cuff.operation = "GREATER_THAN"
+    links.new(arm.outputs["Fac"], cuff.inputs[0])
+    covered = nodes.new("ShaderNodeMixShader")
+    links.new(cuff.outputs["Value"], covered.inputs["Fac"])
+    links.new(bsdf.outputs["BSDF"], covered.inputs[1])
+    links.new(fabric.outputs["BSDF"], covered.inputs[2])
+    links.new(covered.outputs["Shader"], out.inputs["Surface"])
 
     rest = nodes.new("ShaderNodeAttribute")
     rest.attribute_type = "GEOMETRY"
@@ -242,6 +258,16 @@ def apply_skin(mat, s):
         (bsdf["Subsurface Radius"], s["subsurface_radius"]),
         (bsdf["Subsurface Scale"], s["subsurface_scale"]),
     ]
+    sleeve = s["sleeve"]
+    fabric = nodes["sleeve"].inputs
+    if sleeve is None:
+        values.append((nodes["cuff"].inputs[1], 1e6))  # no vertex is that far up the arm
+    else:
+        values += [
+            (nodes["cuff"].inputs[1], sleeve["cuff_m"]),
+            (fabric["Base Color"], list(sleeve["color"]) + [1.0]),
+            (fabric["Roughness"], sleeve["roughness"]),
+        ]
     texture = nodes["albedo_texture"]
     weight = nodes["albedo_texture_weight"].inputs["Factor"]
     if s["albedo_texture"] is None:
@@ -282,6 +308,7 @@ def build_mesh(scene, spec, index, buffers):
         raise ValueError("mesh %s: Blender rejected the triangles (see log)" % spec["name"])
     mesh.uv_layers.new(name="UVMap").uv.foreach_set("vector", uvs)
     mesh.attributes.new("rest", "FLOAT_VECTOR", "POINT").data.foreach_set("vector", rest)
+    mesh.attributes.new("arm", "FLOAT", "POINT").data.foreach_set("value", buffers["mesh%d.arm" % index])
     mesh.materials.append(build_skin_material(spec["name"] + "_skin"))
     obj = bpy.data.objects.new(spec["name"], mesh)
     obj.pass_index = spec["pass_index"]  # the value this object gets in the instance mask

@@ -58,7 +58,7 @@ impl PixelStage<'_> {
         let environment = &labels.scene.environment;
         let id = environment.hdri.as_deref().context("the scene has no environment map; rendering needs one (an HDRI id)")?;
         let hdri = self.hdris.get(id).with_context(|| format!("environment map `{id}` of the labels is not among the maps of this run"))?;
-        let skin = skin_params(&labels.scene.skin);
+        let skin = skin_params(&labels.scene.skin, labels.scene.sleeve.as_ref());
         let cameras = self
             .rig
             .cameras()

@@ -12,7 +12,7 @@ use handmesh::TriMesh;
 use nalgebra::{Isometry3, Point2};
 use synthgen::render::{
     Blender, CameraFrame, CameraSetup, FrameRequest, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner,
-    RenderError, RenderPool, RenderSettings, SceneSetup, SkinParams, Worker, WorkerError, WorldParams, MASK_LEFT,
+    RenderError, RenderPool, RenderSettings, SceneSetup, SkinParams, SleeveParams, Worker, WorkerError, WorldParams, MASK_LEFT,
     MASK_RIGHT,
 };
 use synthgen::rig::blender::blender_camera;
@@ -95,6 +95,8 @@ fn setup(meshes: &[TriMesh; 2], cameras: &[Camera], render: RenderSettings) -> S
         triangles: mesh.triangles.clone(),
         corner_uvs: vec![[0.5, 0.5]; 3 * mesh.triangles.len()],
         rest_positions: mesh.positions.clone(),
+        // The spheres' x: a sleeve with its cuff at 0 covers their +x halves.
+        arm_coordinate: mesh.positions.iter().map(|p| p[0]).collect(),
     };
     SceneSetup {
         render,
@@ -262,6 +264,42 @@ fn pinhole_depth_at_the_centre_is_the_distance_along_the_axis() {
         let z = depth[v * w + u];
         assert!((z - 0.7).abs() < 1e-5, "depth {z} at ({u}, {v}) of {w}×{h}, expected 0.7");
     }
+}
+
+#[test]
+fn a_sleeve_covers_the_vertices_past_its_cuff() {
+    // A square facing the camera, its arm coordinate = x: a green sleeve with the cuff at 0
+    // covers its right half (image u > 31.5), the left half stays skin.
+    let tb = test_blender();
+    let dir = tempfile::tempdir().unwrap();
+    let cameras = [camera("centred", "pinhole", [60.0, 60.0, 31.5, 23.5], [64, 48], None, [0.0, 0.0, 0.0])];
+    let square = TriMesh::new(
+        vec![[-0.1, -0.1, 0.7], [0.1, -0.1, 0.7], [0.1, 0.1, 0.7], [-0.1, 0.1, 0.7], [0.0, -0.1, 0.7], [0.0, 0.1, 0.7]],
+        vec![[0, 5, 4], [0, 3, 5], [4, 2, 1], [4, 5, 2]],
+    );
+    let meshes = [square, icosphere([0.3, 0.0, 0.9], 0.05, 2)];
+    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log")).unwrap();
+    worker.setup(&setup(&meshes, &cameras, exact_settings())).unwrap();
+    let mut request = frame(0, &meshes, &cameras, dir.path());
+    request.skins[0].sleeve = Some(SleeveParams { cuff_m: 0.0, color: [0.02, 0.8, 0.02], roughness: 0.8 });
+    worker.render(&request).unwrap();
+    let rgb = image::open(&request.cameras[0].outputs.rgb).unwrap().to_rgb8();
+    let mask = read_mask(&request.cameras[0].outputs.mask);
+    let green_share = |columns: std::ops::Range<u32>| {
+        let (mut g, mut all) = (0.0, 0.0);
+        for v in 0..48 {
+            for u in columns.clone() {
+                if mask[(v * 64 + u) as usize] == MASK_LEFT {
+                    let p = rgb.get_pixel(u, v).0.map(f64::from);
+                    g += p[1];
+                    all += p[0] + p[1] + p[2];
+                }
+            }
+        }
+        g / all
+    };
+    let (skin, sleeve) = (green_share(10..30), green_share(34..54));
+    assert!(sleeve > 0.6 && skin < 0.4, "green share: skin side {skin:.2}, sleeve side {sleeve:.2}");
 }
 
 #[test]

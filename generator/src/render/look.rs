@@ -5,9 +5,9 @@
 
 use std::path::PathBuf;
 
-use crate::scene::{Environment, Skin, WhiteBalance};
+use crate::scene::{Environment, Skin, Sleeve, WhiteBalance};
 
-use super::{SkinParams, WorldParams};
+use super::{SkinParams, SleeveParams, WorldParams};
 
 /// Linear-RGB diffuse albedo of the lightest and darkest skin the melanin axis spans
 /// (Fitzpatrick I and VI, from measured skin reflectance averaged over each channel's band;
@@ -27,8 +27,8 @@ pub fn skin_albedo(melanin: f64, haemoglobin: f64) -> [f32; 3] {
     })
 }
 
-/// The worker's skin material for one sequence's skin.
-pub fn skin_params(skin: &Skin) -> SkinParams {
+/// The worker's skin material for one sequence's skin and sleeve.
+pub fn skin_params(skin: &Skin, sleeve: Option<&Sleeve>) -> SkinParams {
     let base = SkinParams::default();
     let base_color = skin_albedo(skin.melanin, skin.haemoglobin);
     SkinParams {
@@ -39,6 +39,7 @@ pub fn skin_params(skin: &Skin) -> SkinParams {
         noise_offset: skin.pattern_offset_m.map(|x| x as f32),
         roughness: skin.roughness as f32,
         subsurface_scale: base.subsurface_scale * skin.subsurface_scale as f32,
+        sleeve: sleeve.map(|s| SleeveParams { cuff_m: s.cuff_from_wrist_m as f32, color: s.colour.map(|c| c as f32), roughness: s.roughness as f32 }),
         ..base
     }
 }

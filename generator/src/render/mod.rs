@@ -32,7 +32,7 @@ pub use hdri::{HdriError, HdriLibrary};
 pub use pool::{PoolConfig, PoolEvent, PoolSummary, RenderError, RenderPool};
 pub use protocol::{
     CameraFrame, CameraSetup, Device, FrameDone, FrameRequest, ImageFormat, MeshSetup, OutputPaths, RenderSettings,
-    SceneSetup, SkinParams, WorldParams, ZFromRay,
+    SceneSetup, SkinParams, SleeveParams, WorldParams, ZFromRay,
 };
 pub use provision::{Blender, BlenderInfo, ProvisionError, Provisioner};
 pub use worker::{Worker, WorkerError};

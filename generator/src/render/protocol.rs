@@ -18,7 +18,7 @@
 use std::io::{self, Read, Write};
 use std::path::PathBuf;
 
-use nalgebra::Point2;
+use nalgebra::{Point2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::assets::{HandAsset, HandSide};
@@ -28,7 +28,7 @@ use crate::rig::{unproject, Camera, CameraModel};
 /// Written by the worker before its first message.
 pub const MAGIC: &[u8] = b"\x00SYNTHGEN-WORKER-1\n";
 /// Bumped whenever a message changes shape; the worker reports its own in [`Hello`].
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 /// Largest reply header accepted; replies are small JSON objects.
 const MAX_REPLY_BYTES: u32 = 16 << 20;
 
@@ -123,6 +123,9 @@ pub struct MeshSetup {
     /// Rest-pose positions, metres: the skin texture's coordinates, so that it moves with
     /// the skin.
     pub rest_positions: Vec<[f32; 3]>,
+    /// Per vertex, the rest-pose distance (m) from the wrist joint toward the elbow along
+    /// the forearm (negative on the hand): a sleeve covers the vertices beyond its cuff.
+    pub arm_coordinate: Vec<f32>,
 }
 
 impl MeshSetup {
@@ -133,12 +136,23 @@ impl MeshSetup {
             HandSide::Left => ("hand_left", super::MASK_LEFT),
             HandSide::Right => ("hand_right", super::MASK_RIGHT),
         };
+        let bone = |name: &str| asset.skeleton.index_of(name).map(|b| asset.skeleton.bones[b].head);
+        // The forearm's axis, from the wrist joint toward the elbow end of the forearm bones.
+        let arm_coordinate = match (bone("wrist"), bone("lowerarm01")) {
+            (Some(wrist), Some(elbow)) => {
+                let axis = (elbow - wrist).normalize();
+                asset.mesh.positions.iter().map(|p| (Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])) - wrist).dot(&axis) as f32).collect()
+            }
+            // A hand without a forearm bone: no vertex is ever covered.
+            _ => vec![f32::NEG_INFINITY; asset.mesh.positions.len()],
+        };
         MeshSetup {
             name: name.to_owned(),
             pass_index,
             triangles: asset.mesh.triangles.clone(),
             corner_uvs: asset.corner_uvs.iter().flatten().copied().collect(),
             rest_positions: asset.mesh.positions.clone(),
+            arm_coordinate,
         }
     }
 }
@@ -223,6 +237,18 @@ pub struct SkinParams {
     pub albedo_texture: Option<PathBuf>,
     /// Weight of the albedo image, 0–1.
     pub albedo_texture_weight: f32,
+    /// Fabric over the forearm, or bare skin.
+    pub sleeve: Option<SleeveParams>,
+}
+
+/// A sleeve: fabric on every vertex whose [`MeshSetup::arm_coordinate`] exceeds the cuff.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SleeveParams {
+    /// Where the cuff ends, metres from the wrist joint toward the elbow.
+    pub cuff_m: f32,
+    /// Linear RGB albedo of the fabric.
+    pub color: [f32; 3],
+    pub roughness: f32,
 }
 
 impl Default for SkinParams {
@@ -246,6 +272,7 @@ impl Default for SkinParams {
             subsurface_scale: 0.001,
             albedo_texture: None,
             albedo_texture_weight: 0.0,
+            sleeve: None,
         }
     }
 }
@@ -402,6 +429,7 @@ pub(crate) fn write_setup(out: &mut impl Write, setup: &SceneSetup) -> io::Resul
         buffers.push(Buffer::u32s(format!("mesh{i}.triangles"), mesh.triangles.iter().flatten()));
         buffers.push(Buffer::f32s(format!("mesh{i}.uv"), mesh.corner_uvs.iter().flatten()));
         buffers.push(Buffer::f32s(format!("mesh{i}.rest"), mesh.rest_positions.iter().flatten()));
+        buffers.push(Buffer::f32s(format!("mesh{i}.arm"), &mesh.arm_coordinate));
     }
     for (i, camera) in setup.cameras.iter().enumerate() {
         if let Some(z) = &camera.z_from_ray {
