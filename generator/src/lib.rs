@@ -16,6 +16,7 @@ pub mod labels;
 pub mod motion;
 pub mod pipeline;
 pub mod poses;
+pub mod preview;
 pub mod render;
 pub mod rig;
 pub mod scene;

@@ -101,6 +101,14 @@ fn rendered_shards_line_up_with_their_labels_and_resume_byte_for_byte() {
     // Where the pixel mixes a finger with what is behind it, depth is the nearer surface's.
     assert!(depth_ok as f64 > 0.8 * on_mask as f64, "{depth_ok} of {on_mask}");
 
+    // The contact sheet: both cameras side by side, one row per frame.
+    let sheet = dir.path().join("sheet.png");
+    let status = Command::new(env!("CARGO_BIN_EXE_synthgen")).arg("preview").arg(&out).arg("--out").arg(&sheet).args(["--frames", "3"]).status().unwrap();
+    assert!(status.success());
+    let (w, h) = image::image_dimensions(&sheet).unwrap();
+    let labels: FrameLabels = ShardReader::open(&shard(&out, 0)).unwrap().next().unwrap().unwrap().labels().unwrap();
+    assert_eq!((w, h), (2 * labels.cameras[0].width, 3 * labels.cameras[0].height));
+
     // Losing a shard and running the same command again redoes it, byte for byte.
     let before = std::fs::read(shard(&out, 1)).unwrap();
     std::fs::remove_file(shard(&out, 1)).unwrap();

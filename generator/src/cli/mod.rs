@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 
 mod assets;
 mod poses;
+mod preview;
 mod blender;
 mod index;
 mod progress;
@@ -42,6 +43,8 @@ pub enum Command {
     Split(split::SplitArgs),
     /// Generate a dataset (`--labels-only`: the labels without images, no Blender).
     Render(render::RenderArgs),
+    /// Draw a few rendered frames with their labels over the pixels (a contact sheet).
+    Preview(preview::PreviewArgs),
 }
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -55,5 +58,6 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Verify(args) => verify::run(args),
         Command::Split(args) => split::run(args),
         Command::Render(args) => render::run(args),
+        Command::Preview(args) => preview::run(args),
     }
 }
