@@ -166,11 +166,11 @@ struct Grid {
 
 impl Grid {
     fn tile_range(&self, lo: f64, hi: f64, n: usize) -> Option<(usize, usize)> {
-        let a = ((lo + 0.5) / TILE).floor();
-        let b = ((hi + 0.5) / TILE).floor();
+        let (a, b) = ((lo + 0.5) / TILE, (hi + 0.5) / TILE);
         if b < 0.0 || a >= n as f64 {
             return None;
         }
+        // Truncation is floor here (both are ≥ 0 once clamped), and much cheaper than `floor`.
         Some((a.max(0.0) as usize, (b as usize).min(n - 1)))
     }
 
@@ -180,13 +180,13 @@ impl Grid {
         let rows = (f64::from(k.height) / TILE).ceil() as usize;
         let fisheye = matches!(camera.model(), CameraModel::FisheyeEquidistant { .. });
         let mut grid = Grid { cols, rows, start: vec![0; cols * rows + 1], items: Vec::new(), everywhere: Vec::new(), triangles: Vec::new() };
-        // Binned triangles with their tile rectangles, and those tested by every ray.
-        let mut binned: Vec<(Prepared, [usize; 4])> = Vec::new();
+        // Binned triangles as (nearest depth, hand, triangle, tile rectangle); those tested by every ray.
+        let mut binned: Vec<(f32, u8, u32, [u16; 4])> = Vec::new();
         let mut everywhere: Vec<Prepared> = Vec::new();
+        let corners = |h: usize, t: &[u32; 3]| t.map(|v| cam_vertices[h][v as usize]);
         for (h, hand) in hands.iter().enumerate() {
-            let (cv, px) = (&cam_vertices[h], &pixels[h]);
+            let px = &pixels[h];
             for (i, t) in hand.triangles.iter().enumerate() {
-                let prepared = || Prepared::new(t.map(|v| cv[v as usize]), h as u8, i as u32);
                 match t.map(|v| px[v as usize]) {
                     [Some(a), Some(b), Some(d)] => {
                         let (mut x0, mut x1) = (a.x.min(b.x).min(d.x), a.x.max(b.x).max(d.x));
@@ -197,23 +197,21 @@ impl Grid {
                         let (Some((c0, c1)), Some((r0, r1))) = (grid.tile_range(x0, x1, cols), grid.tile_range(y0, y1, rows)) else {
                             continue; // Projects outside the image: blocks no ray to an image pixel.
                         };
-                        binned.push((prepared(), [c0, c1, r0, r1]));
+                        let min_z = corners(h, t).iter().map(|c| c[2]).fold(f32::INFINITY, f32::min);
+                        binned.push((min_z, h as u8, i as u32, [c0, c1, r0, r1].map(|x| x as u16)));
                     }
                     // No corner has an image: the (small) triangle lies outside the field of view.
                     [None, None, None] => {}
-                    _ => everywhere.push(prepared()),
+                    _ => everywhere.push(Prepared::new(corners(h, t), h as u8, i as u32)),
                 }
             }
         }
         // Nearest first, so every tile's list is sorted by depth and a ray stops at its target's depth.
-        let mut order: Vec<(f32, u32)> = binned.iter().enumerate().map(|(i, (p, _))| (p.min_z, i as u32)).collect();
-        radsort::sort_by_key(&mut order, |&(z, _)| z);
-        let binned: Vec<&(Prepared, [usize; 4])> = order.iter().map(|&(_, i)| &binned[i as usize]).collect();
-        for (_, [c0, c1, r0, r1]) in &binned {
-            for r in *r0..=*r1 {
-                for col in *c0..=*c1 {
-                    grid.start[r * cols + col + 1] += 1;
-                }
+        radsort::sort_by_key(&mut binned, |&(z, _, _, _)| z);
+        let tiles = |&[c0, c1, r0, r1]: &[u16; 4]| (usize::from(r0)..=usize::from(r1)).flat_map(move |r| (usize::from(c0)..=usize::from(c1)).map(move |c| r * cols + c));
+        for (_, _, _, rect) in &binned {
+            for tile in tiles(rect) {
+                grid.start[tile + 1] += 1;
             }
         }
         for i in 0..cols * rows {
@@ -221,27 +219,29 @@ impl Grid {
         }
         let mut fill = grid.start.clone();
         grid.items = vec![0; grid.start[cols * rows] as usize];
-        for (id, (_, [c0, c1, r0, r1])) in binned.iter().enumerate() {
-            for r in *r0..=*r1 {
-                for col in *c0..=*c1 {
-                    let slot = &mut fill[r * cols + col];
-                    grid.items[*slot as usize] = id as u32;
-                    *slot += 1;
-                }
+        for (id, (_, _, _, rect)) in binned.iter().enumerate() {
+            for tile in tiles(rect) {
+                grid.items[fill[tile] as usize] = id as u32;
+                fill[tile] += 1;
             }
         }
-        grid.triangles = binned.into_iter().map(|(p, _)| *p).collect();
+        grid.triangles = binned.iter().map(|&(_, h, i, _)| Prepared::new(corners(usize::from(h), &hands[usize::from(h)].triangles[i as usize]), h, i)).collect();
         grid.everywhere = everywhere;
         grid
+    }
+
+    /// The tile of a pixel on the image.
+    fn tile_of(&self, pixel: &Point2<f64>) -> u32 {
+        let c = self.tile_range(pixel.x, pixel.x, self.cols).map_or(0, |(c, _)| c);
+        let r = self.tile_range(pixel.y, pixel.y, self.rows).map_or(0, |(r, _)| r);
+        (r * self.cols + c) as u32
     }
 
     /// Counts (up to `limit`) the crossings of the segment from the camera
     /// centre to `target` (camera frame) that lie more than `epsilon` before
     /// it, ignoring triangles `skip` names.
     fn crossings(&self, pixel: &Point2<f64>, target: [f32; 3], epsilon: f32, limit: usize, skip: impl Fn(&Prepared) -> bool) -> usize {
-        let Some((c, _)) = self.tile_range(pixel.x, pixel.x, self.cols) else { return 0 };
-        let Some((r, _)) = self.tile_range(pixel.y, pixel.y, self.rows) else { return 0 };
-        let tile = r * self.cols + c;
+        let tile = self.tile_of(pixel) as usize;
         let cell = &self.items[self.start[tile] as usize..self.start[tile + 1] as usize];
         let length = dot(target, target).sqrt();
         let t_max = 1.0 - epsilon / length;
@@ -278,16 +278,24 @@ pub fn camera_view(camera: &Camera, camera_from_world: &Isometry3<f64>, hands: &
     let vertex_pixels: [Vec<Option<Point2<f64>>>; 2] = std::array::from_fn(|h| cam_points[h].iter().map(|p| project(camera, p)).collect());
     let grid = Grid::build(camera, hands, &cam_vertices, &vertex_pixels);
 
-    let vertex_visible: [Vec<bool>; 2] = std::array::from_fn(|h| {
-        (0..hands[h].vertices.len())
-            .map(|v| {
-                let Some(px) = vertex_pixels[h][v].filter(|px| k.contains(px)) else { return false };
-                let ring = hands[h].one_ring.of(v as u32);
-                let own = |t: &Prepared| t.hand as usize == h && ring.contains(&t.index);
-                grid.crossings(&px, cam_vertices[h][v], OCCLUSION_EPSILON, 1, own) == 0
-            })
-            .collect()
-    });
+    // Rays in tile order, so that consecutive rays test the same (cache-warm) triangles.
+    let mut rays: Vec<(u32, u8, u32)> = Vec::new();
+    for (h, pixels) in vertex_pixels.iter().enumerate() {
+        for (v, px) in pixels.iter().enumerate() {
+            if let Some(px) = px.filter(|px| k.contains(px)) {
+                rays.push((grid.tile_of(&px), h as u8, v as u32));
+            }
+        }
+    }
+    radsort::sort_by_key(&mut rays, |&(tile, _, _)| tile);
+    let mut vertex_visible: [Vec<bool>; 2] = std::array::from_fn(|h| vec![false; hands[h].vertices.len()]);
+    for (_, h, v) in rays {
+        let (h, v) = (usize::from(h), v as usize);
+        let px = vertex_pixels[h][v].expect("imaged");
+        let ring = hands[h].one_ring.of(v as u32);
+        let own = |t: &Prepared| t.hand as usize == h && ring.contains(&t.index);
+        vertex_visible[h][v] = grid.crossings(&px, cam_vertices[h][v], OCCLUSION_EPSILON, 1, own) == 0;
+    }
 
     let keypoint_pixels: [[Option<Point2<f64>>; 21]; 2] = std::array::from_fn(|h| std::array::from_fn(|j| project(camera, &to_cam(&keypoints.positions[h][j]))));
     let keypoint_visible: [[bool; 21]; 2] = std::array::from_fn(|h| {
