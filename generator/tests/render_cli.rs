@@ -6,15 +6,18 @@
 use std::path::Path;
 use std::process::Command;
 
-use dataset_spec::{Member, RgbFormat, ShardReader};
+use dataset_spec::{DatasetManifest, Member, RgbFormat, ShardReader};
+use nalgebra::Point2;
+use parry3d::math::Vector;
+use parry3d::query::{Ray, RayCast};
 use synthgen::labels::FrameLabels;
+use synthgen::rig::{unproject, Rig};
 
-const FRAMES: &str = "4";
-const SEQUENCE_LENGTH: &str = "2";
-
-fn render(out: &Path) {
+/// `synthgen render` of 4 frames in two 2-frame sequences, tiny and noisy, plus `extra` flags.
+fn render(out: &Path, extra: &[&str]) {
     let output = Command::new(env!("CARGO_BIN_EXE_synthgen"))
-        .args(["render", "--frames", FRAMES, "--sequence-length", SEQUENCE_LENGTH, "--scale", "0.2", "--samples", "2", "--no-denoise", "--seed", "5"])
+        .args(["render", "--frames", "4", "--sequence-length", "2", "--samples", "2", "--no-denoise", "--seed", "5"])
+        .args(extra)
         .arg("--out")
         .arg(out)
         .output()
@@ -26,11 +29,13 @@ fn shard(out: &Path, sequence: u32) -> std::path::PathBuf {
     out.join("shards").join(format!("seq-{sequence:06}.tar"))
 }
 
+const STEREO: &[&str] = &["--scale", "0.2"];
+
 #[test]
 fn rendered_shards_line_up_with_their_labels_and_resume_byte_for_byte() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("data");
-    render(&out);
+    render(&out, STEREO);
     let leftovers: Vec<_> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name()).filter(|n| n.to_string_lossy().starts_with(".render")).collect();
     assert!(leftovers.is_empty(), "scratch directories left behind: {leftovers:?}");
 
@@ -112,6 +117,80 @@ fn rendered_shards_line_up_with_their_labels_and_resume_byte_for_byte() {
     // Losing a shard and running the same command again redoes it, byte for byte.
     let before = std::fs::read(shard(&out, 1)).unwrap();
     std::fs::remove_file(shard(&out, 1)).unwrap();
-    render(&out);
+    render(&out, STEREO);
     assert!(std::fs::read(shard(&out, 1)).unwrap() == before, "the re-rendered shard differs");
+}
+
+/// Which hand (mask value) the ray through each pixel centre meets first, by ray casting
+/// the labelled meshes with the rig's own unprojection: the mask the labels predict.
+fn rasterise(rig: &Rig, camera: usize, labels: &FrameLabels, verts: &[Vec<[f32; 3]>; 2], faces: &[Vec<[u32; 3]>; 2]) -> Vec<u8> {
+    let cam = &labels.cameras[camera];
+    let t = cam.t_cam_world;
+    let meshes: Vec<parry3d::shape::TriMesh> = (0..2)
+        .map(|h| {
+            let points = verts[h]
+                .iter()
+                .map(|p| {
+                    let p = p.map(f64::from);
+                    let c: [f64; 3] = std::array::from_fn(|r| t[r][0] * p[0] + t[r][1] * p[1] + t[r][2] * p[2] + t[r][3]);
+                    Vector::new(c[0] as f32, c[1] as f32, c[2] as f32)
+                })
+                .collect();
+            parry3d::shape::TriMesh::new(points, faces[h].clone()).unwrap()
+        })
+        .collect();
+    let camera = &rig.cameras()[camera];
+    let mut mask = Vec::new();
+    for v in 0..cam.height {
+        for u in 0..cam.width {
+            let Some(d) = unproject(camera, &Point2::new(f64::from(u), f64::from(v))) else {
+                mask.push(0);
+                continue;
+            };
+            let ray = Ray::new(Vector::ZERO, Vector::new(d.x as f32, d.y as f32, d.z as f32));
+            let hits = meshes.iter().map(|m| m.cast_local_ray(&ray, 100.0, false));
+            let nearest = hits.enumerate().filter_map(|(h, t)| t.map(|t| (t, h))).min_by(|a, b| a.0.total_cmp(&b.0));
+            mask.push(nearest.map_or(0, |(_, h)| h as u8 + 1));
+        }
+    }
+    mask
+}
+
+fn rendered_masks_match_the_labels(extra: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("data");
+    render(&out, extra);
+    let manifest = DatasetManifest::read(&out).unwrap();
+    let rig: Rig = serde_json::from_value(manifest.rig.clone()).unwrap();
+    let templates = dataset_spec::Templates::read(&out, &manifest.templates).unwrap();
+    let mut worst = 1.0f64;
+    for sequence in 0..2 {
+        for sample in ShardReader::open(&shard(&out, sequence)).unwrap().map(Result::unwrap) {
+            let labels: FrameLabels = sample.labels().unwrap();
+            let verts = sample.verts().unwrap();
+            for c in 0..labels.cameras.len() {
+                let rendered = sample.mask(c as u8).unwrap().into_raw();
+                let expected = rasterise(&rig, c, &labels, &verts, &templates.faces);
+                for hand in [1u8, 2] {
+                    let both = rendered.iter().zip(&expected).filter(|(r, e)| **r == hand && **e == hand).count();
+                    let either = rendered.iter().zip(&expected).filter(|(r, e)| **r == hand || **e == hand).count();
+                    if either > 20 {
+                        worst = worst.min(both as f64 / either as f64);
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("{extra:?}: worst IoU of a hand in a view {worst:.4}");
+    assert!(worst >= 0.98, "worst IoU {worst}");
+}
+
+#[test]
+fn pinhole_masks_match_the_labels_rasterised_in_rust() {
+    rendered_masks_match_the_labels(&["--rig", "stereo-headset", "--scale", "0.2"]);
+}
+
+#[test]
+fn fisheye_masks_match_the_labels_rasterised_in_rust() {
+    rendered_masks_match_the_labels(&["--rig", "quad-headset", "--scale", "0.15"]);
 }
