@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# The Python reader check: writes the tiny dataset with dataset_spec's example and reads
-# it back with the PyPI `webdataset` package (tests/python/read_webdataset.py).
+# The Python reader check: reads a dataset with the PyPI `webdataset` package
+# (tests/python/read_webdataset.py). Without an argument it writes the tiny dataset of
+# dataset_spec's example first; generator/tests/python_reader.rs passes a dataset that
+# `synthgen render` made.
 #
-#   bash tests/python/check_tiny_dataset.sh
+#   bash tests/python/check_tiny_dataset.sh [DATASET_DIR]
 #
 # Needs python3 (with venv) and network access to PyPI the first time; the virtual
 # environment is kept in $PY_VENV (default target/python-venv) and reused.
@@ -13,6 +15,9 @@ if [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"
 fi
 "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$repo/tests/python/requirements.txt"
+if [ $# -ge 1 ]; then
+    exec "$venv/bin/python" "$repo/tests/python/read_webdataset.py" "$1"
+fi
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 (cd "$repo" && cargo run --quiet -p dataset_spec --example write_tiny_dataset -- "$out/tiny")

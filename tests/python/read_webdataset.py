@@ -90,6 +90,28 @@ def check_camera(sample, camera, rgb_member, where):
     check(np.isfinite(depth).all() and (depth >= 0).all(), f"{where}: depth has negative or non-finite values")
 
 
+def check_projection(joints, cam, where):
+    """The keypoints' pixels are the joints projected with K, T_cam_world and the distortion
+    model exactly as SPEC.md writes them."""
+    K, T = np.asarray(cam["K"]), np.asarray(cam["T_cam_world"])
+    points = joints.reshape(-1, 3).astype(np.float64) @ T[:3, :3].T + T[:3, 3]
+    x, y, z = points.T
+    if cam["distortion"] == "pinhole":
+        seen = z > 0
+        u, v = K[0, 0] * x / np.where(seen, z, 1) + K[0, 2], K[1, 1] * y / np.where(seen, z, 1) + K[1, 2]
+    else:
+        rho = np.hypot(x, y)
+        theta = np.arctan2(rho, z)
+        seen = theta <= np.radians(cam["fov_max_deg"]) / 2
+        s = np.where(rho > 0, theta / np.where(rho > 0, rho, 1), 0)
+        u, v = K[0, 2] + K[0, 0] * s * x, K[1, 2] + K[1, 1] * s * y
+    labelled = [p for hand in cam["keypoints_2d"] for p in hand]
+    for i, p in enumerate(labelled):
+        check((p is None) == (not seen[i]), f"{where}: keypoint {i} is {p}, but it is {'' if seen[i] else 'not '}in front of the camera")
+        if p is not None:
+            check(abs(p[0] - u[i]) < 1e-2 and abs(p[1] - v[i]) < 1e-2, f"{where}: keypoint {i} at {p}, projecting the joint gives {(u[i], v[i])}")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("dataset")
@@ -138,6 +160,8 @@ def main():
                 check(labels.get(field, value) == value, f"{where}: json {field} is {labels.get(field)}, key says {value}")
             for camera in cameras:
                 check_camera(sample, camera, rgb_members[f"cam{camera}"], where)
+            for camera, cam in enumerate(labels.get("cameras", [])):
+                check_projection(sample["joints.npy"], cam, f"{where}, camera {camera}")
             frames += 1
         check(frames == entry["nsamples"], f"{entry['path']}: {frames} samples, index says {entry['nsamples']}")
         seen += frames
