@@ -17,7 +17,7 @@ use nalgebra::Isometry3;
 use synthgen::assets::{HandAsset, HandSide};
 use synthgen::render::{
     CameraFrame, CameraSetup, FrameRequest, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner, RenderPool,
-    RenderSettings, SceneSetup, SkinParams, Worker, WorldParams,
+    RenderSettings, SceneSetup, SkinParams, Worker, WorldParams, DEFAULT_REPLY_TIMEOUT,
 };
 use synthgen::rig::blender::blender_camera;
 use synthgen::rig::{Camera, CameraSpec, IntrinsicsSpec, PoseSpec};
@@ -147,6 +147,7 @@ fn main() -> Result<()> {
         frames_per_worker,
         max_attempts: 3,
         log_dir: out.join("logs"),
+        reply_timeout: DEFAULT_REPLY_TIMEOUT,
     };
 
     // 1. Persistent worker vs. one process per frame.
@@ -155,7 +156,7 @@ fn main() -> Result<()> {
     let persistent = pool.render(frames.clone(), |_| {})?;
     let start = Instant::now();
     for f in &frames {
-        let mut worker = Worker::spawn(&blender, &script, "process per frame", &out.join("logs/per-frame.log"))?;
+        let mut worker = Worker::spawn(&blender, &script, "process per frame", &out.join("logs/per-frame.log"), DEFAULT_REPLY_TIMEOUT)?;
         worker.setup(&setup)?;
         worker.render(f)?;
         worker.shutdown();

@@ -12,7 +12,7 @@ use handmesh::TriMesh;
 use nalgebra::{Isometry3, Point2};
 use synthgen::render::{
     Blender, CameraFrame, CameraSetup, FrameRequest, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner,
-    RenderError, RenderPool, RenderSettings, SceneSetup, SkinParams, SleeveParams, Worker, WorkerError, WorldParams, MASK_LEFT,
+    RenderError, RenderPool, RenderSettings, DEFAULT_REPLY_TIMEOUT, SceneSetup, SkinParams, SleeveParams, Worker, WorkerError, WorldParams, MASK_LEFT,
     MASK_RIGHT,
 };
 use synthgen::rig::blender::blender_camera;
@@ -200,7 +200,7 @@ fn render_and_compare(cameras: &[Camera], render: RenderSettings, check_depth: b
     let tb = test_blender();
     let dir = tempfile::tempdir().unwrap();
     let meshes = spheres();
-    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log")).unwrap();
+    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log"), DEFAULT_REPLY_TIMEOUT).unwrap();
     worker.setup(&setup(&meshes, cameras, render)).unwrap();
     let request = frame(0, &meshes, cameras, dir.path());
     let done = worker.render(&request).unwrap();
@@ -254,7 +254,7 @@ fn pinhole_depth_at_the_centre_is_the_distance_along_the_axis() {
         vec![[0, 2, 1], [0, 3, 2]], // facing −z, towards the camera
     );
     let meshes = [square, icosphere([0.3, 0.0, 0.9], 0.1, 2)];
-    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log")).unwrap();
+    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log"), DEFAULT_REPLY_TIMEOUT).unwrap();
     worker.setup(&setup(&meshes, &cameras, exact_settings())).unwrap();
     let request = frame(0, &meshes, &cameras, dir.path());
     worker.render(&request).unwrap();
@@ -278,7 +278,7 @@ fn a_sleeve_covers_the_vertices_past_its_cuff() {
         vec![[0, 5, 4], [0, 3, 5], [4, 2, 1], [4, 5, 2]],
     );
     let meshes = [square, icosphere([0.3, 0.0, 0.9], 0.05, 2)];
-    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log")).unwrap();
+    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log"), DEFAULT_REPLY_TIMEOUT).unwrap();
     worker.setup(&setup(&meshes, &cameras, exact_settings())).unwrap();
     let mut request = frame(0, &meshes, &cameras, dir.path());
     request.skins[0].sleeve = Some(SleeveParams { cuff_m: 0.0, color: [0.02, 0.8, 0.02], roughness: 0.8 });
@@ -325,7 +325,7 @@ fn the_same_frame_renders_to_identical_files() {
     let meshes = spheres();
     let cameras = [pinhole()];
     let render = RenderSettings { samples: 8, threads: 2, ..RenderSettings::default() };
-    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log")).unwrap();
+    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log"), DEFAULT_REPLY_TIMEOUT).unwrap();
     worker.setup(&setup(&meshes, &cameras, render)).unwrap();
     let first = frame(1, &meshes, &cameras, dir.path());
     let second = frame(2, &meshes, &cameras, dir.path());
@@ -350,7 +350,14 @@ fn kill(pid: u32) {
 fn pool(dir: &Path) -> RenderPool {
     let tb = test_blender();
     let meshes = spheres();
-    let config = PoolConfig { workers: 1, total_threads: 2, frames_per_worker: 2, max_attempts: 3, log_dir: dir.join("logs") };
+    let config = PoolConfig {
+        workers: 1,
+        total_threads: 2,
+        frames_per_worker: 2,
+        max_attempts: 3,
+        log_dir: dir.join("logs"),
+        reply_timeout: DEFAULT_REPLY_TIMEOUT,
+    };
     RenderPool::new(tb.blender.clone(), tb.script.clone(), setup(&meshes, &[pinhole()], exact_settings()), config)
 }
 
@@ -410,11 +417,28 @@ fn a_python_error_is_reported_with_its_message() {
     let dir = tempfile::tempdir().unwrap();
     let meshes = spheres();
     let cameras = [pinhole()];
-    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log")).unwrap();
+    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log"), DEFAULT_REPLY_TIMEOUT).unwrap();
     worker.setup(&setup(&meshes, &cameras, exact_settings())).unwrap();
     let mut request = frame(0, &meshes, &cameras, dir.path());
     request.world.hdri = dir.path().join("missing.exr");
     let error = worker.render(&request).unwrap_err();
     let message = error.to_string();
     assert!(matches!(error, WorkerError::Python { .. }) && message.contains("missing.exr"), "{message}");
+}
+
+#[test]
+fn a_worker_that_never_answers_is_stopped_after_the_reply_timeout() {
+    // A "Blender" that starts and then says nothing at all.
+    let dir = tempfile::tempdir().unwrap();
+    let program = dir.path().join("silent-blender");
+    std::fs::write(&program, "#!/bin/sh\nexec sleep 600\n").unwrap();
+    std::fs::set_permissions(&program, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let blender = Blender::Executable { path: program };
+    let log = dir.path().join("worker.log");
+    let start = std::time::Instant::now();
+    let error = Worker::spawn(&blender, Path::new("worker.py"), "test", &log, std::time::Duration::from_secs(2)).err().expect("a silent worker must not start");
+    assert!(matches!(error, WorkerError::Hung { during: "while starting", .. }), "{error}");
+    let message = error.to_string();
+    assert!(message.contains("within 2 s") && message.contains(&log.display().to_string()), "{message}");
+    assert!(start.elapsed() < std::time::Duration::from_secs(30), "the timeout did not stop the wait");
 }

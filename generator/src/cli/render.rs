@@ -17,6 +17,7 @@ use synthgen::pipeline::{rgb_format, write_shards, PixelStage};
 use synthgen::poses::default_key_poses;
 use synthgen::render::{
     CameraSetup, Device, HdriLibrary, ImageFormat, MeshSetup, PoolConfig, Provisioner, RenderPool, RenderSettings, SceneSetup,
+    DEFAULT_REPLY_TIMEOUT,
 };
 use synthgen::rig::{self, DEFAULT_PRESET};
 
@@ -87,6 +88,10 @@ struct CyclesArgs {
     /// Replace each worker after this many frames (bounds Blender's memory growth).
     #[arg(long, default_value_t = 500)]
     frames_per_worker: u32,
+    /// Seconds without a reply (starting, or rendering one frame of every camera) after
+    /// which a worker is taken to hang, killed, and its frame retried.
+    #[arg(long, default_value_t = DEFAULT_REPLY_TIMEOUT.as_secs())]
+    reply_timeout: u64,
 }
 
 pub fn run(args: RenderArgs) -> Result<()> {
@@ -153,6 +158,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     pool_config.total_threads = args.cycles.threads.unwrap_or(pool_config.total_threads);
     pool_config.workers = args.cycles.workers.unwrap_or(pool_config.total_threads.div_ceil(4));
     pool_config.frames_per_worker = args.cycles.frames_per_worker;
+    pool_config.reply_timeout = std::time::Duration::from_secs(args.cycles.reply_timeout.max(1));
     let pool = RenderPool::new(blender, provisioner.worker_script()?, setup, pool_config);
     let staging = tempfile::Builder::new().prefix(".render-").tempdir_in(&args.out).context("creating the render scratch directory")?;
     let pixels = PixelStage { pool: &pool, rig: &rig, hdris: &hdri_paths, image_format: args.cycles.image_format, staging: staging.path().to_path_buf() };

@@ -29,7 +29,7 @@ pub mod provision;
 pub mod worker;
 
 pub use hdri::{HdriError, HdriLibrary};
-pub use pool::{PoolConfig, PoolEvent, PoolSummary, RenderError, RenderPool};
+pub use pool::{PoolConfig, PoolEvent, PoolSummary, RenderError, RenderPool, DEFAULT_REPLY_TIMEOUT};
 pub use protocol::{
     CameraFrame, CameraSetup, Device, FrameDone, FrameRequest, ImageFormat, MeshSetup, OutputPaths, RenderSettings,
     SceneSetup, SkinParams, SleeveParams, WorldParams, ZFromRay,

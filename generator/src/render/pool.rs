@@ -2,7 +2,7 @@
 //! bounded number of frames, failed frames retried on fresh workers.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Receiver, Select, Sender};
 
@@ -24,7 +24,14 @@ pub struct PoolConfig {
     pub max_attempts: u32,
     /// Where `worker-N.log` files go (Blender's output, Python tracebacks).
     pub log_dir: PathBuf,
+    /// A worker that sends no reply for this long (starting, building the scene, rendering
+    /// one frame of every camera) is taken to hang: it is killed and the frame retried.
+    pub reply_timeout: Duration,
 }
+
+/// Default [`PoolConfig::reply_timeout`]: far above any sane frame (minutes for 4K and
+/// thousands of samples on a CPU), short enough that a hung worker does not stall a farm job.
+pub const DEFAULT_REPLY_TIMEOUT: Duration = Duration::from_secs(30 * 60);
 
 impl PoolConfig {
     /// Defaults for this machine: all its threads, one worker per four of them (Cycles
@@ -32,7 +39,14 @@ impl PoolConfig {
     /// writing), workers recycled every 500 frames, 3 tries per frame.
     pub fn for_machine(log_dir: PathBuf) -> PoolConfig {
         let total_threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-        PoolConfig { workers: total_threads.div_ceil(4), total_threads, frames_per_worker: 500, max_attempts: 3, log_dir }
+        PoolConfig {
+            workers: total_threads.div_ceil(4),
+            total_threads,
+            frames_per_worker: 500,
+            max_attempts: 3,
+            log_dir,
+            reply_timeout: DEFAULT_REPLY_TIMEOUT,
+        }
     }
 
     /// CPU threads each worker renders with.
@@ -262,7 +276,7 @@ impl Slot<'_> {
     fn start(&self, log: &Path, events: &Sender<Message>) -> Result<Worker, WorkerError> {
         let pool = self.pool;
         let label = format!("worker slot {}, {} threads", self.slot, pool.setup.render.threads);
-        let mut worker = Worker::spawn(&pool.blender, &pool.script, &label, log)?;
+        let mut worker = Worker::spawn(&pool.blender, &pool.script, &label, log, pool.config.reply_timeout)?;
         let started = PoolEvent::WorkerStarted { slot: self.slot, pid: worker.pid(), log: log.to_path_buf() };
         let _ = events.send(Message::Event(started));
         worker.setup(&pool.setup)?;

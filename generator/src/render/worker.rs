@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, ChildStdout, Stdio};
 use std::time::{Duration, Instant};
 
+use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
+
 use super::protocol::{self, FrameDone, FrameRequest, Hello, Reply, SceneSetup};
 use super::provision::{Blender, BLENDER_SERIES};
 
@@ -44,6 +46,16 @@ pub enum WorkerError {
     Version { found: String, protocol: u32, expected_protocol: u32 },
     #[error("Blender worker failed {during}: {message}; traceback in its log {}", log.display())]
     Python { message: String, during: &'static str, log: PathBuf },
+    #[error("Blender worker did not answer within {} s {during}, so it was stopped; see its log {}", timeout.as_secs(), log.display())]
+    Hung { during: &'static str, timeout: Duration, log: PathBuf },
+}
+
+/// What the thread reading a worker's stdout passes on.
+enum Incoming {
+    Reply(Reply),
+    /// The output ended (between messages, or before the greeting).
+    Closed,
+    Failed(io::Error),
 }
 
 /// How long a worker whose pipe broke is given to become reapable.
@@ -55,14 +67,18 @@ const EXIT_GRACE: Duration = Duration::from_secs(5);
 pub struct Worker {
     child: Child,
     stdin: BufWriter<ChildStdin>,
-    stdout: BufReader<ChildStdout>,
+    /// Replies, read by a thread of their own so that waiting for one can time out.
+    replies: Receiver<Incoming>,
+    timeout: Duration,
     log: PathBuf,
     hello: Hello,
 }
 
 impl Worker {
     /// Starts `script` in `blender` with stderr appended to `log`, and waits for its greeting.
-    pub fn spawn(blender: &Blender, script: &Path, label: &str, log: &Path) -> Result<Worker, WorkerError> {
+    /// Every wait for a reply (greeting, scene, frame) gives up after `timeout`: the worker
+    /// is then killed and [`WorkerError::Hung`] returned.
+    pub fn spawn(blender: &Blender, script: &Path, label: &str, log: &Path, timeout: Duration) -> Result<Worker, WorkerError> {
         let mut log_file = open_log(log)?;
         writeln!(log_file, "=== synthgen: starting {} ({label})", blender.program().display())
             .map_err(|source| WorkerError::Log { log: log.to_path_buf(), source })?;
@@ -74,20 +90,18 @@ impl Worker {
             .spawn()
             .map_err(|source| WorkerError::Spawn { program: blender.program().to_path_buf(), source })?;
         let stdin = BufWriter::new(child.stdin.take().expect("stdin is piped"));
-        let mut stdout = BufReader::new(child.stdout.take().expect("stdout is piped"));
-        let during = "while starting";
-        let found = protocol::skip_to_magic(&mut stdout)
-            .map_err(|source| WorkerError::Io { during, log: log.to_path_buf(), source })?;
+        let stdout = BufReader::new(child.stdout.take().expect("stdout is piped"));
+        let (sender, replies) = crossbeam_channel::unbounded();
+        std::thread::spawn(move || read_replies(stdout, &sender));
         let mut worker = Worker {
             child,
             stdin,
-            stdout,
+            replies,
+            timeout,
             log: log.to_path_buf(),
             hello: Hello { protocol: 0, pid: 0, blender_version: String::new(), devices: vec![] },
         };
-        if !found {
-            return Err(worker.exited(during));
-        }
+        let during = "while starting";
         worker.hello = match worker.receive(during)? {
             Reply::Hello(hello) => hello,
             other => return Err(worker.unexpected(other, "a hello", during)),
@@ -146,10 +160,16 @@ impl Worker {
     }
 
     fn receive(&mut self, during: &'static str) -> Result<Reply, WorkerError> {
-        match protocol::read_reply(&mut self.stdout) {
-            Ok(Some(reply)) => Ok(reply),
-            Ok(None) => Err(self.exited(during)),
-            Err(e) => Err(self.broken(e, during)),
+        match self.replies.recv_timeout(self.timeout) {
+            Ok(Incoming::Reply(reply)) => Ok(reply),
+            Ok(Incoming::Closed) | Err(RecvTimeoutError::Disconnected) => Err(self.exited(during)),
+            Ok(Incoming::Failed(e)) => Err(self.broken(e, during)),
+            Err(RecvTimeoutError::Timeout) => {
+                // Killing a process that exited a moment ago fails harmlessly.
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                Err(WorkerError::Hung { during, timeout: self.timeout, log: self.log.clone() })
+            }
         }
     }
 
@@ -197,6 +217,28 @@ impl Drop for Worker {
             let _ = self.child.kill();
         }
         let _ = self.child.wait();
+    }
+}
+
+/// The worker's stdout: whatever Blender prints before the protocol's magic, then replies
+/// until the stream ends. Runs on its own thread until then.
+fn read_replies(mut stdout: BufReader<ChildStdout>, sender: &Sender<Incoming>) {
+    match protocol::skip_to_magic(&mut stdout) {
+        Ok(true) => {}
+        Ok(false) => return drop(sender.send(Incoming::Closed)),
+        Err(e) => return drop(sender.send(Incoming::Failed(e))),
+    }
+    loop {
+        let incoming = match protocol::read_reply(&mut stdout) {
+            Ok(Some(reply)) => Incoming::Reply(reply),
+            Ok(None) => Incoming::Closed,
+            Err(e) => Incoming::Failed(e),
+        };
+        let last = !matches!(incoming, Incoming::Reply(_));
+        // A closed channel: the worker was dropped; nobody listens any more.
+        if sender.send(incoming).is_err() || last {
+            return;
+        }
     }
 }
 
