@@ -140,6 +140,16 @@ fn read_depth(path: &Path) -> Result<DepthMap> {
     Ok(DepthMap { width: size.width() as u32, height: size.height() as u32, metres: metres.clone() })
 }
 
+/// `w0 212 frames 810 MiB | w1 starting`: what each worker slot is doing.
+fn worker_states(workers: &[(u32, Option<u64>)]) -> String {
+    let state = |(slot, (frames, rss)): (usize, &(u32, Option<u64>))| match (frames, rss) {
+        (0, _) => format!("w{slot} starting"),
+        (n, Some(bytes)) => format!("w{slot} {n} frames {} MiB", bytes >> 20),
+        (n, None) => format!("w{slot} {n} frames"),
+    };
+    workers.iter().enumerate().map(state).collect::<Vec<_>>().join(" | ")
+}
+
 /// Shards written as samples arrive in frame order; a shard is finished as soon as its last
 /// frame is in.
 struct ShardSink<'a> {
@@ -231,16 +241,22 @@ pub fn write_shards(
         }
         Ok(())
     };
-    let rendered = pixels.pool.render(requests, |event| match event {
-        PoolEvent::FrameRendered { done, .. } => {
-            if let Err(e) = on_done(done.frame_id) {
-                state.borrow_mut().error.get_or_insert(e);
+    // Per worker slot, for the progress bar's prefix: frames since its start and its memory.
+    let mut workers: Vec<(u32, Option<u64>)> = vec![(0, None); pixels.pool.config().workers];
+    let rendered = pixels.pool.render(requests, |event| {
+        match event {
+            PoolEvent::FrameRendered { slot, done } => {
+                workers[*slot] = (workers[*slot].0 + 1, done.rss_bytes);
+                if let Err(e) = on_done(done.frame_id) {
+                    state.borrow_mut().error.get_or_insert(e);
+                }
             }
+            PoolEvent::FrameFailed { frame_id, attempt, error, .. } => {
+                progress.suspend(|| eprintln!("frame {frame_id}: try {attempt} failed, retrying on a fresh worker: {error}"));
+            }
+            PoolEvent::WorkerStarted { slot, .. } => workers[*slot] = (0, None),
         }
-        PoolEvent::FrameFailed { frame_id, attempt, error, .. } => {
-            progress.suspend(|| eprintln!("frame {frame_id}: try {attempt} failed, retrying on a fresh worker: {error}"));
-        }
-        PoolEvent::WorkerStarted { .. } => {}
+        progress.set_prefix(worker_states(&workers));
     });
     if let Some(error) = state.into_inner().error {
         return Err(error);

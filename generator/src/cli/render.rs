@@ -134,7 +134,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let total: u64 = work.todo.iter().map(|&s| u64::from(plan.frames_in(s).expect("planned"))).sum();
     let bar = ProgressBar::new(total);
     bar.set_style(
-        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} frames {per_sec} eta {eta}")
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} frames {per_sec} eta {eta} {prefix}")
             .expect("the template is valid")
             .progress_chars("=> "),
     );
