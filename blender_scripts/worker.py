@@ -27,7 +27,7 @@ import traceback
 # ---------------------------------------------------------------------------------------------
 
 MAGIC = b"\x00SYNTHGEN-WORKER-1\n"
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 
 # Keep the real stdout for protocol messages; send every other write to fd 1 into the log.
 PROTO_OUT = os.fdopen(os.dup(1), "wb", buffering=0)
@@ -173,9 +173,20 @@ def build_skin_material(name):
     cuff.name = "cuff"
     cuff.operation = "GREATER_THAN"
     links.new(arm.outputs["Fac"], cuff.inputs[0])
+    # Nails: a glossier, non-scattering surface wherever the vertex attribute "nail" is 1.
+    nail = nodes.new("ShaderNodeBsdfPrincipled")
+    nail.name = "nail"
+    nail.inputs["Coat Weight"].default_value = 0.3
+    nail_weight = nodes.new("ShaderNodeAttribute")
+    nail_weight.attribute_type = "GEOMETRY"
+    nail_weight.attribute_name = "nail"
+    skin_or_nail = nodes.new("ShaderNodeMixShader")
+    links.new(nail_weight.outputs["Fac"], skin_or_nail.inputs["Fac"])
+    links.new(bsdf.outputs["BSDF"], skin_or_nail.inputs[1])
+    links.new(nail.outputs["BSDF"], skin_or_nail.inputs[2])
     covered = nodes.new("ShaderNodeMixShader")
     links.new(cuff.outputs["Value"], covered.inputs["Fac"])
-    links.new(bsdf.outputs["BSDF"], covered.inputs[1])
+    links.new(skin_or_nail.outputs["Shader"], covered.inputs[1])
     links.new(fabric.outputs["BSDF"], covered.inputs[2])
     links.new(covered.outputs["Shader"], out.inputs["Surface"])
 
@@ -258,6 +269,10 @@ def apply_skin(mat, s):
         (bsdf["Subsurface Radius"], s["subsurface_radius"]),
         (bsdf["Subsurface Scale"], s["subsurface_scale"]),
     ]
+    values += [
+        (nodes["nail"].inputs["Base Color"], list(s["nail_color"]) + [1.0]),
+        (nodes["nail"].inputs["Roughness"], s["nail_roughness"]),
+    ]
     sleeve = s["sleeve"]
     fabric = nodes["sleeve"].inputs
     if sleeve is None:
@@ -308,7 +323,8 @@ def build_mesh(scene, spec, index, buffers):
         raise ValueError("mesh %s: Blender rejected the triangles (see log)" % spec["name"])
     mesh.uv_layers.new(name="UVMap").uv.foreach_set("vector", uvs)
     mesh.attributes.new("rest", "FLOAT_VECTOR", "POINT").data.foreach_set("vector", rest)
-    mesh.attributes.new("arm", "FLOAT", "POINT").data.foreach_set("value", buffers["mesh%d.arm" % index])
+    for attribute in ("arm", "nail"):
+        mesh.attributes.new(attribute, "FLOAT", "POINT").data.foreach_set("value", buffers["mesh%d.%s" % (index, attribute)])
     mesh.materials.append(build_skin_material(spec["name"] + "_skin"))
     obj = bpy.data.objects.new(spec["name"], mesh)
     obj.pass_index = spec["pass_index"]  # the value this object gets in the instance mask

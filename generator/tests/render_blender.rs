@@ -97,6 +97,7 @@ fn setup(meshes: &[TriMesh; 2], cameras: &[Camera], render: RenderSettings) -> S
         rest_positions: mesh.positions.clone(),
         // The spheres' x: a sleeve with its cuff at 0 covers their +x halves.
         arm_coordinate: mesh.positions.iter().map(|p| p[0]).collect(),
+        nail_weight: vec![0.0; mesh.positions.len()],
     };
     SceneSetup {
         render,

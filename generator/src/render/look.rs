@@ -14,6 +14,8 @@ use super::{SkinParams, SleeveParams, WorldParams};
 /// Jacques 1998, Weyrich et al. 2006).
 const ALBEDO_LIGHT: [f64; 3] = [0.80, 0.58, 0.46];
 const ALBEDO_DARK: [f64; 3] = [0.060, 0.035, 0.025];
+/// Linear-RGB albedo of a nail over its nail bed, before the skin tone shows through.
+const NAIL_BED: [f32; 3] = [0.78, 0.56, 0.52];
 /// How much full haemoglobin absorbs in green and blue (redder skin), as a factor.
 const HAEMOGLOBIN_ABSORPTION: [f64; 3] = [0.0, 0.14, 0.10];
 
@@ -39,6 +41,8 @@ pub fn skin_params(skin: &Skin, sleeve: Option<&Sleeve>) -> SkinParams {
         noise_offset: skin.pattern_offset_m.map(|x| x as f32),
         roughness: skin.roughness as f32,
         subsurface_scale: base.subsurface_scale * skin.subsurface_scale as f32,
+        // The nail plate is translucent over the pink nail bed: the skin tone lifted toward pink-white.
+        nail_color: std::array::from_fn(|c| 0.45 * base_color[c] + 0.55 * NAIL_BED[c]),
         sleeve: sleeve.map(|s| SleeveParams { cuff_m: s.cuff_from_wrist_m as f32, color: s.colour.map(|c| c as f32), roughness: s.roughness as f32 }),
         ..base
     }

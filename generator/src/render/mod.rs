@@ -26,6 +26,7 @@ pub mod look;
 pub mod pool;
 pub mod protocol;
 pub mod provision;
+pub mod regions;
 pub mod worker;
 
 pub use hdri::{HdriError, HdriLibrary};

@@ -18,7 +18,7 @@
 use std::io::{self, Read, Write};
 use std::path::PathBuf;
 
-use nalgebra::{Point2, Vector3};
+use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
 use crate::assets::{HandAsset, HandSide};
@@ -28,7 +28,7 @@ use crate::rig::{unproject, Camera, CameraModel};
 /// Written by the worker before its first message.
 pub const MAGIC: &[u8] = b"\x00SYNTHGEN-WORKER-1\n";
 /// Bumped whenever a message changes shape; the worker reports its own in [`Hello`].
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;
 /// Largest reply header accepted; replies are small JSON objects.
 const MAX_REPLY_BYTES: u32 = 16 << 20;
 
@@ -126,6 +126,8 @@ pub struct MeshSetup {
     /// Per vertex, the rest-pose distance (m) from the wrist joint toward the elbow along
     /// the forearm (negative on the hand): a sleeve covers the vertices beyond its cuff.
     pub arm_coordinate: Vec<f32>,
+    /// Per vertex, 1 on a fingernail and 0 elsewhere (blended across triangles).
+    pub nail_weight: Vec<f32>,
 }
 
 impl MeshSetup {
@@ -136,23 +138,14 @@ impl MeshSetup {
             HandSide::Left => ("hand_left", super::MASK_LEFT),
             HandSide::Right => ("hand_right", super::MASK_RIGHT),
         };
-        let bone = |name: &str| asset.skeleton.index_of(name).map(|b| asset.skeleton.bones[b].head);
-        // The forearm's axis, from the wrist joint toward the elbow end of the forearm bones.
-        let arm_coordinate = match (bone("wrist"), bone("lowerarm01")) {
-            (Some(wrist), Some(elbow)) => {
-                let axis = (elbow - wrist).normalize();
-                asset.mesh.positions.iter().map(|p| (Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])) - wrist).dot(&axis) as f32).collect()
-            }
-            // A hand without a forearm bone: no vertex is ever covered.
-            _ => vec![f32::NEG_INFINITY; asset.mesh.positions.len()],
-        };
         MeshSetup {
             name: name.to_owned(),
             pass_index,
             triangles: asset.mesh.triangles.clone(),
             corner_uvs: asset.corner_uvs.iter().flatten().copied().collect(),
             rest_positions: asset.mesh.positions.clone(),
-            arm_coordinate,
+            arm_coordinate: super::regions::arm_coordinate(asset),
+            nail_weight: super::regions::nail_weight(asset),
         }
     }
 }
@@ -237,6 +230,9 @@ pub struct SkinParams {
     pub albedo_texture: Option<PathBuf>,
     /// Weight of the albedo image, 0–1.
     pub albedo_texture_weight: f32,
+    /// Fingernail albedo (linear RGB) and roughness, where [`MeshSetup::nail_weight`] is 1.
+    pub nail_color: [f32; 3],
+    pub nail_roughness: f32,
     /// Fabric over the forearm, or bare skin.
     pub sleeve: Option<SleeveParams>,
 }
@@ -272,6 +268,8 @@ impl Default for SkinParams {
             subsurface_scale: 0.001,
             albedo_texture: None,
             albedo_texture_weight: 0.0,
+            nail_color: [0.75, 0.55, 0.5],
+            nail_roughness: 0.25,
             sleeve: None,
         }
     }
@@ -430,6 +428,7 @@ pub(crate) fn write_setup(out: &mut impl Write, setup: &SceneSetup) -> io::Resul
         buffers.push(Buffer::f32s(format!("mesh{i}.uv"), mesh.corner_uvs.iter().flatten()));
         buffers.push(Buffer::f32s(format!("mesh{i}.rest"), mesh.rest_positions.iter().flatten()));
         buffers.push(Buffer::f32s(format!("mesh{i}.arm"), &mesh.arm_coordinate));
+        buffers.push(Buffer::f32s(format!("mesh{i}.nail"), &mesh.nail_weight));
     }
     for (i, camera) in setup.cameras.iter().enumerate() {
         if let Some(z) = &camera.z_from_ray {
