@@ -27,7 +27,7 @@ import traceback
 # ---------------------------------------------------------------------------------------------
 
 MAGIC = b"\x00SYNTHGEN-WORKER-1\n"
-PROTOCOL_VERSION = 3
+PROTOCOL_VERSION = 4
 
 # Keep the real stdout for protocol messages; send every other write to fd 1 into the log.
 PROTO_OUT = os.fdopen(os.dup(1), "wb", buffering=0)
@@ -333,6 +333,9 @@ def build_mesh(scene, spec, index, buffers):
 
 
 def build_world(scene):
+    """The environment map lights the scene and is its background; where a background plate
+    is set, camera rays see the plate instead (window coordinates, cropped to fill the frame),
+    while every other ray still sees the map."""
     world = bpy.data.worlds.new("hdri")
     world.use_nodes = True
     nodes, links = world.node_tree.nodes, world.node_tree.links
@@ -341,13 +344,40 @@ def build_world(scene):
     mapping = nodes.new("ShaderNodeMapping")
     env = nodes.new("ShaderNodeTexEnvironment")
     background = nodes.new("ShaderNodeBackground")
-    out = nodes.new("ShaderNodeOutputWorld")
     links.new(coords.outputs["Generated"], mapping.inputs["Vector"])
     links.new(mapping.outputs["Vector"], env.inputs["Vector"])
     links.new(env.outputs["Color"], background.inputs["Color"])
-    links.new(background.outputs["Background"], out.inputs["Surface"])
+
+    fit = nodes.new("ShaderNodeMapping")  # per camera: the plate's crop to the frame's aspect
+    plate = nodes.new("ShaderNodeTexImage")
+    plate.extension = "EXTEND"
+    plate_background = nodes.new("ShaderNodeBackground")
+    links.new(coords.outputs["Window"], fit.inputs["Vector"])
+    links.new(fit.outputs["Vector"], plate.inputs["Vector"])
+    links.new(plate.outputs["Color"], plate_background.inputs["Color"])
+    use_plate = nodes.new("ShaderNodeMath")  # camera ray × plate enabled
+    use_plate.operation = "MULTIPLY"
+    links.new(nodes.new("ShaderNodeLightPath").outputs["Is Camera Ray"], use_plate.inputs[0])
+    seen = nodes.new("ShaderNodeMixShader")
+    links.new(use_plate.outputs["Value"], seen.inputs["Fac"])
+    links.new(background.outputs["Background"], seen.inputs[1])
+    links.new(plate_background.outputs["Background"], seen.inputs[2])
+    links.new(seen.outputs["Shader"], nodes.new("ShaderNodeOutputWorld").inputs["Surface"])
     scene.world = world
-    return mapping, env, background
+    return {"mapping": mapping, "env": env, "background": background, "plate": plate, "plate_fit": fit, "use_plate": use_plate}
+
+
+def fit_plate(state, width, height):
+    """Scales the plate's window coordinates about the centre so that it covers a
+    width × height frame without distortion (the longer side is cropped)."""
+    image = state["plate"].image
+    if image is None or image.size[0] == 0 or image.size[1] == 0:
+        return
+    plate_aspect, frame_aspect = image.size[0] / image.size[1], width / height
+    sx, sy = (frame_aspect / plate_aspect, 1.0) if plate_aspect > frame_aspect else (1.0, plate_aspect / frame_aspect)
+    fit = state["plate_fit"].inputs
+    assign(fit["Scale"], "default_value", [sx, sy, 1.0])
+    assign(fit["Location"], "default_value", [0.5 * (1.0 - sx), 0.5 * (1.0 - sy), 0.0])
 
 
 def build_camera(scene, spec, index, buffers, clip):
@@ -443,10 +473,10 @@ def setup(header, buffers):
     clip = header["render"]["clip"]
     cameras = [build_camera(scene, spec, i, buffers, clip)
                for i, spec in enumerate(header["cameras"])]
-    mapping, env, background = build_world(scene)
+    world = build_world(scene)
     scene.frame_set(1)
-    return {"scene": scene, "meshes": meshes, "cameras": cameras, "mapping": mapping,
-            "env": env, "background": background, "compositor": build_compositor(scene, header["render"]),
+    return {"scene": scene, "meshes": meshes, "cameras": cameras, **world,
+            "compositor": build_compositor(scene, header["render"]),
             "rgb_extension": {"PNG": ".png", "JPEG": ".jpg"}[header["render"]["image_format"]]}
 
 
@@ -467,6 +497,10 @@ def update_frame(state, header, buffers):
     assign(view, "use_white_balance", True)
     assign(view, "white_balance_temperature", w["white_balance_temperature"])
     assign(view, "white_balance_tint", w["white_balance_tint"])
+    plate = state["plate"]
+    assign(state["use_plate"].inputs[1], "default_value", float(w["plate"] is not None))
+    if w["plate"] is not None:
+        assign(plate, "image", load_image(plate.image, w["plate"], "sRGB"))
 
 
 def use_camera(state, camera, frame_camera):
@@ -479,6 +513,7 @@ def use_camera(state, camera, frame_camera):
     scene.camera = obj
     assign(scene.render, "resolution_x", b["resolution_x"])
     assign(scene.render, "resolution_y", b["resolution_y"])
+    fit_plate(state, b["resolution_x"], b["resolution_y"])
     scene.cycles.seed = frame_camera["seed"]
     comp = state["compositor"]
     comp["z_image"].image = camera["z_from_ray"]

@@ -46,6 +46,8 @@ pub struct PixelStage<'a> {
     pub pool: &'a RenderPool,
     pub rig: &'a Rig,
     pub hdris: &'a BTreeMap<String, PathBuf>,
+    /// Background plates by id.
+    pub plates: &'a BTreeMap<String, PathBuf>,
     pub image_format: ImageFormat,
     /// A scratch directory; every frame's files are removed once they are in its sample.
     pub staging: PathBuf,
@@ -58,6 +60,10 @@ impl PixelStage<'_> {
         let environment = &labels.scene.environment;
         let id = environment.hdri.as_deref().context("the scene has no environment map; rendering needs one (an HDRI id)")?;
         let hdri = self.hdris.get(id).with_context(|| format!("environment map `{id}` of the labels is not among the maps of this run"))?;
+        let plate = match &labels.scene.plate {
+            Some(id) => Some(self.plates.get(id).with_context(|| format!("background plate `{id}` of the labels is not among the plates of this run"))?.clone()),
+            None => None,
+        };
         let skin = skin_params(&labels.scene.skin, labels.scene.sleeve.as_ref());
         let cameras = self
             .rig
@@ -83,7 +89,7 @@ impl PixelStage<'_> {
             frame_id,
             positions: labels.vertices.to_vec(),
             skins: vec![skin.clone(), skin],
-            world: world_params(environment, &labels.scene.white_balance, hdri.clone()),
+            world: world_params(environment, &labels.scene.white_balance, hdri.clone(), plate),
             cameras,
         })
     }

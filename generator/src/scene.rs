@@ -20,11 +20,13 @@ pub struct SceneConfig {
     pub hdris: Vec<String>,
     /// Probability that the arms wear sleeves rather than being bare.
     pub sleeve_probability: f64,
+    /// Background plate ids to draw from; empty means the environment map is the background.
+    pub plates: Vec<String>,
 }
 
 impl Default for SceneConfig {
     fn default() -> Self {
-        SceneConfig { hdris: Vec::new(), sleeve_probability: 0.5 }
+        SceneConfig { hdris: Vec::new(), sleeve_probability: 0.5, plates: Vec::new() }
     }
 }
 
@@ -33,8 +35,8 @@ impl Default for SceneConfig {
 pub enum SceneError {
     #[error("scene config: sleeve_probability = {0}: expected a probability in [0, 1]")]
     SleeveProbability(f64),
-    #[error("scene config: hdri id {0:?} is empty or repeated")]
-    HdriId(String),
+    #[error("scene config: {kind} id {id:?} is empty or repeated")]
+    Id { kind: &'static str, id: String },
 }
 
 impl SceneConfig {
@@ -42,9 +44,11 @@ impl SceneConfig {
         if !(0.0..=1.0).contains(&self.sleeve_probability) {
             return Err(SceneError::SleeveProbability(self.sleeve_probability));
         }
-        for (i, id) in self.hdris.iter().enumerate() {
-            if id.is_empty() || self.hdris[..i].contains(id) {
-                return Err(SceneError::HdriId(id.clone()));
+        for (kind, ids) in [("hdri", &self.hdris), ("plate", &self.plates)] {
+            for (i, id) in ids.iter().enumerate() {
+                if id.is_empty() || ids[..i].contains(id) {
+                    return Err(SceneError::Id { kind, id: id.clone() });
+                }
             }
         }
         Ok(())
@@ -108,6 +112,9 @@ pub struct SceneParams {
     pub skin: Skin,
     /// `None` for bare forearms.
     pub sleeve: Option<Sleeve>,
+    /// Id from [`SceneConfig::plates`] of the image behind the hands, or `None` (the
+    /// environment map is the background).
+    pub plate: Option<String>,
 }
 
 impl SceneParams {
@@ -135,6 +142,7 @@ impl SceneParams {
         });
         // Drawn last so that adding it left every earlier value of a seed as it was.
         skin.pattern_offset_m = std::array::from_fn(|_| rng.random_range(0.0..10.0));
-        SceneParams { environment, white_balance, skin, sleeve }
+        let plate = (!config.plates.is_empty()).then(|| config.plates[rng.random_range(0..config.plates.len())].clone());
+        SceneParams { environment, white_balance, skin, sleeve, plate }
     }
 }

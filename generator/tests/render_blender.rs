@@ -304,6 +304,44 @@ fn a_sleeve_covers_the_vertices_past_its_cuff() {
 }
 
 #[test]
+fn a_background_plate_shows_behind_the_hands_only() {
+    // The same frame with and without a green plate: the background turns green, the
+    // hands (lit by the same environment map, same seed) stay as they were.
+    let tb = test_blender();
+    let dir = tempfile::tempdir().unwrap();
+    let plate = dir.path().join("plate.png");
+    image::RgbImage::from_pixel(40, 40, image::Rgb([20, 200, 40])).save(&plate).unwrap();
+    let meshes = spheres();
+    let cameras = [pinhole()];
+    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log"), DEFAULT_REPLY_TIMEOUT).unwrap();
+    worker.setup(&setup(&meshes, &cameras, exact_settings())).unwrap();
+    let mut images = Vec::new();
+    for (id, plate) in [(0, Some(plate)), (1, None), (2, None)] {
+        let mut request = frame(id, &meshes, &cameras, dir.path());
+        request.world.plate = plate;
+        worker.render(&request).unwrap();
+        images.push(image::open(&request.cameras[0].outputs.rgb).unwrap().to_rgb8());
+    }
+    let mask = read_mask(&frame(0, &meshes, &cameras, dir.path()).cameras[0].outputs.mask);
+    let mean_difference = |a: &image::RgbImage, b: &image::RgbImage, hands: bool| {
+        let pairs: Vec<f64> = a
+            .pixels()
+            .zip(b.pixels())
+            .zip(&mask)
+            .filter(|(_, m)| (**m != 0) == hands)
+            .map(|((p, q), _)| (0..3).map(|c| (f64::from(p.0[c]) - f64::from(q.0[c])).abs()).sum::<f64>() / 3.0)
+            .collect();
+        pairs.iter().sum::<f64>() / pairs.len() as f64
+    };
+    let (background, hands) = (mean_difference(&images[0], &images[1], false), mean_difference(&images[0], &images[1], true));
+    assert!(background > 30.0 && hands < 0.1 * background, "mean change with the plate: background {background:.1}, hands {hands:.1}");
+    let green = images[0].pixels().zip(&mask).filter(|(p, m)| **m == 0 && p.0[1] > p.0[0] + 40 && p.0[1] > p.0[2] + 40).count();
+    assert!(green as f64 > 0.8 * mask.iter().filter(|m| **m == 0).count() as f64, "{green} green background pixels");
+    // Taking the plate away again restores the environment map exactly.
+    assert!(images[1] == images[2], "renders without the plate differ");
+}
+
+#[test]
 fn fisheye_masks_and_depth_match_the_rust_camera() {
     let worst = render_and_compare(&fisheyes(), exact_settings(), true);
     assert!(worst >= 0.98, "IoU {worst}");

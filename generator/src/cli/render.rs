@@ -47,6 +47,10 @@ pub struct RenderArgs {
     /// Leave out the eight HDRIs Blender ships (hdri/manifest.toml); needs --hdri-dir.
     #[arg(long)]
     no_default_hdris: bool,
+    /// Show a random .png/.jpg of this directory behind the hands of each sequence instead of
+    /// the environment map, which still lights them (id DIRNAME/STEM; repeatable).
+    #[arg(long = "plate-dir", value_name = "DIR")]
+    plate_dirs: Vec<PathBuf>,
     /// Write only the labels (verts.npy, joints.npy, json), no images; needs no Blender.
     #[arg(long)]
     labels_only: bool,
@@ -103,6 +107,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
     config.motion.sequence_length = plan.frames_per_sequence();
     config.motion.segment_frames = args.segment_frames;
     config.scene.hdris = hdris.ids();
+    let plates = synthgen::render::hdri::plates(&args.plate_dirs)?;
+    config.scene.plates = plates.keys().cloned().collect();
     let render = args.cycles.settings();
 
     let assets = [HandAsset::default_hand(HandSide::Left)?, HandAsset::default_hand(HandSide::Right)?];
@@ -161,7 +167,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     pool_config.reply_timeout = std::time::Duration::from_secs(args.cycles.reply_timeout.max(1));
     let pool = RenderPool::new(blender, provisioner.worker_script()?, setup, pool_config);
     let staging = tempfile::Builder::new().prefix(".render-").tempdir_in(&args.out).context("creating the render scratch directory")?;
-    let pixels = PixelStage { pool: &pool, rig: &rig, hdris: &hdri_paths, image_format: args.cycles.image_format, staging: staging.path().to_path_buf() };
+    let pixels = PixelStage { pool: &pool, rig: &rig, hdris: &hdri_paths, plates: &plates, image_format: args.cycles.image_format, staging: staging.path().to_path_buf() };
     bar.suspend(|| eprintln!("rendering with Blender {} ({} workers × {} threads)", info.version, pool.config().workers, pool.config().threads_per_worker()));
     write_shards(&args.out, &plan, &work.todo, &generator, &members, Some(&pixels), &bar)?;
     bar.finish();

@@ -1,4 +1,5 @@
-//! The environment maps that light the scenes and form their backgrounds.
+//! The environment maps that light the scenes and form their backgrounds, and the optional
+//! background plates shown behind the hands instead.
 //!
 //! The default set is `hdri/manifest.toml` (embedded): the eight CC0 maps that Blender
 //! ships, looked up in the Blender that renders. User directories add every `.hdr`/`.exr`
@@ -44,8 +45,8 @@ pub enum HdriError {
         #[source]
         source: std::io::Error,
     },
-    #[error("HDRI directory {} holds no .hdr or .exr file", .0.display())]
-    EmptyDir(PathBuf),
+    #[error("directory {} holds no {} file", dir.display(), extensions.join(" or ."))]
+    EmptyDir { dir: PathBuf, extensions: &'static [&'static str] },
     #[error("HDRI id `{id}` is given twice ({first} and {second}); rename one of the files or directories")]
     DuplicateId { id: String, first: String, second: String },
     #[error("no environment maps: --no-default-hdris needs at least one --hdri-dir")]
@@ -89,17 +90,12 @@ impl HdriLibrary {
             }
         }
         for dir in dirs {
-            entries.extend(directory_entries(dir)?);
+            entries.extend(directory_entries(dir, HDRI_EXTENSIONS)?);
         }
         if entries.is_empty() {
             return Err(HdriError::None);
         }
-        let mut seen: BTreeMap<&str, &HdriEntry> = BTreeMap::new();
-        for e in &entries {
-            if let Some(first) = seen.insert(&e.id, e) {
-                return Err(HdriError::DuplicateId { id: e.id.clone(), first: describe(first), second: describe(e) });
-            }
-        }
+        unique_ids(&entries)?;
         Ok(HdriLibrary { entries })
     }
 
@@ -131,6 +127,35 @@ impl HdriLibrary {
     }
 }
 
+/// Background plates: every `.png`/`.jpg`/`.jpeg` of `dirs`, by id `DIRNAME/STEM`.
+pub fn plates(dirs: &[PathBuf]) -> Result<BTreeMap<String, PathBuf>, HdriError> {
+    let mut entries = Vec::new();
+    for dir in dirs {
+        entries.extend(directory_entries(dir, PLATE_EXTENSIONS)?);
+    }
+    unique_ids(&entries)?;
+    Ok(entries
+        .into_iter()
+        .filter_map(|e| match e.source {
+            HdriSource::File(path) => Some((e.id, path)),
+            HdriSource::Blender { .. } => None,
+        })
+        .collect())
+}
+
+const HDRI_EXTENSIONS: &[&str] = &["hdr", "exr"];
+const PLATE_EXTENSIONS: &[&str] = &["png", "jpg", "jpeg"];
+
+fn unique_ids(entries: &[HdriEntry]) -> Result<(), HdriError> {
+    let mut seen: BTreeMap<&str, &HdriEntry> = BTreeMap::new();
+    for e in entries {
+        if let Some(first) = seen.insert(&e.id, e) {
+            return Err(HdriError::DuplicateId { id: e.id.clone(), first: describe(first), second: describe(e) });
+        }
+    }
+    Ok(())
+}
+
 fn describe(e: &HdriEntry) -> String {
     match &e.source {
         HdriSource::Blender { file } => format!("Blender's {file}"),
@@ -138,8 +163,8 @@ fn describe(e: &HdriEntry) -> String {
     }
 }
 
-/// The `.hdr`/`.exr` files of `dir`, sorted by name, as `DIRNAME/STEM`.
-fn directory_entries(dir: &Path) -> Result<Vec<HdriEntry>, HdriError> {
+/// The files of `dir` with one of `extensions`, sorted by name, as `DIRNAME/STEM`.
+fn directory_entries(dir: &Path, extensions: &'static [&'static str]) -> Result<Vec<HdriEntry>, HdriError> {
     let read_dir = |source| HdriError::ReadDir { dir: dir.to_path_buf(), source };
     let prefix = dir
         .canonicalize()
@@ -149,13 +174,13 @@ fn directory_entries(dir: &Path) -> Result<Vec<HdriEntry>, HdriError> {
     let mut files = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(read_dir)? {
         let path = entry.map_err(read_dir)?.path();
-        let map = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("hdr") || e.eq_ignore_ascii_case("exr"));
-        if map && path.is_file() {
+        let wanted = path.extension().is_some_and(|e| extensions.iter().any(|x| e.eq_ignore_ascii_case(x)));
+        if wanted && path.is_file() {
             files.push(path);
         }
     }
     if files.is_empty() {
-        return Err(HdriError::EmptyDir(dir.to_path_buf()));
+        return Err(HdriError::EmptyDir { dir: dir.to_path_buf(), extensions });
     }
     files.sort();
     Ok(files
@@ -191,9 +216,11 @@ mod tests {
         let empty = dir.path().join("empty");
         std::fs::create_dir(&empty).unwrap();
         let error = HdriLibrary::new(true, &[empty.clone()]).unwrap_err().to_string();
-        assert!(error.contains(&empty.display().to_string()) && error.contains("no .hdr or .exr"), "{error}");
+        assert!(error.contains(&empty.display().to_string()) && error.contains("no hdr or .exr file"), "{error}");
         let error = HdriLibrary::new(true, &[maps.clone(), maps]).unwrap_err().to_string();
         assert!(error.contains("`mine/a` is given twice"), "{error}");
         assert!(matches!(HdriLibrary::new(false, &[]), Err(HdriError::None)));
+        std::fs::write(empty.join("wall.JPG"), b"").unwrap();
+        assert_eq!(plates(&[empty]).unwrap().keys().collect::<Vec<_>>(), ["empty/wall"]);
     }
 }

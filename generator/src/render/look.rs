@@ -52,19 +52,21 @@ pub fn skin_params(skin: &Skin, sleeve: Option<&Sleeve>) -> SkinParams {
 /// slider spans ±150 for the strongest correction; ±0.1 maps to ±15, a mild cast.
 const BLENDER_TINT_PER_UNIT: f64 = 150.0;
 
-/// The worker's world for one sequence's environment, lit by `hdri`.
+/// The worker's world for one sequence's environment, lit by `hdri`, with `plate` (if any)
+/// behind the hands.
 ///
 /// synthgen's world is the head frame at rest (x right, y down, z forward); an environment
 /// texture's up is Blender's +z. The lookup rotation first turns world up (−y) to +z (−90°
 /// about x), then spins the map about its vertical by `rotation_deg` (Blender applies Euler
 /// XYZ as x, then y, then z).
-pub fn world_params(environment: &Environment, white_balance: &WhiteBalance, hdri: PathBuf) -> WorldParams {
+pub fn world_params(environment: &Environment, white_balance: &WhiteBalance, hdri: PathBuf, plate: Option<PathBuf>) -> WorldParams {
     WorldParams {
         hdri,
         rotation_euler: [-std::f32::consts::FRAC_PI_2, 0.0, environment.rotation_deg.to_radians() as f32],
         strength: environment.strength as f32,
         white_balance_temperature: white_balance.temperature_k as f32,
         white_balance_tint: (white_balance.tint * BLENDER_TINT_PER_UNIT) as f32,
+        plate,
     }
 }
 
@@ -93,7 +95,7 @@ mod tests {
     fn the_world_rotation_turns_up_to_blenders_up() {
         let env = Environment { hdri: None, rotation_deg: 90.0, strength: 1.0 };
         let wb = WhiteBalance { temperature_k: 6500.0, tint: 0.0 };
-        let w = world_params(&env, &wb, PathBuf::new());
+        let w = world_params(&env, &wb, PathBuf::new(), None);
         let [x, y, z] = w.rotation_euler.map(f64::from);
         // Blender's Euler XYZ: R = Rz · Ry · Rx.
         let r = Rotation3::from_axis_angle(&Vector3::z_axis(), z)

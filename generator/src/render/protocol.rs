@@ -28,7 +28,7 @@ use crate::rig::{unproject, Camera, CameraModel};
 /// Written by the worker before its first message.
 pub const MAGIC: &[u8] = b"\x00SYNTHGEN-WORKER-1\n";
 /// Bumped whenever a message changes shape; the worker reports its own in [`Hello`].
-pub const PROTOCOL_VERSION: u32 = 3;
+pub const PROTOCOL_VERSION: u32 = 4;
 /// Largest reply header accepted; replies are small JSON objects.
 const MAX_REPLY_BYTES: u32 = 16 << 20;
 
@@ -287,6 +287,10 @@ pub struct WorldParams {
     pub white_balance_temperature: f32,
     /// Green–magenta white-balance tint (0 is neutral).
     pub white_balance_tint: f32,
+    /// An image that camera rays see behind the hands instead of the environment map (which
+    /// still lights the scene), cropped to fill each camera's frame; like the map, it passes
+    /// through the view transform.
+    pub plate: Option<PathBuf>,
 }
 
 impl WorldParams {
@@ -298,6 +302,7 @@ impl WorldParams {
             strength: 1.0,
             white_balance_temperature: 6500.0,
             white_balance_tint: 0.0,
+            plate: None,
         }
     }
 }
