@@ -148,6 +148,23 @@ def apply_render_settings(scene, r):
 # Scene: meshes with skin materials, cameras, world, compositor outputs (built once)
 # ---------------------------------------------------------------------------------------------
 
+def attribute(nodes, name):
+    """A shader node reading the mesh's per-vertex attribute `name`."""
+    node = nodes.new("ShaderNodeAttribute")
+    node.attribute_type = "GEOMETRY"
+    node.attribute_name = name
+    return node
+
+
+def mix_shader(links, nodes, fac, first, second):
+    """`first` where `fac` is 0, `second` where it is 1; returns the mix's output socket."""
+    mix = nodes.new("ShaderNodeMixShader")
+    links.new(fac, mix.inputs["Fac"])
+    links.new(first, mix.inputs[1])
+    links.new(second, mix.inputs[2])
+    return mix.outputs["Shader"]
+
+
 def build_skin_material(name):
     """Principled skin with subsurface scattering; tone varies with noise in rest-pose space.
 
@@ -162,37 +179,23 @@ def build_skin_material(name):
     bsdf = nodes.new("ShaderNodeBsdfPrincipled")
     bsdf.subsurface_method = "RANDOM_WALK"
 
-    # Sleeve: fabric wherever the vertex attribute "arm" (distance toward the elbow) passes the cuff.
-    fabric = nodes.new("ShaderNodeBsdfPrincipled")
-    fabric.name = "sleeve"
-    fabric.inputs["Sheen Weight"].default_value = 0.5
-    arm = nodes.new("ShaderNodeAttribute")
-    arm.attribute_type = "GEOMETRY"
-    arm.attribute_name = "arm"
-    cuff = nodes.new("ShaderNodeMath")
-    cuff.name = "cuff"
-    cuff.operation = "GREATER_THAN"
-    links.new(arm.outputs["Fac"], cuff.inputs[0])
     # Nails: a glossier, non-scattering surface wherever the vertex attribute "nail" is 1.
     nail = nodes.new("ShaderNodeBsdfPrincipled")
     nail.name = "nail"
     nail.inputs["Coat Weight"].default_value = 0.3
-    nail_weight = nodes.new("ShaderNodeAttribute")
-    nail_weight.attribute_type = "GEOMETRY"
-    nail_weight.attribute_name = "nail"
-    skin_or_nail = nodes.new("ShaderNodeMixShader")
-    links.new(nail_weight.outputs["Fac"], skin_or_nail.inputs["Fac"])
-    links.new(bsdf.outputs["BSDF"], skin_or_nail.inputs[1])
-    links.new(nail.outputs["BSDF"], skin_or_nail.inputs[2])
-    covered = nodes.new("ShaderNodeMixShader")
-    links.new(cuff.outputs["Value"], covered.inputs["Fac"])
-    links.new(skin_or_nail.outputs["Shader"], covered.inputs[1])
-    links.new(fabric.outputs["BSDF"], covered.inputs[2])
-    links.new(covered.outputs["Shader"], out.inputs["Surface"])
+    skin_or_nail = mix_shader(links, nodes, attribute(nodes, "nail").outputs["Fac"], bsdf.outputs["BSDF"], nail.outputs["BSDF"])
+    # Sleeve: fabric wherever the vertex attribute "arm" (distance toward the elbow) passes the cuff.
+    fabric = nodes.new("ShaderNodeBsdfPrincipled")
+    fabric.name = "sleeve"
+    fabric.inputs["Sheen Weight"].default_value = 0.5
+    cuff = nodes.new("ShaderNodeMath")
+    cuff.name = "cuff"
+    cuff.operation = "GREATER_THAN"
+    links.new(attribute(nodes, "arm").outputs["Fac"], cuff.inputs[0])
+    covered = mix_shader(links, nodes, cuff.outputs["Value"], skin_or_nail, fabric.outputs["BSDF"])
+    links.new(covered, out.inputs["Surface"])
 
-    rest = nodes.new("ShaderNodeAttribute")
-    rest.attribute_type = "GEOMETRY"
-    rest.attribute_name = "rest"
+    rest = attribute(nodes, "rest")
     mapping = nodes.new("ShaderNodeMapping")  # location = per-sequence noise offset
     mapping.name = "noise_offset"
     links.new(rest.outputs["Vector"], mapping.inputs["Vector"])
@@ -358,11 +361,8 @@ def build_world(scene):
     use_plate = nodes.new("ShaderNodeMath")  # camera ray × plate enabled
     use_plate.operation = "MULTIPLY"
     links.new(nodes.new("ShaderNodeLightPath").outputs["Is Camera Ray"], use_plate.inputs[0])
-    seen = nodes.new("ShaderNodeMixShader")
-    links.new(use_plate.outputs["Value"], seen.inputs["Fac"])
-    links.new(background.outputs["Background"], seen.inputs[1])
-    links.new(plate_background.outputs["Background"], seen.inputs[2])
-    links.new(seen.outputs["Shader"], nodes.new("ShaderNodeOutputWorld").inputs["Surface"])
+    seen = mix_shader(links, nodes, use_plate.outputs["Value"], background.outputs["Background"], plate_background.outputs["Background"])
+    links.new(seen, nodes.new("ShaderNodeOutputWorld").inputs["Surface"])
     scene.world = world
     return {"mapping": mapping, "env": env, "background": background, "plate": plate, "plate_fit": fit, "use_plate": use_plate}
 
