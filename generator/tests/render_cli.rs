@@ -13,15 +13,20 @@ use parry3d::query::{Ray, RayCast};
 use synthgen::labels::FrameLabels;
 use synthgen::rig::{unproject, Rig};
 
-/// `synthgen render` of 4 frames in two 2-frame sequences, tiny and noisy, plus `extra` flags.
-fn render(out: &Path, extra: &[&str]) {
-    let output = Command::new(env!("CARGO_BIN_EXE_synthgen"))
-        .args(["render", "--frames", "4", "--sequence-length", "2", "--samples", "2", "--no-denoise", "--seed", "5"])
+/// `synthgen render` of `frames` frames in 2-frame sequences, tiny and noisy, plus `extra` flags.
+fn render_command(out: &Path, frames: u32, extra: &[&str]) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_synthgen"));
+    command
+        .args(["render", "--frames", &frames.to_string(), "--sequence-length", "2", "--samples", "2", "--no-denoise", "--seed", "5"])
         .args(extra)
         .arg("--out")
-        .arg(out)
-        .output()
-        .unwrap();
+        .arg(out);
+    command
+}
+
+/// Four frames, two shards.
+fn render(out: &Path, extra: &[&str]) {
+    let output = render_command(out, 4, extra).output().unwrap();
     assert!(output.status.success(), "synthgen render failed:\n{}", String::from_utf8_lossy(&output.stderr));
 }
 
@@ -193,4 +198,32 @@ fn pinhole_masks_match_the_labels_rasterised_in_rust() {
 #[test]
 fn fisheye_masks_match_the_labels_rasterised_in_rust() {
     rendered_masks_match_the_labels(&["--rig", "quad-headset", "--scale", "0.15"]);
+}
+
+#[test]
+fn a_render_killed_midway_resumes_to_the_same_dataset_as_a_clean_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let (clean, killed) = (dir.path().join("clean"), dir.path().join("killed"));
+    let frames = 8; // four shards
+    assert!(render_command(&clean, frames, STEREO).status().unwrap().success());
+
+    let mut child = render_command(&killed, frames, STEREO).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let start = std::time::Instant::now();
+    while !shard(&killed, 0).exists() {
+        assert!(start.elapsed().as_secs() < 300, "no shard after 5 minutes");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL: no clean-up of any kind
+    child.wait().unwrap();
+    assert!(!shard(&killed, 3).exists(), "the run finished before it could be killed");
+
+    let output = render_command(&killed, frames, STEREO).output().unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    for sequence in 0..4 {
+        assert!(std::fs::read(shard(&clean, sequence)).unwrap() == std::fs::read(shard(&killed, sequence)).unwrap(), "shard {sequence} differs");
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(&killed).unwrap().map(|e| e.unwrap().file_name()).filter(|n| n.to_string_lossy().starts_with(".render")).collect();
+    assert!(leftovers.is_empty(), "scratch directories left behind: {leftovers:?}");
+    let temporaries: Vec<_> = std::fs::read_dir(killed.join("shards")).unwrap().map(|e| e.unwrap().file_name()).filter(|n| !n.to_string_lossy().ends_with(".tar")).collect();
+    assert!(temporaries.is_empty(), "temporary shards left behind: {temporaries:?}");
 }

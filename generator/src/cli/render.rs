@@ -166,7 +166,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     pool_config.frames_per_worker = args.cycles.frames_per_worker;
     pool_config.reply_timeout = std::time::Duration::from_secs(args.cycles.reply_timeout.max(1));
     let pool = RenderPool::new(blender, provisioner.worker_script()?, setup, pool_config);
-    let staging = tempfile::Builder::new().prefix(".render-").tempdir_in(&args.out).context("creating the render scratch directory")?;
+    let staging = scratch_dir(&args.out, &format!(".render-task{}of{}-", assignment.index(), assignment.count()))?;
     let pixels = PixelStage { pool: &pool, rig: &rig, hdris: &hdri_paths, plates: &plates, image_format: args.cycles.image_format, staging: staging.path().to_path_buf() };
     bar.suspend(|| eprintln!("rendering with Blender {} ({} workers × {} threads)", info.version, pool.config().workers, pool.config().threads_per_worker()));
     write_shards(&args.out, &plan, &work.todo, &generator, &members, Some(&pixels), &bar)?;
@@ -186,4 +186,17 @@ impl CyclesArgs {
             ..RenderSettings::default()
         }
     }
+}
+
+/// A fresh scratch directory for the workers' files, named after this task, after removing
+/// the ones an earlier run of the same task left when it was killed. (Other tasks' scratch
+/// directories in a shared output directory are theirs, in use or not.)
+fn scratch_dir(out: &std::path::Path, prefix: &str) -> Result<tempfile::TempDir> {
+    for entry in std::fs::read_dir(out).with_context(|| format!("listing {}", out.display()))? {
+        let path = entry?.path();
+        if path.is_dir() && path.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with(prefix)) {
+            std::fs::remove_dir_all(&path).with_context(|| format!("removing the stale scratch directory {}", path.display()))?;
+        }
+    }
+    tempfile::Builder::new().prefix(prefix).tempdir_in(out).context("creating the render scratch directory")
 }

@@ -82,8 +82,9 @@ impl Worker {
         let mut log_file = open_log(log)?;
         writeln!(log_file, "=== synthgen: starting {} ({label})", blender.program().display())
             .map_err(|source| WorkerError::Log { log: log.to_path_buf(), source })?;
-        let mut child = blender
-            .command(script)
+        let mut command = blender.command(script);
+        die_with_parent(&mut command);
+        let mut child = command
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(log_file)
@@ -219,6 +220,25 @@ impl Drop for Worker {
         let _ = self.child.wait();
     }
 }
+
+/// Makes the worker die when the thread that started it does (in particular when synthgen is
+/// killed): an orphaned Blender would go on writing files into a scratch directory that a
+/// resumed run has removed.
+#[cfg(target_os = "linux")]
+fn die_with_parent(command: &mut std::process::Command) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: the closure runs in the child between fork and exec and only calls prctl,
+    // which is async-signal-safe.
+    unsafe {
+        command.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            Ok(())
+        });
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn die_with_parent(_: &mut std::process::Command) {}
 
 /// The worker's stdout: whatever Blender prints before the protocol's magic, then replies
 /// until the stream ends. Runs on its own thread until then.
