@@ -1,0 +1,161 @@
+//! Mesh refinement on posed hands, the figures of the paper's supplementary table
+//! (maximum penetration 5.3 → 0.16 mm, intersection volume 2.0 → 0.09 cm³):
+//!
+//! ```text
+//! cargo bench -p synthgen --bench refine_hands -- [--meshes 200] [--pairs 50] [--seed 0]
+//! ```
+//!
+//! Self-penetration: the right hand in a key pose drawn at random, with every finger and
+//! thumb joint flexed 20° further and then by a factor in [1.2, 1.6], mostly past its limit,
+//! so that fingertips cut into the palm and into each other. Hand–hand: the right hand in one
+//! key pose and the mirrored left hand in another, pushed into each other by 0.5–2 cm.
+//! Only meshes that penetrate before refinement are counted. Refinement is timed alone
+//! (no volumes in its report); metrics use 0.5 cm voxels (the paper's) and 0.1 cm.
+
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use handmesh::metrics::{CollisionMetrics, DEFAULT_VOXEL_SIZES};
+use handmesh::{refine, RefineConfig, TriMesh};
+use nalgebra::Isometry3;
+use rand::{Rng, SeedableRng};
+use synthgen::assets::skinning::Shape;
+use synthgen::assets::{HandAsset, HandSide, BONE_NAMES};
+use synthgen::poses::{default_key_poses, KeyPose};
+
+struct Totals {
+    name: &'static str,
+    count: usize,
+    resolved: usize,
+    depth: [f64; 2],
+    volume: [[f64; 2]; 2],
+    seconds: f64,
+    edge_change: f64,
+    worst_after_mm: f64,
+}
+
+impl Totals {
+    fn new(name: &'static str) -> Self {
+        Totals { name, count: 0, resolved: 0, depth: [0.0; 2], volume: [[0.0; 2]; 2], seconds: 0.0, edge_change: 0.0, worst_after_mm: 0.0 }
+    }
+
+    fn add(&mut self, meshes: Vec<TriMesh>) -> Result<()> {
+        let before = CollisionMetrics::measure(&meshes, &DEFAULT_VOXEL_SIZES)?;
+        if before.penetrating_vertices() == 0 {
+            return Ok(());
+        }
+        let mut refined = meshes.clone();
+        let start = Instant::now();
+        let report = refine(&mut refined, &RefineConfig { voxel_sizes: Vec::new(), ..RefineConfig::default() })?;
+        self.seconds += start.elapsed().as_secs_f64();
+        let after = CollisionMetrics::measure(&refined, &DEFAULT_VOXEL_SIZES)?;
+        self.count += 1;
+        self.resolved += usize::from(report.converged);
+        for (i, m) in [&before, &after].into_iter().enumerate() {
+            self.depth[i] += m.max_depth_mm();
+            for v in 0..2 {
+                self.volume[i][v] += volume(m, v);
+            }
+        }
+        self.worst_after_mm = self.worst_after_mm.max(after.max_depth_mm());
+        self.edge_change += edge_change(&meshes, &refined);
+        Ok(())
+    }
+
+    fn print(&self) {
+        let n = self.count.max(1) as f64;
+        println!(
+            "{}: {} penetrating meshes, {} fully resolved; mean max penetration {:.2} → {:.3} mm (worst after {:.3}); \
+             mean volume {:.3} → {:.4} cm³ at 0.5 cm voxels, {:.3} → {:.4} cm³ at 0.1 cm; \
+             mean |edge length change| {:.2} %; refine {:.2} s per mesh",
+            self.name,
+            self.count,
+            self.resolved,
+            self.depth[0] / n,
+            self.depth[1] / n,
+            self.worst_after_mm,
+            self.volume[0][0] / n,
+            self.volume[1][0] / n,
+            self.volume[0][1] / n,
+            self.volume[1][1] / n,
+            100.0 * self.edge_change / n,
+            self.seconds / n
+        );
+    }
+}
+
+/// Self and hand–hand intersection volume with voxel size `DEFAULT_VOXEL_SIZES[v]`.
+fn volume(m: &CollisionMetrics, v: usize) -> f64 {
+    m.meshes.iter().map(|s| s.volumes[v].volume_cm3).chain(m.pairs.iter().map(|p| p.volumes[v].volume_cm3)).sum()
+}
+
+/// Mean relative change of edge length over all edges of all meshes.
+fn edge_change(before: &[TriMesh], after: &[TriMesh]) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for (a, b) in before.iter().zip(after) {
+        for t in &a.triangles {
+            for k in 0..3 {
+                let (i, j) = (t[k] as usize, t[(k + 1) % 3] as usize);
+                let len = |m: &TriMesh| {
+                    let (p, q) = (m.positions[i], m.positions[j]);
+                    (0..3).map(|c| f64::from(p[c] - q[c]).powi(2)).sum::<f64>().sqrt()
+                };
+                sum += (len(b) / len(a) - 1.0).abs();
+                n += 1;
+            }
+        }
+    }
+    sum / n.max(1) as f64
+}
+
+fn main() -> Result<()> {
+    let (mut meshes, mut pairs, mut seed) = (200usize, 50usize, 0u64);
+    let mut args = std::env::args().skip(1);
+    while let Some(arg) = args.next() {
+        match arg.as_str() {
+            "--meshes" => meshes = args.next().context("--meshes N")?.parse()?,
+            "--pairs" => pairs = args.next().context("--pairs N")?.parse()?,
+            "--seed" => seed = args.next().context("--seed S")?.parse()?,
+            "--bench" => {}
+            other => anyhow::bail!("unknown argument {other}; expected --meshes, --pairs, --seed"),
+        }
+    }
+    let right = HandAsset::default_hand(HandSide::Right)?;
+    let left = HandAsset::default_hand(HandSide::Left)?;
+    let poses = default_key_poses().poses;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mesh = |asset: &HandAsset, pose: &KeyPose, root: Isometry3<f64>| {
+        let mut p = pose.pose(asset);
+        p.root = root;
+        TriMesh::new(asset.pose(&p, &Shape::default()).vertices, asset.mesh.triangles.clone())
+    };
+
+    let mut single = Totals::new("self-penetration");
+    for _ in 0..meshes {
+        let mut pose = poses[rng.random_range(0..poses.len())].clone();
+        let factor = rng.random_range(1.2..1.6);
+        for (b, joint) in pose.joints.iter_mut().enumerate() {
+            if BONE_NAMES[b].starts_with("finger") {
+                joint.flexion = (joint.flexion.max(0.0) + 20.0) * factor;
+            }
+        }
+        single.add(vec![mesh(&right, &pose, Isometry3::identity())])?;
+    }
+    single.print();
+
+    let mut mutual = Totals::new("hand–hand");
+    for _ in 0..pairs {
+        let (a, b) = (&poses[rng.random_range(0..poses.len())], &poses[rng.random_range(0..poses.len())]);
+        let depth = rng.random_range(0.005..0.02);
+        // The mirrored hand, palm to palm: place it so the two hands' bounding boxes overlap by `depth` in x.
+        let r = mesh(&right, a, Isometry3::identity());
+        let l0 = mesh(&left, b, Isometry3::identity());
+        let max_x = |m: &TriMesh| m.positions.iter().map(|p| f64::from(p[0])).fold(f64::MIN, f64::max);
+        let min_x = |m: &TriMesh| m.positions.iter().map(|p| f64::from(p[0])).fold(f64::MAX, f64::min);
+        let shift = max_x(&r) - min_x(&l0) - depth;
+        let l = mesh(&left, b, Isometry3::translation(shift, 0.0, 0.0));
+        mutual.add(vec![l, r])?;
+    }
+    mutual.print();
+    Ok(())
+}
