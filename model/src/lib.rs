@@ -17,6 +17,7 @@
 
 pub mod backbone;
 pub mod baselines;
+pub mod data;
 pub mod decoder;
 pub mod fusion;
 pub mod loss;

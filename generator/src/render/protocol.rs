@@ -552,13 +552,7 @@ mod tests {
             frame_id: 7,
             positions: vec![vec![[1.0, 2.0, 3.0]], vec![[4.0, 5.0, 6.0], [7.0, 8.0, 9.0]]],
             skins: vec![],
-            world: WorldParams {
-                hdri: "/h.exr".into(),
-                rotation_euler: [0.0; 3],
-                strength: 1.0,
-                white_balance_temperature: 6500.0,
-                white_balance_tint: 0.0,
-            },
+            world: WorldParams::neutral("/h.exr".into()),
             cameras: vec![],
         };
         let mut bytes = Vec::new();

@@ -1,0 +1,150 @@
+//! Training data from a synthgen dataset: the shards of its index or of one split, each
+//! sample turned into network inputs and targets ([`Example`]), stacked into a [`Batch`].
+//!
+//! Every camera's RGB image is resized to `size × size` and normalised with the ImageNet
+//! statistics the backbones expect. The dataset's pixel coordinates have their origin at the
+//! image corner (SPEC.md), so resizing scales the intrinsics exactly: `fx' = fx · size / W`,
+//! `cx' = cx · size / W`. The reprojection loss is a pinhole projection, so fisheye rigs are
+//! refused with a clear error.
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use dataset_spec::{Sample, ShardIndex, ShardReader, INDEX_FILE, SPLITS_DIR};
+use image::imageops::FilterType;
+
+use crate::loss::{Batch, Cameras};
+
+/// ImageNet channel means and standard deviations (torchvision's), for RGB in [0, 1].
+const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+const STD: [f32; 3] = [0.229, 0.224, 0.225];
+
+/// Why a dataset cannot feed the network.
+#[derive(Debug, thiserror::Error)]
+pub enum DataError {
+    #[error(transparent)]
+    Dataset(#[from] dataset_spec::Error),
+    #[error("sample {key}: {reason}")]
+    Sample { key: String, reason: String },
+    #[error("{} lists no shards", .0.display())]
+    Empty(PathBuf),
+}
+
+/// The shards of a dataset, or of one of its splits, in index order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShardList {
+    pub shards: Vec<PathBuf>,
+}
+
+impl ShardList {
+    /// `split` names `splits/NAME.json`; `None` takes `shardindex.json` (all shards).
+    pub fn open(root: &Path, split: Option<&str>) -> Result<Self, DataError> {
+        let listing = match split {
+            Some(name) => root.join(SPLITS_DIR).join(format!("{name}.json")),
+            None => root.join(INDEX_FILE),
+        };
+        let index = ShardIndex::read(&listing)?;
+        let dir = listing.parent().unwrap_or(root);
+        let shards: Vec<PathBuf> = index.shardlist.iter().map(|e| e.path(dir)).collect();
+        if shards.is_empty() {
+            return Err(DataError::Empty(listing));
+        }
+        Ok(ShardList { shards })
+    }
+
+    /// Every sample of every shard, in order.
+    pub fn samples(&self) -> impl Iterator<Item = Result<Sample, DataError>> + '_ {
+        self.shards.iter().flat_map(|path| match ShardReader::open(path) {
+            Ok(reader) => Box::new(reader.map(|s| s.map_err(DataError::from))) as Box<dyn Iterator<Item = _>>,
+            Err(e) => Box::new(std::iter::once(Err(e.into()))),
+        })
+    }
+}
+
+/// One sample as the network sees it, on the host.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Example {
+    /// `[N, 3, size, size]`, normalised.
+    pub images: Vec<f32>,
+    /// `[V_left + V_right, 3]`, world frame, metres.
+    pub vertices: Vec<f32>,
+    /// `[N, 3, 3]` row-major world → camera rotations.
+    pub rotation: Vec<f32>,
+    /// `[N, 3]` (metres).
+    pub translation: Vec<f32>,
+    /// `[N, 4]`: fx, fy, cx, cy in pixels of the resized images.
+    pub intrinsics: Vec<f32>,
+    pub views: usize,
+    pub size: u32,
+}
+
+fn sample_error(sample: &Sample, reason: impl Into<String>) -> DataError {
+    DataError::Sample { key: sample.key().to_string(), reason: reason.into() }
+}
+
+impl Example {
+    /// The network's view of `sample` at `size × size` pixels per camera.
+    pub fn from_sample(sample: &Sample, size: u32) -> Result<Self, DataError> {
+        let labels: serde_json::Value = sample.labels()?;
+        let cameras = labels["cameras"].as_array().ok_or_else(|| sample_error(sample, "the labels have no `cameras` list"))?;
+        let mut example = Example {
+            images: Vec::with_capacity(cameras.len() * 3 * (size * size) as usize),
+            vertices: sample.verts()?.iter().flatten().flatten().copied().collect(),
+            rotation: Vec::new(),
+            translation: Vec::new(),
+            intrinsics: Vec::new(),
+            views: cameras.len(),
+            size,
+        };
+        for (c, camera) in cameras.iter().enumerate() {
+            let field = |name: &str| camera.get(name).ok_or_else(|| sample_error(sample, format!("camera {c} has no `{name}`")));
+            if field("distortion")?.as_str() != Some("pinhole") {
+                return Err(sample_error(sample, format!("camera {c} is {}: the reprojection loss projects pinhole cameras only", field("distortion")?)));
+            }
+            let number = |v: &serde_json::Value| v.as_f64().ok_or_else(|| sample_error(sample, format!("camera {c}: {v} is not a number")));
+            let rows = |name: &str, n: usize| -> Result<Vec<Vec<f64>>, DataError> {
+                let m = field(name)?.as_array().filter(|r| r.len() >= n).ok_or_else(|| sample_error(sample, format!("camera {c}: `{name}` is not a matrix")))?;
+                m.iter().take(n).map(|r| r.as_array().ok_or_else(|| sample_error(sample, format!("camera {c}: `{name}` row is not a list")))?.iter().map(number).collect()).collect()
+            };
+            let (k, t) = (rows("K", 3)?, rows("T_cam_world", 3)?);
+            let rgb = sample.rgb(c as u8)?;
+            let (w, h) = rgb.dimensions();
+            let (sx, sy) = (size as f64 / w as f64, size as f64 / h as f64);
+            example.intrinsics.extend([k[0][0] * sx, k[1][1] * sy, k[0][2] * sx, k[1][2] * sy].map(|v| v as f32));
+            for r in 0..3 {
+                example.rotation.extend(t[r][..3].iter().map(|&v| v as f32));
+            }
+            example.translation.extend((0..3).map(|r| t[r][3] as f32));
+            let resized = image::imageops::resize(&rgb, size, size, FilterType::Triangle);
+            for channel in 0..3 {
+                example.images.extend(resized.pixels().map(|p| (f32::from(p.0[channel]) / 255.0 - MEAN[channel]) / STD[channel]));
+            }
+        }
+        Ok(example)
+    }
+}
+
+/// Stacks examples of the same shape into a batch on `device`.
+///
+/// # Panics
+/// When the examples differ in views, size or vertex count (one dataset gives one shape).
+pub fn batch(examples: &[Example], device: &Device) -> Batch {
+    let first = &examples[0];
+    let (b, n, s) = (examples.len(), first.views, first.size as usize);
+    let v = first.vertices.len() / 3;
+    assert!(examples.iter().all(|e| (e.views, e.size, e.vertices.len()) == (n, first.size, v * 3)), "examples of different shapes");
+    let stack = |part: fn(&Example) -> &[f32]| examples.iter().flat_map(|e| part(e).iter().copied()).collect::<Vec<f32>>();
+    Batch {
+        images: tensor(stack(|e| &e.images), [b, n, 3, s, s], device),
+        vertices: tensor(stack(|e| &e.vertices), [b, v, 3], device),
+        cameras: Cameras {
+            rotation: tensor(stack(|e| &e.rotation), [b, n, 3, 3], device),
+            translation: tensor(stack(|e| &e.translation), [b, n, 3], device),
+            intrinsics: tensor(stack(|e| &e.intrinsics), [b, n, 4], device),
+        },
+    }
+}
+
+fn tensor<const D: usize>(data: Vec<f32>, shape: [usize; D], device: &Device) -> Tensor<D> {
+    Tensor::from_data(TensorData::new(data, shape), device)
+}
