@@ -27,11 +27,13 @@ pub struct TrainConfig {
     pub loss: LossWeights,
     /// Samples per batch, for the data loader.
     pub batch_size: usize,
+    /// Side of the square network input per view (pixels): the data loader resizes to it.
+    pub image_size: u32,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        Self { model: ModelConfig::default(), learning_rate: 1e-4, loss: LossWeights::default(), batch_size: 16 }
+        Self { model: ModelConfig::default(), learning_rate: 1e-4, loss: LossWeights::default(), batch_size: 16, image_size: 224 }
     }
 }
 

@@ -8,6 +8,8 @@ mod poses;
 mod preview;
 mod blender;
 mod index;
+#[cfg(feature = "model")]
+mod model;
 mod progress;
 mod split;
 mod verify;
@@ -45,6 +47,9 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Draw a few rendered frames with their labels over the pixels (a contact sheet).
     Preview(preview::PreviewArgs),
+    /// Train, evaluate and inspect the bundled Spectral Graphormer.
+    #[cfg(feature = "model")]
+    Model(model::ModelArgs),
 }
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -59,5 +64,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Split(args) => split::run(args),
         Command::Render(args) => render::run(args),
         Command::Preview(args) => preview::run(args),
+        #[cfg(feature = "model")]
+        Command::Model(args) => model::run(args),
     }
 }
