@@ -165,22 +165,10 @@ fn shape_targets_change_size_without_changing_topology() {
 
 /// The wheel to bake from: `SYNTHGEN_ANNY_WHEEL`, or downloaded once with pip.
 fn wheel() -> std::path::PathBuf {
-    if let Ok(p) = std::env::var("SYNTHGEN_ANNY_WHEEL") {
-        return p.into();
+    match std::env::var("SYNTHGEN_ANNY_WHEEL") {
+        Ok(p) => p.into(),
+        Err(_) => makehuman::download_wheel(&std::env::temp_dir().join("synthgen-test-wheel")).unwrap(),
     }
-    let dir = std::env::temp_dir().join("synthgen-test-wheel");
-    std::fs::create_dir_all(&dir).unwrap();
-    if let Some(w) = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).map(|e| e.path()).find(|p| p.extension().is_some_and(|e| e == "whl")) {
-        return w;
-    }
-    let status = std::process::Command::new("python3")
-        .args(["-m", "pip", "download", "--no-deps", "--quiet", "-d"])
-        .arg(&dir)
-        .arg(makehuman::ANNY_REQUIREMENT)
-        .status()
-        .expect("python3 -m pip runs");
-    assert!(status.success(), "pip download {} failed", makehuman::ANNY_REQUIREMENT);
-    wheel()
 }
 
 #[test]

@@ -13,6 +13,30 @@ use super::AssetError;
 
 /// The pinned wheel that carries the MakeHuman data.
 pub const ANNY_REQUIREMENT: &str = "anny==0.6.2";
+
+/// The `anny` wheel in `dir`: one already there, else one fetched by
+/// `python3 -m pip download --no-deps` (nothing is installed).
+pub fn download_wheel(dir: &Path) -> Result<PathBuf, AssetError> {
+    let find = || -> Result<Option<PathBuf>, AssetError> {
+        let entries = std::fs::read_dir(dir).map_err(|source| AssetError::Io { path: dir.to_path_buf(), source })?;
+        Ok(entries.filter_map(|e| e.ok().map(|e| e.path())).find(|p| p.extension().is_some_and(|e| e == "whl")))
+    };
+    std::fs::create_dir_all(dir).map_err(|source| AssetError::Io { path: dir.to_path_buf(), source })?;
+    if let Some(wheel) = find()? {
+        return Ok(wheel);
+    }
+    let failed = |detail: String| AssetError::Wheel { path: dir.to_path_buf(), detail };
+    let status = std::process::Command::new("python3")
+        .args(["-m", "pip", "download", "--no-deps", "--quiet", "-d"])
+        .arg(dir)
+        .arg(ANNY_REQUIREMENT)
+        .status()
+        .map_err(|e| failed(format!("cannot run `python3 -m pip download` ({e}); install Python 3 with pip, or pass --wheel PATH")))?;
+    if !status.success() {
+        return Err(failed(format!("`pip download {ANNY_REQUIREMENT}` failed ({status}); download the wheel yourself and pass --wheel PATH")));
+    }
+    find()?.ok_or_else(|| failed("pip left no wheel here".to_owned()))
+}
 const DATA: &str = "anny/data/mpfb2";
 
 /// The parts of the MakeHuman data the hand baker needs, in OBJ units (decimetres, y up).

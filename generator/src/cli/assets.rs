@@ -1,9 +1,8 @@
 //! `synthgen assets …`: bake, inspect and export the hand templates.
 
-use std::path::{Path, PathBuf};
-use std::process::Command as Process;
+use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use handmesh::Topology;
 use serde_json::json;
@@ -80,29 +79,14 @@ pub fn run(args: AssetsArgs) -> Result<()> {
 }
 
 /// Downloads the pinned wheel with pip, so the baker needs no HTTP client of its own.
-pub fn download_wheel(dir: &Path) -> Result<PathBuf> {
-    eprintln!("downloading {} with pip into {}", makehuman::ANNY_REQUIREMENT, dir.display());
-    let status = Process::new("python3")
-        .args(["-m", "pip", "download", "--no-deps", "--quiet", "-d"])
-        .arg(dir)
-        .arg(makehuman::ANNY_REQUIREMENT)
-        .status()
-        .context("running `python3 -m pip download` (install Python 3 with pip, or pass --wheel PATH)")?;
-    if !status.success() {
-        bail!("`pip download {}` failed ({status}); download the wheel yourself and pass --wheel PATH", makehuman::ANNY_REQUIREMENT);
-    }
-    let wheel = std::fs::read_dir(dir)?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .find(|p| p.extension().is_some_and(|e| e == "whl"))
-        .with_context(|| format!("pip left no wheel in {}", dir.display()))?;
-    Ok(wheel)
-}
-
 fn bake_hands(args: BakeArgs) -> Result<()> {
     let tmp = tempfile::tempdir()?;
     let wheel = match (args.source.wheel, args.source.download) {
         (Some(w), _) => w,
-        (None, _) => download_wheel(tmp.path())?,
+        (None, _) => {
+            eprintln!("downloading {} with pip into {}", makehuman::ANNY_REQUIREMENT, tmp.path().display());
+            makehuman::download_wheel(tmp.path())?
+        }
     };
     let source = makehuman::MakeHumanSource::from_wheel(&wheel, &bake::target_files())?;
     let baked = bake::bake(&source)?;
