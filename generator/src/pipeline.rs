@@ -108,7 +108,15 @@ impl PixelStage<'_> {
             for (what, got) in [("image", rgb_image.dimensions()), ("mask", mask_image.dimensions()), ("depth", (depth_map.width, depth_map.height))] {
                 anyhow::ensure!(got == size, "camera {}: the worker's {what} is {}×{}, expected {}×{}", camera.name, got.0, got.1, size.0, size.1);
             }
-            sample.set_rgb(c, rgb_format(self.image_format), &rgb_image)?;
+            match self.image_format {
+                // Lossless: re-encoded by the dataset's own deterministic PNG encoder.
+                ImageFormat::Png => sample.set_rgb(c, RgbFormat::Png, &rgb_image)?,
+                // The worker's JPEG as it is: decoding and encoding again would lose quality twice.
+                ImageFormat::Jpeg => {
+                    let bytes = std::fs::read(rgb).with_context(|| format!("reading the worker's image {}", rgb.display()))?;
+                    sample.insert(Member::Rgb { camera: c, format: RgbFormat::Jpeg }, bytes);
+                }
+            }
             sample.set_mask(c, &mask_image)?;
             sample.set_depth(c, &depth_map)?;
             for path in [rgb, depth, mask] {

@@ -20,9 +20,10 @@ fn synthgen(args: &[&str], dir: &Path) {
 fn a_rendered_dataset_reads_with_the_python_webdataset_package() {
     let repo = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
     let dir = tempfile::tempdir().unwrap();
-    for (rig, scale) in [("stereo-headset", "0.1"), ("quad-headset", "0.08")] {
+    // PNG for the pinhole rig, the worker's own JPEGs for the fisheye one.
+    for (rig, scale, format) in [("stereo-headset", "0.1", "png"), ("quad-headset", "0.08", "jpeg")] {
         let out = dir.path().join(rig);
-        let render = ["render", "--rig", rig, "--scale", scale, "--frames", "3", "--sequence-length", "2", "--samples", "1", "--no-denoise", "--out"];
+        let render = ["render", "--rig", rig, "--scale", scale, "--image-format", format, "--frames", "3", "--sequence-length", "2", "--samples", "1", "--no-denoise", "--out"];
         synthgen(&render, &out);
         synthgen(&["index"], &out);
         synthgen(&["split", "--test", "0.5"], &out);
