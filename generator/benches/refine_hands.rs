@@ -2,7 +2,8 @@
 //! (maximum penetration 5.3 → 0.16 mm, intersection volume 2.0 → 0.09 cm³):
 //!
 //! ```text
-//! cargo bench -p synthgen --bench refine_hands -- [--meshes 200] [--pairs 50] [--seed 0]
+//! cargo bench -p synthgen --no-default-features --bench refine_hands -- [--meshes 200] [--pairs 50] [--seed 0]
+//!     [--iterations 100] [--collision-weight 3] [--push-fraction 0.5]
 //! ```
 //!
 //! Self-penetration: the right hand in a key pose drawn at random, with every finger and
@@ -39,14 +40,14 @@ impl Totals {
         Totals { name, count: 0, resolved: 0, depth: [0.0; 2], volume: [[0.0; 2]; 2], seconds: 0.0, edge_change: 0.0, worst_after_mm: 0.0 }
     }
 
-    fn add(&mut self, meshes: Vec<TriMesh>) -> Result<()> {
+    fn add(&mut self, meshes: Vec<TriMesh>, config: &RefineConfig) -> Result<()> {
         let before = CollisionMetrics::measure(&meshes, &DEFAULT_VOXEL_SIZES)?;
         if before.penetrating_vertices() == 0 {
             return Ok(());
         }
         let mut refined = meshes.clone();
         let start = Instant::now();
-        let report = refine(&mut refined, &RefineConfig { voxel_sizes: Vec::new(), ..RefineConfig::default() })?;
+        let report = refine(&mut refined, config)?;
         self.seconds += start.elapsed().as_secs_f64();
         let after = CollisionMetrics::measure(&refined, &DEFAULT_VOXEL_SIZES)?;
         self.count += 1;
@@ -110,14 +111,19 @@ fn edge_change(before: &[TriMesh], after: &[TriMesh]) -> f64 {
 
 fn main() -> Result<()> {
     let (mut meshes, mut pairs, mut seed) = (200usize, 50usize, 0u64);
+    // Refinement timed alone: no volumes in its own report.
+    let mut config = RefineConfig { voxel_sizes: Vec::new(), ..RefineConfig::default() };
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
         match arg.as_str() {
             "--meshes" => meshes = args.next().context("--meshes N")?.parse()?,
             "--pairs" => pairs = args.next().context("--pairs N")?.parse()?,
             "--seed" => seed = args.next().context("--seed S")?.parse()?,
+            "--iterations" => config.max_iterations = args.next().context("--iterations N")?.parse()?,
+            "--collision-weight" => config.collision_weight = args.next().context("--collision-weight W")?.parse()?,
+            "--push-fraction" => config.push_fraction = args.next().context("--push-fraction F")?.parse()?,
             "--bench" => {}
-            other => anyhow::bail!("unknown argument {other}; expected --meshes, --pairs, --seed"),
+            other => anyhow::bail!("unknown argument {other}; expected --meshes, --pairs, --seed, --iterations, --collision-weight, --push-fraction"),
         }
     }
     let right = HandAsset::default_hand(HandSide::Right)?;
@@ -139,7 +145,7 @@ fn main() -> Result<()> {
                 joint.flexion = (joint.flexion.max(0.0) + 20.0) * factor;
             }
         }
-        single.add(vec![mesh(&right, &pose, Isometry3::identity())])?;
+        single.add(vec![mesh(&right, &pose, Isometry3::identity())], &config)?;
     }
     single.print();
 
@@ -154,7 +160,7 @@ fn main() -> Result<()> {
         let min_x = |m: &TriMesh| m.positions.iter().map(|p| f64::from(p[0])).fold(f64::MAX, f64::min);
         let shift = max_x(&r) - min_x(&l0) - depth;
         let l = mesh(&left, b, Isometry3::translation(shift, 0.0, 0.0));
-        mutual.add(vec![l, r])?;
+        mutual.add(vec![l, r], &config)?;
     }
     mutual.print();
     Ok(())
