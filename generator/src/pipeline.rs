@@ -145,13 +145,14 @@ fn isometry(m: &Matrix4Rows) -> Isometry3<f64> {
 fn read_depth(path: &Path) -> Result<DepthMap> {
     let image = exr::prelude::read_first_flat_layer_from_file(path).with_context(|| format!("reading the worker's depth {}", path.display()))?;
     let size = image.layer_data.size;
-    let [channel] = image.layer_data.channel_data.list.as_slice() else {
+    let mut channels = image.layer_data.channel_data.list.into_iter();
+    let (Some(channel), None) = (channels.next(), channels.next()) else {
         return Err(anyhow!("{}: expected one depth channel", path.display()));
     };
-    let exr::prelude::FlatSamples::F32(metres) = &channel.sample_data else {
+    let exr::prelude::FlatSamples::F32(metres) = channel.sample_data else {
         return Err(anyhow!("{}: the depth channel is not float32", path.display()));
     };
-    Ok(DepthMap { width: size.width() as u32, height: size.height() as u32, metres: metres.clone() })
+    Ok(DepthMap { width: size.width() as u32, height: size.height() as u32, metres })
 }
 
 /// `w0 212 frames 810 MiB | w1 starting`: what each worker slot is doing.
@@ -170,21 +171,20 @@ struct ShardSink<'a> {
     out: &'a Path,
     plan: &'a DatasetPlan,
     members: &'a [Member],
-    open: Option<(u32, u32, ShardWriter)>,
+    open: Option<(u32, ShardWriter)>,
 }
 
 impl ShardSink<'_> {
     fn write(&mut self, sample: &Sample) -> Result<()> {
         let sequence = sample.key().sequence();
-        if self.open.as_ref().is_none_or(|(s, _, _)| *s != sequence) {
+        if self.open.as_ref().is_none_or(|(s, _)| *s != sequence) {
             anyhow::ensure!(self.open.is_none(), "internal: sequence {sequence} started before the previous shard was complete");
-            self.open = Some((sequence, 0, ShardWriter::create(self.out, sequence, self.members)?));
+            self.open = Some((sequence, ShardWriter::create(self.out, sequence, self.members)?));
         }
-        let (_, written, writer) = self.open.as_mut().expect("opened above");
+        let (_, writer) = self.open.as_mut().expect("opened above");
         writer.write_sample(sample)?;
-        *written += 1;
-        if *written == self.plan.frames_in(sequence).context("sequence outside the plan")? {
-            let (_, _, writer) = self.open.take().expect("open");
+        if writer.nsamples() == u64::from(self.plan.frames_in(sequence).context("sequence outside the plan")?) {
+            let (_, writer) = self.open.take().expect("open");
             writer.finish()?;
         }
         Ok(())
