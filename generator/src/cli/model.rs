@@ -57,7 +57,8 @@ struct TrainArgs {
     /// A split of the dataset (`splits/NAME.json`), e.g. `train` from `synthgen split`.
     #[arg(long)]
     split: Option<String>,
-    /// Run directory: config, weights, optimiser state, metrics.jsonl. An existing run resumes.
+    /// Run directory: config, weights, optimiser state, metrics.jsonl. An existing run resumes
+    /// with its saved config (the model and batch flags here are then not used).
     #[arg(long)]
     out: PathBuf,
     /// Optimisation steps in all (a resumed run continues up to this count).
@@ -112,8 +113,13 @@ pub fn run(args: ModelArgs) -> Result<()> {
             let size = config.image_size;
             let list = ShardList::open(&data, split.as_deref())?;
             let examples = list.samples().map(|s| Ok(Example::from_sample(&s?, size)?));
-            let batches = batches(examples, batch_size, &device).collect::<Result<Vec<_>>>()?;
-            let report = evaluate(&model, batches, &templates);
+            // Streamed: a test split does not fit in memory as tensors.
+            let mut failure = None;
+            let stream = batches(examples, batch_size, &device).map_while(|b| b.map_err(|e| failure = Some(e)).ok());
+            let report = evaluate(&model, stream, &templates);
+            if let Some(e) = failure {
+                return Err(e);
+            }
             println!("{}", serde_json::to_string_pretty(&report)?);
             Ok(())
         }
