@@ -4,8 +4,9 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use dataset_spec::{parse_shard_file_name, ShardReader, SHARDS_DIR};
+use dataset_spec::{shard_path, DatasetManifest, ShardReader, SHARDS_DIR};
 
+use synthgen::dataset::index::list_shards;
 use synthgen::preview::contact_sheet;
 
 /// Draw a few frames of a rendered dataset, every camera side by side, with the labels over
@@ -24,17 +25,11 @@ pub struct PreviewArgs {
 }
 
 pub fn run(args: PreviewArgs) -> Result<()> {
-    let shards_dir = args.dir.join(SHARDS_DIR);
-    let mut shards: Vec<PathBuf> = std::fs::read_dir(&shards_dir)
-        .with_context(|| format!("listing {}", shards_dir.display()))?
-        .map(|e| Ok(e?.path()))
-        .collect::<std::io::Result<Vec<_>>>()?
-        .into_iter()
-        .filter(|p| p.file_name().and_then(|n| n.to_str()).and_then(parse_shard_file_name).is_some())
-        .collect();
-    shards.sort();
+    let manifest = DatasetManifest::read(&args.dir).with_context(|| format!("reading the dataset {}", args.dir.display()))?;
+    let listing = list_shards(&args.dir, &manifest.counts)?;
+    let shards: Vec<PathBuf> = listing.shards.iter().map(|&(sequence, _)| shard_path(&args.dir, sequence)).collect();
     if shards.is_empty() || args.frames == 0 {
-        bail!("nothing to preview: {} holds no shards (or --frames is 0)", shards_dir.display());
+        bail!("nothing to preview: {} holds no shards (or --frames is 0)", args.dir.join(SHARDS_DIR).display());
     }
     // Fewer frames than shards: one frame from each of evenly spaced shards; else a few
     // evenly spaced frames from every shard.
