@@ -99,10 +99,6 @@ impl HdriLibrary {
         Ok(HdriLibrary { entries })
     }
 
-    pub fn entries(&self) -> &[HdriEntry] {
-        &self.entries
-    }
-
     /// The ids, in draw order: what [`crate::scene::SceneConfig::hdris`] takes.
     pub fn ids(&self) -> Vec<String> {
         self.entries.iter().map(|e| e.id.clone()).collect()
