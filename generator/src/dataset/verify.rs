@@ -24,7 +24,15 @@ use super::{map_parallel, DatasetError};
 /// Posed-to-template ratio of a hand's bounding-box diagonal allowed by [`LabelCheck`].
 pub const SIZE_RATIO: (f32, f32) = (0.5, 2.0);
 /// Largest allowed ratio of a posed edge's length to the template's.
-pub const MAX_EDGE_STRETCH: f32 = 3.0;
+///
+/// Linear blend skinning stretches the thumb web a lot: its edges run from skin
+/// weighted to the index metacarpal to skin weighted to the thumb, and a wide
+/// thumb abduction pulls them apart. Over every embedded key pose at every
+/// corner of the shape space the largest ratio is 5.6 (right hand, edge
+/// 339–1847, pose `sample_70`), and 72 of the 100 key poses exceed 2 even at the
+/// template's shape; a misplaced vertex makes ratios in the tens. The test
+/// below keeps this bound above what the generator can produce.
+pub const MAX_EDGE_STRETCH: f32 = 8.0;
 /// Largest allowed distance from a keypoint to its hand's nearest vertex, as a fraction of
 /// that hand's template bounding-box diagonal.
 pub const MAX_JOINT_DISTANCE: f32 = 0.25;
@@ -273,4 +281,56 @@ fn label_problems(path: &Path, sequence: u32, labels: &LabelCheck) -> Vec<Proble
         }
     }
     problems
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::assets::skinning::Shape;
+    use crate::assets::{HandAsset, HandSide};
+    use crate::poses::default_key_poses;
+
+    /// The bounds are wide enough for every pose and shape the generator makes:
+    /// each key pose at each of the 32 corners of the shape space (every shape
+    /// parameter at −1 or +1) passes, for both hands.
+    #[test]
+    fn every_key_pose_at_every_shape_corner_passes_the_label_check() {
+        let assets = [HandSide::Left, HandSide::Right].map(|side| HandAsset::default_hand(side).unwrap());
+        let templates = Templates {
+            verts: std::array::from_fn(|h| assets[h].mesh.positions.clone()),
+            faces: std::array::from_fn(|h| assets[h].mesh.triangles.clone()),
+        };
+        let check = LabelCheck::new(&templates);
+        let key_poses = default_key_poses();
+        let targets = assets[0].shape_targets.iter().map(|t| t.name.clone()).collect::<Vec<_>>();
+        let shape_corner = |corner: u32| {
+            let mut target_weights = vec![0f32; targets.len()];
+            for (k, name) in crate::motion::SHAPE_PARAMETERS.iter().enumerate() {
+                let dir = if corner >> k & 1 == 1 { "incr" } else { "decr" };
+                let i = targets.iter().position(|t| *t == format!("{name}-{dir}")).unwrap();
+                target_weights[i] = 1.0;
+            }
+            Shape { target_weights }
+        };
+        let mut worst = 0f32;
+        for key_pose in &key_poses.poses {
+            let right = key_pose.pose(&assets[1]);
+            let poses = [right.mirrored(), right];
+            for corner in 0..32 {
+                let shape = shape_corner(corner);
+                let posed = std::array::from_fn::<_, 2, _>(|h| assets[h].pose(&poses[h], &shape));
+                let verts = std::array::from_fn(|h| posed[h].vertices.clone());
+                let joints = std::array::from_fn(|h| posed[h].keypoints.to_vec());
+                let problems = check.check_points(&verts, &joints);
+                assert!(problems.is_empty(), "key pose {}, shape corner {corner:05b}: {problems:?}", key_pose.name);
+                for (h, hand) in check.hands.iter().enumerate() {
+                    for &(a, b, length) in &hand.edges {
+                        worst = worst.max(distance(verts[h][a as usize], verts[h][b as usize]) / length);
+                    }
+                }
+            }
+        }
+        // Not so wide that it checks nothing: the worst stretch is within a factor 2 of the bound.
+        assert!(worst > MAX_EDGE_STRETCH / 2.0, "largest stretch {worst}");
+    }
 }
