@@ -12,7 +12,10 @@
 //!   `v` lies on the boundary of the region the surface covers twice, which
 //!   is the region [`crate::volume`] measures as self-intersection volume. A
 //!   surface that does not pass through itself has no such vertex, however
-//!   tightly it is folded.
+//!   tightly it is folded. Rays from a vertex can pass under its own
+//!   one-ring where the surface is crumpled to a sharp ridge (a skinning
+//!   crease), so a vertex also needs the point a hair out along its normal
+//!   to be inside ([`self_penetrating`]).
 //!
 //! # Depth and target
 //!
@@ -54,10 +57,26 @@ pub struct Penetration {
     pub target: V3,
 }
 
+/// How far off the surface (m) the second opinion of [`self_penetrating`]
+/// looks: well above f64 rounding at hand scale, well below any penetration
+/// worth the name.
+pub const OFFSET_CHECK: f64 = 2e-5;
+
+/// Whether mesh vertex `v` penetrates the rest of its own surface: other
+/// parts enclose it as seen from the vertex ([`Solid::vertex_winding`]) and
+/// the point [`OFFSET_CHECK`] out along its normal is inside the solid. The
+/// second test removes false positives at crumpled vertices (a skinning
+/// crease folded to a sharp ridge), where rays from the vertex itself can
+/// pass under its own one-ring and count the exit through the next ring.
+pub fn self_penetrating(solid: &Solid, v: u32) -> bool {
+    solid.vertex_winding(v) >= 1
+        && solid.winding_number(solid.position(v) + OFFSET_CHECK * solid.vertex_normal(v)) >= 1
+}
+
 /// The vertices of `solid`'s own mesh that penetrate its surface elsewhere.
 pub fn self_penetrations(solid: &Solid) -> Vec<Penetration> {
     (0..solid.mesh_vertex_count() as u32)
-        .filter(|&v| solid.vertex_winding(v) >= 1)
+        .filter(|&v| self_penetrating(solid, v))
         .filter_map(|v| {
             // Every closed surface has triangles facing any way, so the
             // fallback (anything outside the one-ring) is for degenerate meshes.
@@ -173,7 +192,8 @@ impl Detection {
         self.self_penetrations.iter().all(Vec::is_empty) && self.into.iter().all(|(_, p)| p.is_empty())
     }
 
-    /// For mesh `m`, each penetrating vertex once, with its deepest penetration.
+    /// For mesh `m`, each penetrating vertex once, with its deepest
+    /// penetration, in vertex order.
     pub fn deepest_per_vertex(&self, m: usize) -> Vec<Penetration> {
         let mut best: BTreeMap<u32, Penetration> = BTreeMap::new();
         let own = self.self_penetrations.get(m).into_iter().flatten();

@@ -12,20 +12,47 @@
 //!    whose normal disagrees, see [`crate::penetration`]);
 //! 2. turns the collision loss into soft targets: a penetrating vertex `p`
 //!    with target `q` gets `p + f·(q + m·û − p)` (`û` the unit push direction,
-//!    `f` = [`RefineConfig::push_fraction`], `m` = [`RefineConfig::margin`])
-//!    with weight [`RefineConfig::collision_weight`]. Where two surfaces
-//!    interpenetrate, vertices of both are pushed, so `f = ½` lets them meet
-//!    halfway instead of swapping sides;
+//!    `m` = [`RefineConfig::margin`]) with weight
+//!    [`RefineConfig::collision_weight`]. Where two surfaces interpenetrate,
+//!    vertices of both are pushed, so `f` is [`RefineConfig::push_fraction`]
+//!    = ½, letting them meet halfway instead of swapping sides;
 //! 3. runs [`RefineConfig::arap_rounds`] local/global ARAP rounds
 //!    ([`Arap::deform`]) with those targets, the input mesh as rest shape, and
 //!    every other vertex held to its input position by
 //!    [`RefineConfig::anchor_weight`] (so the mesh does not drift away from
 //!    the network's prediction).
 //!
+//! A vertex once pushed keeps a target with the same weight, otherwise the
+//! ARAP term would pull it straight back into the collision it just left;
+//! while it is out, that target follows it.
+//!
+//! # Stubborn vertices
+//!
+//! The ARAP term pulls every push back part of the way: on the real hand a
+//! vertex achieves a tenth to a third of what it is asked. A vertex that is
+//! still in after [`RefineConfig::stubborn_after`] pushes in a row (a
+//! fingertip pressed into the palm by the joint's rest shape, rather than a
+//! clean overlap, which goes in a few pushes) is treated differently from
+//! then on:
+//!
+//! * each further push in a row asks for more, `f = ½·(1 + g·k)` after `k`
+//!   extra pushes (`g` = [`RefineConfig::push_growth`]), up to
+//!   [`RefineConfig::max_push_fraction`];
+//! * its target is a ratchet: once out, the target follows the vertex when
+//!   it moves on in the direction it was last pushed, and stays put when it
+//!   is dragged back. Following it both ways lets the rest shape creep a
+//!   contact back in by the part of each step that ARAP undoes; the posed
+//!   hand then settles into a cycle with dozens of vertices always a few
+//!   tenths of a millimetre in.
+//!
+//! Both cost shape (a vertex asked past its target, or held where a
+//! neighbour pushed it, strains the edges around it), which is why they wait
+//! for the vertices that need them.
+//!
 //! It stops when no vertex penetrates or after
-//! [`RefineConfig::max_iterations`]. A vertex once pushed keeps a target
-//! (where it is now, once it is out), otherwise the ARAP term would pull it
-//! straight back into the collision it just left.
+//! [`RefineConfig::max_iterations`]. The pushes need not settle (a contact
+//! can cycle through a few states), so an unconverged run returns the
+//! iterate with the smallest maximum penetration depth, not the last one.
 
 use std::collections::BTreeMap;
 
@@ -41,6 +68,7 @@ type V3 = Vector3<f64>;
 
 /// How [`refine`] trades collision removal against shape.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct RefineConfig {
     /// Outer iterations (detect, then deform) at most.
     pub max_iterations: usize,
@@ -53,8 +81,17 @@ pub struct RefineConfig {
     /// Weight pulling every other vertex to its input position.
     pub anchor_weight: f64,
     /// Fraction of the way to its target a penetrating vertex is asked to go
-    /// per iteration.
+    /// on its first push.
     pub push_fraction: f64,
+    /// Pushes in a row after which a vertex counts as stubborn: its push
+    /// grows and its target becomes a ratchet (see the module docs).
+    pub stubborn_after: u32,
+    /// How much the fraction grows, relative to `push_fraction`, with each
+    /// further push in a row of a stubborn vertex.
+    pub push_growth: f64,
+    /// Largest fraction a vertex is asked for; above 1 it is asked past its
+    /// target, which ARAP's pull-back takes back.
+    pub max_push_fraction: f64,
     /// How far past the surface (m) a vertex is pushed, so that it ends
     /// clearly outside rather than on the surface.
     pub margin: f64,
@@ -73,6 +110,9 @@ impl Default for RefineConfig {
             collision_weight: 3.0,
             anchor_weight: 0.01,
             push_fraction: 0.5,
+            stubborn_after: 6,
+            push_growth: 0.5,
+            max_push_fraction: 2.0,
             margin: 5e-4,
             self_collisions: true,
             voxel_sizes: DEFAULT_VOXEL_SIZES.to_vec(),
@@ -91,54 +131,86 @@ pub struct RefineReport {
     pub converged: bool,
 }
 
+/// A penetrating vertex's soft target and how it got there.
+#[derive(Clone, Copy, Debug)]
+struct Handle {
+    target: V3,
+    /// Unit direction of the vertex's last push.
+    push: V3,
+    /// Pushes in a row (0 once the vertex is out).
+    streak: u32,
+    /// Pushed more than [`RefineConfig::stubborn_after`] times in a row at
+    /// some point: its target is a ratchet from then on.
+    stubborn: bool,
+}
+
 /// Removes self- and mutual penetration of `meshes` in place (see the module
 /// docs); returns the metrics before and after.
 pub fn refine(meshes: &mut [TriMesh], config: &RefineConfig) -> Result<RefineReport, CollisionError> {
     let before = CollisionMetrics::measure(meshes, &config.voxel_sizes)?;
     let arap: Vec<Arap> = meshes.iter().map(|m| Arap::new(m, config.weights)).collect();
     let mut current: Vec<Vec<V3>> = arap.iter().map(|a| a.rest().to_vec()).collect();
-    let mut handles: Vec<BTreeMap<u32, V3>> = vec![BTreeMap::new(); meshes.len()];
+    let mut handles: Vec<BTreeMap<u32, Handle>> = vec![BTreeMap::new(); meshes.len()];
+    // The iterate with the smallest maximum depth so far, with that depth (m).
+    let mut best: Option<(f64, Vec<Vec<V3>>)> = None;
     let mut iterations = 0;
-    let mut converged = false;
-    while !converged && iterations < config.max_iterations {
+    let converged = loop {
         let detection = Detection::run(&solids(meshes)?, config.self_collisions);
-        converged = detection.is_empty();
-        if converged {
-            break;
+        let depth = (0..meshes.len()).flat_map(|m| detection.deepest_per_vertex(m)).map(|p| p.depth).fold(0.0, f64::max);
+        if best.as_ref().is_none_or(|(d, _)| depth < *d) {
+            best = Some((depth, current.clone()));
         }
-        for (m, mesh) in meshes.iter_mut().enumerate() {
-            let pos = &current[m];
+        if detection.is_empty() || iterations == config.max_iterations {
+            break detection.is_empty();
+        }
+        for (m, pos) in current.iter_mut().enumerate() {
             let pushed = detection.deepest_per_vertex(m);
-            // Vertices pushed before but out now stay where they are.
-            for (&v, target) in handles[m].iter_mut() {
-                *target = pos[v as usize];
+            for (&v, h) in handles[m].iter_mut() {
+                if !h.stubborn || (pos[v as usize] - h.target).dot(&h.push) > 0.0 {
+                    h.target = pos[v as usize];
+                }
+                if pushed.binary_search_by_key(&v, |p| p.vertex).is_err() {
+                    h.streak = 0;
+                }
             }
             for p in &pushed {
                 let from = pos[p.vertex as usize];
-                let dir = (p.target - from).try_normalize(0.0).unwrap_or_else(V3::zeros);
-                handles[m].insert(p.vertex, from + config.push_fraction * (p.target + config.margin * dir - from));
+                let push = (p.target - from).try_normalize(0.0).unwrap_or_else(V3::zeros);
+                let old = handles[m].get(&p.vertex);
+                let streak = old.map_or(0, |h| h.streak) + 1;
+                let stubborn = old.is_some_and(|h| h.stubborn) || streak > config.stubborn_after;
+                let extra = streak.saturating_sub(config.stubborn_after + 1);
+                let f = (config.push_fraction * (1.0 + config.push_growth * f64::from(extra))).min(config.max_push_fraction);
+                let target = from + f * (p.target + config.margin * push - from);
+                handles[m].insert(p.vertex, Handle { target, push, streak, stubborn });
             }
             if handles[m].is_empty() {
                 continue;
             }
             let mut weights = vec![config.anchor_weight; pos.len()];
             let mut targets = arap[m].rest().to_vec();
-            for (&v, &t) in &handles[m] {
+            for (&v, h) in &handles[m] {
                 weights[v as usize] = config.collision_weight;
-                targets[v as usize] = t;
+                targets[v as usize] = h.target;
             }
-            arap[m]
-                .deform(&mut current[m], &weights, &targets, config.arap_rounds)
-                .map_err(|source| CollisionError::Arap { index: m, source })?;
-            for (p, q) in mesh.positions.iter_mut().zip(&current[m]) {
-                *p = [q.x as f32, q.y as f32, q.z as f32];
-            }
+            arap[m].deform(pos, &weights, &targets, config.arap_rounds).map_err(|source| CollisionError::Arap { index: m, source })?;
+            write_positions(&mut meshes[m], pos);
         }
         iterations += 1;
-    }
+    };
     if !converged {
-        converged = Detection::run(&solids(meshes)?, config.self_collisions).is_empty();
+        if let Some((_, positions)) = best {
+            for (mesh, pos) in meshes.iter_mut().zip(&positions) {
+                write_positions(mesh, pos);
+            }
+        }
     }
     let after = CollisionMetrics::measure(meshes, &config.voxel_sizes)?;
     Ok(RefineReport { before, after, iterations, converged })
+}
+
+fn write_positions(mesh: &mut TriMesh, positions: &[V3]) {
+    for (p, q) in mesh.positions.iter_mut().zip(positions) {
+        *p = [q.x as f32, q.y as f32, q.z as f32];
+    }
 }
