@@ -32,12 +32,14 @@ struct Totals {
     volume: [[f64; 2]; 2],
     seconds: f64,
     edge_change: f64,
+    /// Largest relative change of any one edge, over all meshes.
+    max_edge_change: f64,
     worst_after_mm: f64,
 }
 
 impl Totals {
     fn new(name: &'static str) -> Self {
-        Totals { name, count: 0, resolved: 0, depth: [0.0; 2], volume: [[0.0; 2]; 2], seconds: 0.0, edge_change: 0.0, worst_after_mm: 0.0 }
+        Totals { name, count: 0, resolved: 0, depth: [0.0; 2], volume: [[0.0; 2]; 2], seconds: 0.0, edge_change: 0.0, max_edge_change: 0.0, worst_after_mm: 0.0 }
     }
 
     fn add(&mut self, meshes: Vec<TriMesh>, config: &RefineConfig) -> Result<()> {
@@ -59,7 +61,9 @@ impl Totals {
             }
         }
         self.worst_after_mm = self.worst_after_mm.max(after.max_depth_mm());
-        self.edge_change += edge_change(&meshes, &refined);
+        let (mean, max) = edge_change(&meshes, &refined);
+        self.edge_change += mean;
+        self.max_edge_change = self.max_edge_change.max(max);
         Ok(())
     }
 
@@ -68,7 +72,7 @@ impl Totals {
         println!(
             "{}: {} penetrating meshes, {} fully resolved; mean max penetration {:.2} → {:.3} mm (worst after {:.3}); \
              mean volume {:.3} → {:.4} cm³ at 0.5 cm voxels, {:.3} → {:.4} cm³ at 0.1 cm; \
-             mean |edge length change| {:.2} %; refine {:.2} s per mesh",
+             mean |edge length change| {:.2} % (largest {:.0} %); refine {:.2} s per mesh",
             self.name,
             self.count,
             self.resolved,
@@ -80,6 +84,7 @@ impl Totals {
             self.volume[0][1] / n,
             self.volume[1][1] / n,
             100.0 * self.edge_change / n,
+            100.0 * self.max_edge_change,
             self.seconds / n
         );
     }
@@ -90,9 +95,9 @@ fn volume(m: &CollisionMetrics, v: usize) -> f64 {
     m.meshes.iter().map(|s| s.volumes[v].volume_cm3).chain(m.pairs.iter().map(|p| p.volumes[v].volume_cm3)).sum()
 }
 
-/// Mean relative change of edge length over all edges of all meshes.
-fn edge_change(before: &[TriMesh], after: &[TriMesh]) -> f64 {
-    let (mut sum, mut n) = (0.0, 0usize);
+/// Mean and largest relative change of edge length over all edges of all meshes.
+fn edge_change(before: &[TriMesh], after: &[TriMesh]) -> (f64, f64) {
+    let (mut sum, mut n, mut max) = (0.0, 0usize, 0.0f64);
     for (a, b) in before.iter().zip(after) {
         for t in &a.triangles {
             for k in 0..3 {
@@ -101,12 +106,14 @@ fn edge_change(before: &[TriMesh], after: &[TriMesh]) -> f64 {
                     let (p, q) = (m.positions[i], m.positions[j]);
                     (0..3).map(|c| f64::from(p[c] - q[c]).powi(2)).sum::<f64>().sqrt()
                 };
-                sum += (len(b) / len(a) - 1.0).abs();
+                let change = (len(b) / len(a) - 1.0).abs();
+                sum += change;
+                max = max.max(change);
                 n += 1;
             }
         }
     }
-    sum / n.max(1) as f64
+    (sum / n.max(1) as f64, max)
 }
 
 fn main() -> Result<()> {
