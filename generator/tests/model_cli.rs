@@ -1,5 +1,6 @@
 //! `synthgen model` end to end on a dataset `synthgen render` made (real pixels, tiny):
-//! parameter counts on the real templates, a few training steps, a resumed run, evaluation.
+//! parameter counts on the real templates, a few training steps, a resumed run, the loss
+//! curve, evaluation (with MPJPE and refinement) and inference from image files.
 
 use std::path::Path;
 use std::process::Command;
@@ -31,6 +32,36 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
 
     let report: serde_json::Value = serde_json::from_str(&synthgen(&["model", "eval", "--batch-size", "3", "--data"], &[&data, Path::new("--run"), &run])).unwrap();
     assert_eq!(report["samples"], 4);
-    let mpve = report["mpve_mm"].as_f64().unwrap();
-    assert!(mpve.is_finite() && mpve > 0.0, "{report}");
+    for field in ["mpve_mm", "pa_mpvpe_mm", "mpjpe_mm"] {
+        let value = report[field].as_f64().unwrap_or(f64::NAN);
+        assert!(value.is_finite() && value > 0.0, "{field}: {report}");
+    }
+    assert!(report.get("refined").is_none(), "{report}");
+    let curve = image::open(run.join("loss.png")).unwrap();
+    assert_eq!((curve.width(), curve.height()), (960, 540));
+
+    // The untrained network's meshes are crumpled and half a metre wide: `--refine` leaves
+    // them out and says so (refinement of real predictions: the model crate's tests).
+    let refined: serde_json::Value = serde_json::from_str(&synthgen(
+        &["model", "eval", "--limit", "2", "--refine", "--data"],
+        &[&data, Path::new("--run"), &run],
+    ))
+    .unwrap();
+    assert_eq!(refined["samples"], 2);
+    assert_eq!(refined["refined"]["skipped"], 2, "{refined}");
+
+    // Inference from the first sample's two camera images.
+    let mut reader = dataset_spec::ShardReader::open(&dataset_spec::shard_path(&data, 0)).unwrap();
+    let sample = reader.next().unwrap().unwrap();
+    let images: Vec<_> = (0..2u8).map(|c| dir.path().join(format!("cam{c}.png"))).collect();
+    for (c, path) in images.iter().enumerate() {
+        sample.rgb(c as u8).unwrap().save(path).unwrap();
+    }
+    let obj = dir.path().join("hands.obj");
+    synthgen(&["model", "infer", "--refine", "--run"], &[&run, Path::new("--images"), &images[0], &images[1], Path::new("--out"), &obj]);
+    let text = std::fs::read_to_string(&obj).unwrap();
+    let objects: Vec<&str> = text.lines().filter(|l| l.starts_with("o ")).collect();
+    assert_eq!(objects, ["o left", "o right"]);
+    assert_eq!(text.lines().filter(|l| l.starts_with("v ")).count(), 2 * 4023);
+    assert_eq!(text.lines().filter(|l| l.starts_with("f ")).count(), 2 * 8016);
 }

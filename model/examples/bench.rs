@@ -41,7 +41,7 @@ fn main() {
             intrinsics: Tensor::from_data(TensorData::new((0..b * n).flat_map(|_| [64.0f32, 64.0, 32.0, 32.0]).collect::<Vec<_>>(), [b, n, 4]), &device),
         },
     };
-    let mut trainer = Trainer::new(config, &set, None, &device).expect("model");
+    let mut trainer = Trainer::new(config, set.clone(), None, None, &device).expect("model");
     trainer.step(&batch);
     let steps = 10;
     let start = Instant::now();

@@ -6,8 +6,19 @@
 //! image corner (SPEC.md), so resizing scales the intrinsics exactly: `fx' = fx · size / W`,
 //! `cx' = cx · size / W`. The reprojection loss is a pinhole projection, so fisheye rigs are
 //! refused with a clear error.
+//!
+//! [`Loader`] streams batches of examples: for training, the shards in a new seeded order every
+//! epoch and the samples through a shuffle buffer (so consecutive batches mix sequences, whose
+//! frames are highly correlated), decoded by a pool of threads on a prefetch thread so that
+//! decoding overlaps the training step.
 
 use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 use burn::prelude::*;
 use dataset_spec::{Sample, ShardIndex, ShardReader, INDEX_FILE, SPLITS_DIR};
@@ -28,6 +39,8 @@ pub enum DataError {
     Sample { key: String, reason: String },
     #[error("{} lists no shards", .0.display())]
     Empty(PathBuf),
+    #[error("cannot start the data loader's threads: {0}")]
+    Threads(String),
 }
 
 /// The shards of a dataset, or of one of its splits, in index order.
@@ -61,6 +74,87 @@ impl ShardList {
     }
 }
 
+/// How a [`Loader`] reads a shard list.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoaderConfig {
+    pub batch_size: usize,
+    /// Side of the square network input per view (pixels).
+    pub image_size: u32,
+    /// Samples held for shuffling; 0 keeps the index order (evaluation).
+    pub shuffle_buffer: usize,
+    /// Seed of the shard order and the shuffle buffer (mixed with the epoch).
+    pub seed: u64,
+    /// Decoding threads.
+    pub threads: usize,
+}
+
+/// Batches of decoded examples from a shard list, one epoch at a time.
+pub struct Loader {
+    list: ShardList,
+    config: LoaderConfig,
+    pool: std::sync::Arc<rayon::ThreadPool>,
+}
+
+impl Loader {
+    pub fn new(list: ShardList, config: LoaderConfig) -> Result<Self, DataError> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(config.threads.max(1))
+            .thread_name(|i| format!("decode-{i}"))
+            .build()
+            .map_err(|e| DataError::Threads(e.to_string()))?;
+        Ok(Self { list, config, pool: std::sync::Arc::new(pool) })
+    }
+
+    /// The batches of one epoch (the last may be smaller). With shuffling, every epoch has its
+    /// own order, a function of the seed and `epoch` alone. Reading, shuffling and decoding run
+    /// on a background thread, at most two batches ahead; dropping the iterator stops it.
+    pub fn epoch(&self, epoch: u64) -> impl Iterator<Item = Result<Vec<Example>, DataError>> {
+        let (sender, receiver) = mpsc::sync_channel(2);
+        let mut shards = self.list.clone();
+        let config = self.config.clone();
+        let pool = self.pool.clone();
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ epoch.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        if config.shuffle_buffer > 0 {
+            shards.shards.shuffle(&mut rng);
+        }
+        std::thread::spawn(move || {
+            let decode = |chunk: Vec<Result<Sample, DataError>>| -> Result<Vec<Example>, DataError> {
+                pool.install(|| chunk.into_par_iter().map(|s| Example::from_sample(&s?, config.image_size)).collect())
+            };
+            let batch_size = config.batch_size.max(1);
+            let mut buffer: Vec<Result<Sample, DataError>> = Vec::with_capacity(config.shuffle_buffer + 1);
+            let mut chunk = Vec::with_capacity(batch_size);
+            let mut samples = shards.samples();
+            loop {
+                // Fill the buffer, then emit a random element of it; without a buffer, in order.
+                let next = match samples.next() {
+                    Some(s) if config.shuffle_buffer > 0 => {
+                        buffer.push(s);
+                        if buffer.len() <= config.shuffle_buffer {
+                            continue;
+                        }
+                        Some(buffer.swap_remove(rng.random_range(0..buffer.len())))
+                    }
+                    Some(s) => Some(s),
+                    None if buffer.is_empty() => None,
+                    None => Some(buffer.swap_remove(rng.random_range(0..buffer.len()))),
+                };
+                let done = next.is_none();
+                chunk.extend(next);
+                if chunk.len() == batch_size || (done && !chunk.is_empty()) {
+                    if sender.send(decode(std::mem::take(&mut chunk))).is_err() {
+                        return;
+                    }
+                }
+                if done {
+                    return;
+                }
+            }
+        });
+        receiver.into_iter()
+    }
+}
+
 /// One sample as the network sees it, on the host.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Example {
@@ -68,6 +162,8 @@ pub struct Example {
     pub images: Vec<f32>,
     /// `[V_left + V_right, 3]`, world frame, metres.
     pub vertices: Vec<f32>,
+    /// `[2 · 21, 3]`, the keypoints of both hands, world frame, metres.
+    pub joints: Vec<f32>,
     /// `[N, 3, 3]` row-major world → camera rotations.
     pub rotation: Vec<f32>,
     /// `[N, 3]` (metres).
@@ -90,6 +186,7 @@ impl Example {
         let mut example = Example {
             images: Vec::with_capacity(cameras.len() * 3 * (size * size) as usize),
             vertices: sample.verts()?.iter().flatten().flatten().copied().collect(),
+            joints: sample.joints()?.iter().flatten().flatten().copied().collect(),
             rotation: Vec::new(),
             translation: Vec::new(),
             intrinsics: Vec::new(),
@@ -115,13 +212,17 @@ impl Example {
                 example.rotation.extend(t[r][..3].iter().map(|&v| v as f32));
             }
             example.translation.extend((0..3).map(|r| t[r][3] as f32));
-            let resized = image::imageops::resize(&rgb, size, size, FilterType::Triangle);
-            for channel in 0..3 {
-                example.images.extend(resized.pixels().map(|p| (f32::from(p.0[channel]) / 255.0 - MEAN[channel]) / STD[channel]));
-            }
+            example.images.extend(network_view(&rgb, size));
         }
         Ok(example)
     }
+}
+
+/// An RGB image as the network's `[3, size, size]` input: resized (the whole image, so the
+/// aspect ratio changes as the intrinsics do) and ImageNet-normalised.
+pub fn network_view(rgb: &image::RgbImage, size: u32) -> Vec<f32> {
+    let resized = image::imageops::resize(rgb, size, size, FilterType::Triangle);
+    (0..3).flat_map(|channel| resized.pixels().map(move |p| (f32::from(p.0[channel]) / 255.0 - MEAN[channel]) / STD[channel])).collect()
 }
 
 /// Stacks examples of the same shape into a batch on `device`.

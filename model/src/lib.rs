@@ -9,17 +9,21 @@
 //!   [`baselines`] holds multi-view METRO and the PCA baseline; [`model::HandNet`] is any of
 //!   the three, selected by [`model::ModelConfig`].
 //! - [`loss`] (L1 3D, L1 2D reprojection, edge length), [`train`] (Adam steps, checkpoints,
-//!   JSON-lines log, evaluation), [`metrics`] (MPVE, PA-MPVPE, MPJPE in mm), [`summary`]
-//!   (parameters per part against the paper's numbers).
+//!   JSON-lines log, loss curve, evaluation), [`metrics`] (MPVE, PA-MPVPE, MPJPE in mm),
+//!   [`joints`] (the keypoint regressor behind MPJPE), [`summary`] (parameters per part
+//!   against the paper's numbers).
+//! - [`data`]: examples from shards and the shuffling, multi-threaded [`data::Loader`].
 //!
 //! The backend is chosen at run time by the [`burn::prelude::Device`] passed in; the crate's
 //! `flex` (default), `cuda` and `wgpu` features make backends available.
 
 pub mod backbone;
 pub mod baselines;
+pub mod curve;
 pub mod data;
 pub mod decoder;
 pub mod fusion;
+pub mod joints;
 pub mod loss;
 pub mod metrics;
 pub mod model;
@@ -49,10 +53,18 @@ pub enum ModelError {
     PcaShape { index: usize, len: usize, expected: usize },
     #[error("PCA eigen-decomposition failed: {0}")]
     Pca(String),
+    #[error("a joint regressor needs at least one labelled mesh per hand")]
+    JointSamples,
+    #[error("joint {joint}: the regressor's least-squares system is singular")]
+    JointFit { joint: usize },
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
     #[error("{path}: invalid JSON: {reason}")]
     Json { path: PathBuf, reason: String },
+    #[error("{path}: cannot plot the loss curve: {reason}")]
+    Plot { path: PathBuf, reason: String },
+    #[error("refinement: {0}")]
+    Refine(#[from] handmesh::penetration::CollisionError),
     #[error("{path}: cannot save or load weights: {reason}")]
     Record { path: PathBuf, reason: String },
 }

@@ -1,24 +1,23 @@
 //! Evaluation metrics in millimetres: MPVE (both hands and each hand), PA-MPVPE (after a
-//! similarity Procrustes alignment per hand) and MPJPE.
-//!
-//! They work on plain tensors of a batch, in f64 on the host, and accumulate over batches in a
-//! [`MetricSums`] whose [`MetricSums::report`] is the JSON that `eval` prints.
+//! similarity Procrustes alignment per hand) and MPJPE, accumulated sample by sample on the
+//! host in a [`MetricSums`]; and the physical-plausibility metrics of refinement (penetration
+//! depth, intersection volume) in a [`PlausibilitySums`]. Their reports are the JSON that
+//! `eval` prints.
 
 use burn::prelude::*;
+use handmesh::CollisionMetrics;
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-/// Rows of `[B, P, 3]` as f64 points, sample by sample.
-fn points(t: Tensor<3>) -> (Vec<Vec<Vector3<f64>>>, usize) {
+/// The points of every sample of a `[B, P, 3]` tensor, on the host.
+pub fn host_points(t: Tensor<3>) -> Vec<Vec<[f32; 3]>> {
     let [b, p, _] = t.dims();
     let v = t.into_data().convert::<f32>().try_into_vec::<f32>().expect("float tensor");
-    let samples = (0..b)
-        .map(|s| (0..p).map(|i| {
-            let o = (s * p + i) * 3;
-            Vector3::new(v[o] as f64, v[o + 1] as f64, v[o + 2] as f64)
-        }).collect())
-        .collect();
-    (samples, p)
+    (0..b).map(|s| (0..p).map(|i| std::array::from_fn(|k| v[(s * p + i) * 3 + k])).collect()).collect()
+}
+
+fn vectors(points: &[[f32; 3]]) -> Vec<Vector3<f64>> {
+    points.iter().map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)).collect()
 }
 
 fn mean_distance(a: &[Vector3<f64>], b: &[Vector3<f64>]) -> f64 {
@@ -70,37 +69,45 @@ pub struct EvalReport {
     pub pa_mpvpe_mm: f64,
     /// Mean per-joint error, when joints were given.
     pub mpjpe_mm: Option<f64>,
+    /// The same after refinement, with the plausibility metrics before and after
+    /// (`eval --refine`).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub refined: Option<RefinedReport>,
+}
+
+/// Evaluation of refined predictions.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RefinedReport {
+    pub mpve_mm: f64,
+    pub pa_mpvpe_mm: f64,
+    pub mpjpe_mm: Option<f64>,
+    /// Of the predictions as the network made them.
+    pub before: PlausibilityReport,
+    pub after: PlausibilityReport,
+    /// Samples left with no penetrating vertex.
+    pub resolved: usize,
+    /// Samples not refined because a predicted hand was far larger than a hand
+    /// ([`crate::train::refine_prediction`]); the refined metrics leave them out.
+    pub skipped: usize,
+    pub seconds_per_sample: f64,
 }
 
 impl MetricSums {
-    /// Adds a batch of vertex predictions.
-    ///
-    /// # Shapes
-    /// `predicted`, `target`: `[B, V_left + V_right, 3]`; `split` = V_left
-    pub fn add_vertices(&mut self, predicted: Tensor<3>, target: Tensor<3>, split: usize) {
-        let (pred, _) = points(predicted);
-        let (gt, _) = points(target);
-        for (p, g) in pred.iter().zip(&gt) {
-            for (h, range) in [0..split, split..p.len()].into_iter().enumerate() {
-                let (ph, gh) = (&p[range.clone()], &g[range]);
-                self.mpve[h] += mean_distance(ph, gh);
-                self.pa_mpvpe[h] += mean_distance(&procrustes_align(ph, gh), gh);
-            }
+    /// Adds one sample's vertices of both hands, the left hand's `split` first.
+    pub fn add_vertices(&mut self, predicted: &[[f32; 3]], target: &[[f32; 3]], split: usize) {
+        let (p, g) = (vectors(predicted), vectors(target));
+        for (h, range) in [0..split, split..p.len()].into_iter().enumerate() {
+            let (ph, gh) = (&p[range.clone()], &g[range]);
+            self.mpve[h] += mean_distance(ph, gh);
+            self.pa_mpvpe[h] += mean_distance(&procrustes_align(ph, gh), gh);
         }
-        self.samples += pred.len();
+        self.samples += 1;
     }
 
-    /// Adds a batch of joint predictions (21 per hand, both hands).
-    ///
-    /// # Shapes
-    /// `predicted`, `target`: `[B, J, 3]`
-    pub fn add_joints(&mut self, predicted: Tensor<3>, target: Tensor<3>) {
-        let (pred, _) = points(predicted);
-        let (gt, _) = points(target);
-        for (p, g) in pred.iter().zip(&gt) {
-            self.mpjpe += mean_distance(p, g);
-        }
-        self.joint_samples += pred.len();
+    /// Adds one sample's joints (21 per hand, both hands).
+    pub fn add_joints(&mut self, predicted: &[[f32; 3]], target: &[[f32; 3]]) {
+        self.mpjpe += mean_distance(&vectors(predicted), &vectors(target));
+        self.joint_samples += 1;
     }
 
     /// The averages in millimetres. Both-hand MPVE is the mean of the two hands' MPVE (equal to
@@ -115,6 +122,65 @@ impl MetricSums {
             mpve_right_mm: mm(self.mpve[1]),
             pa_mpvpe_mm: mm((self.pa_mpvpe[0] + self.pa_mpvpe[1]) / 2.0),
             mpjpe_mm: (self.joint_samples > 0).then(|| self.mpjpe / self.joint_samples as f64 * 1000.0),
+            refined: None,
+        }
+    }
+}
+
+/// Physical plausibility of a set of two-hand predictions: means over samples of each
+/// sample's largest penetration depth and its intersection volumes, and the worst sample.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlausibilityReport {
+    /// Largest depth of a vertex inside its own hand (either hand).
+    pub self_max_penetration_mm: f64,
+    /// Largest depth of a vertex of one hand inside the other.
+    pub hand_hand_max_penetration_mm: f64,
+    /// The worst sample's largest depth of either kind.
+    pub worst_max_penetration_mm: f64,
+    /// Per voxel size (cm): both hands' self-intersection volumes plus the hands' common volume.
+    pub volume_cm3: Vec<(f64, f64)>,
+    /// Samples with at least one penetrating vertex.
+    pub penetrating_samples: usize,
+}
+
+/// Accumulates [`PlausibilityReport`]s sample by sample.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PlausibilitySums {
+    samples: usize,
+    sums: PlausibilityReport,
+}
+
+impl PlausibilitySums {
+    /// Adds the metrics of one sample's two hands.
+    pub fn add(&mut self, metrics: &CollisionMetrics) {
+        let s = &mut self.sums;
+        s.self_max_penetration_mm += metrics.meshes.iter().map(|m| m.penetration.max_depth_mm).fold(0.0, f64::max);
+        s.hand_hand_max_penetration_mm +=
+            metrics.pairs.iter().flat_map(|p| [p.a_in_b.max_depth_mm, p.b_in_a.max_depth_mm]).fold(0.0, f64::max);
+        s.worst_max_penetration_mm = s.worst_max_penetration_mm.max(metrics.max_depth_mm());
+        let volumes = metrics.meshes.iter().map(|m| &m.volumes).chain(metrics.pairs.iter().map(|p| &p.volumes));
+        for list in volumes {
+            for (i, v) in list.iter().enumerate() {
+                if s.volume_cm3.len() <= i {
+                    s.volume_cm3.push((v.voxel_cm, 0.0));
+                }
+                s.volume_cm3[i].1 += v.volume_cm3;
+            }
+        }
+        s.penetrating_samples += usize::from(metrics.penetrating_vertices() > 0);
+        self.samples += 1;
+    }
+
+    /// The means.
+    pub fn report(&self) -> PlausibilityReport {
+        let n = self.samples.max(1) as f64;
+        let s = &self.sums;
+        PlausibilityReport {
+            self_max_penetration_mm: s.self_max_penetration_mm / n,
+            hand_hand_max_penetration_mm: s.hand_hand_max_penetration_mm / n,
+            worst_max_penetration_mm: s.worst_max_penetration_mm,
+            volume_cm3: s.volume_cm3.iter().map(|&(size, v)| (size, v / n)).collect(),
+            penetrating_samples: s.penetrating_samples,
         }
     }
 }
@@ -123,18 +189,14 @@ impl MetricSums {
 mod tests {
     use super::*;
 
-    fn tensor(v: Vec<f32>, shape: [usize; 3]) -> Tensor<3> {
-        Tensor::from_data(TensorData::new(v, shape), &Device::default())
-    }
-
     #[test]
     fn mpve_equals_hand_computation() {
         // One sample, 2 vertices per hand. Left errors: 3 mm (0.003 along x) and 4 mm;
         // right errors: 0 and 5 mm (3-4-5 triangle in y, z).
-        let gt = vec![0.0; 12];
-        let pred = vec![0.003, 0.0, 0.0, 0.0, 0.004, 0.0, 0.0, 0.0, 0.0, 0.0, 0.003, 0.004];
+        let gt = [[0.0; 3]; 4];
+        let pred = [[0.003, 0.0, 0.0], [0.0, 0.004, 0.0], [0.0, 0.0, 0.0], [0.0, 0.003, 0.004]];
         let mut sums = MetricSums::default();
-        sums.add_vertices(tensor(pred, [1, 4, 3]), tensor(gt, [1, 4, 3]), 2);
+        sums.add_vertices(&pred, &gt, 2);
         let r = sums.report();
         assert!((r.mpve_left_mm - 3.5).abs() < 1e-4, "{r:?}");
         assert!((r.mpve_right_mm - 2.5).abs() < 1e-4);

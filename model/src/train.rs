@@ -1,6 +1,7 @@
 //! Training pieces: one optimisation step on a batch of plain tensors, checkpoints (config,
-//! weights, optimiser state, step counter) and a JSON-lines metrics log; evaluation over
-//! batches. The data loading from shards is wired by the caller.
+//! weights, optimiser state, step counter, templates, joint regressor) and a JSON-lines
+//! metrics log; a run directory loaded back for evaluation and inference ([`TrainedRun`]);
+//! evaluation over batches, optionally with refinement. Data loading is [`crate::data`].
 
 use std::fs::{File, OpenOptions};
 use std::io::Write;
@@ -10,9 +11,14 @@ use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use handmesh::{refine, RefineConfig};
+use rayon::prelude::*;
+
 use crate::baselines::PcaModel;
+use crate::data::{batch, Example};
+use crate::joints::JointRegressor;
 use crate::loss::{losses, Batch, EdgeIndex, LossWeights};
-use crate::metrics::{EvalReport, MetricSums};
+use crate::metrics::{host_points, EvalReport, MetricSums, PlausibilitySums, RefinedReport};
 use crate::model::{HandNet, ModelConfig};
 use crate::template::TemplateSet;
 use crate::ModelError;
@@ -57,6 +63,10 @@ impl RunFiles {
     pub const STATE: &'static str = "state.json";
     pub const PCA: &'static str = "pca.json";
     pub const METRICS: &'static str = "metrics.jsonl";
+    /// The template precomputation the network was built on (so a run infers on its own).
+    pub const TEMPLATES: &'static str = "templates.bin";
+    pub const JOINTS: &'static str = "joint_regressor.json";
+    pub const LOSS_CURVE: &'static str = "loss.png";
 }
 
 #[derive(Serialize, Deserialize)]
@@ -84,22 +94,33 @@ pub struct Trainer {
     optimizer: ModuleOptimizer,
     edges: EdgeIndex,
     pub config: TrainConfig,
+    pub templates: TemplateSet,
     pca: Option<PcaModel>,
+    joints: Option<JointRegressor>,
     device: Device,
     pub step: u64,
 }
 
 impl Trainer {
-    /// A fresh model on `device` (made autodiff here).
-    pub fn new(config: TrainConfig, templates: &TemplateSet, pca: Option<PcaModel>, device: &Device) -> Result<Self, ModelError> {
+    /// A fresh model on `device` (made autodiff here). `pca` is the parametric baseline's
+    /// shape space; `joints` the regressor that evaluation uses for MPJPE.
+    pub fn new(
+        config: TrainConfig,
+        templates: TemplateSet,
+        pca: Option<PcaModel>,
+        joints: Option<JointRegressor>,
+        device: &Device,
+    ) -> Result<Self, ModelError> {
         let device = device.clone().autodiff();
-        let model = HandNet::new(&config.model, templates, pca.as_ref(), &device)?;
+        let model = HandNet::new(&config.model, &templates, pca.as_ref(), &device)?;
         Ok(Self {
             model,
             optimizer: AdamConfig::new().init(),
-            edges: EdgeIndex::new(templates, &device),
+            edges: EdgeIndex::new(&templates, &device),
             config,
+            templates,
             pca,
+            joints,
             device,
             step: 0,
         })
@@ -124,14 +145,18 @@ impl Trainer {
         metrics
     }
 
-    /// Writes `config.json`, the weights, the optimiser state, the step and (for the
-    /// parametric baseline) the PCA model into `dir`.
+    /// Writes `config.json`, the weights, the optimiser state, the step, the templates and
+    /// (where there are) the PCA model and the joint regressor into `dir`.
     pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         write_json(&dir.join(RunFiles::CONFIG), &self.config)?;
         write_json(&dir.join(RunFiles::STATE), &TrainState { step: self.step })?;
+        self.templates.save(&dir.join(RunFiles::TEMPLATES))?;
         if let Some(pca) = &self.pca {
             write_json(&dir.join(RunFiles::PCA), pca)?;
+        }
+        if let Some(joints) = &self.joints {
+            write_json(&dir.join(RunFiles::JOINTS), joints)?;
         }
         let model_path = dir.join(RunFiles::MODEL);
         self.model
@@ -143,11 +168,11 @@ impl Trainer {
     }
 
     /// Continues a run saved by [`Trainer::save`].
-    pub fn resume(dir: &Path, templates: &TemplateSet, device: &Device) -> Result<Self, ModelError> {
+    pub fn resume(dir: &Path, device: &Device) -> Result<Self, ModelError> {
         let config: TrainConfig = read_json(&dir.join(RunFiles::CONFIG))?;
         let state: TrainState = read_json(&dir.join(RunFiles::STATE))?;
-        let pca = load_pca(dir)?;
-        let mut trainer = Self::new(config, templates, pca, device)?;
+        let templates = TemplateSet::load(&dir.join(RunFiles::TEMPLATES))?;
+        let mut trainer = Self::new(config, templates, read_optional(dir, RunFiles::PCA)?, read_optional(dir, RunFiles::JOINTS)?, device)?;
         trainer.model = load_weights(trainer.model, dir)?;
         let optim_path = dir.join(RunFiles::OPTIMIZER);
         trainer.optimizer = trainer
@@ -170,8 +195,8 @@ impl Trainer {
     }
 }
 
-fn load_pca(dir: &Path) -> Result<Option<PcaModel>, ModelError> {
-    let path = dir.join(RunFiles::PCA);
+fn read_optional<T: for<'de> Deserialize<'de>>(dir: &Path, name: &str) -> Result<Option<T>, ModelError> {
+    let path = dir.join(name);
     if path.exists() { read_json(&path).map(Some) } else { Ok(None) }
 }
 
@@ -180,24 +205,149 @@ fn load_weights(model: HandNet, dir: &Path) -> Result<HandNet, ModelError> {
     model.try_load_file(&path).map_err(|e| ModelError::Record { path, reason: e.to_string() })
 }
 
-/// The trained model of a run directory, for evaluation and inference.
-pub fn load_model(dir: &Path, templates: &TemplateSet, device: &Device) -> Result<HandNet, ModelError> {
-    let config: TrainConfig = read_json(&dir.join(RunFiles::CONFIG))?;
-    let pca = load_pca(dir)?;
-    let model = HandNet::new(&config.model, templates, pca.as_ref(), device)?;
-    Ok(load_weights(model, dir)?.valid())
+/// A run directory loaded for evaluation and inference: the trained network in inference
+/// mode with what it was trained with.
+pub struct TrainedRun {
+    pub config: TrainConfig,
+    pub model: HandNet,
+    pub templates: TemplateSet,
+    pub joints: Option<JointRegressor>,
 }
 
-/// Evaluates `model` over batches (vertices; joints are added by the caller through
-/// [`MetricSums::add_joints`] where a joint regressor exists).
-pub fn evaluate(model: &HandNet, batches: impl IntoIterator<Item = Batch>, templates: &TemplateSet) -> EvalReport {
-    let mut sums = MetricSums::default();
-    let split = templates.hands[0].vertex_count();
-    for batch in batches {
-        let predicted = model.forward(batch.images.clone());
-        sums.add_vertices(predicted, batch.vertices, split);
+impl TrainedRun {
+    pub fn load(dir: &Path, device: &Device) -> Result<Self, ModelError> {
+        let config: TrainConfig = read_json(&dir.join(RunFiles::CONFIG))?;
+        let templates = TemplateSet::load(&dir.join(RunFiles::TEMPLATES))?;
+        let pca: Option<PcaModel> = read_optional(dir, RunFiles::PCA)?;
+        let model = HandNet::new(&config.model, &templates, pca.as_ref(), device)?;
+        let model = load_weights(model, dir)?.valid();
+        Ok(Self { config, model, templates, joints: read_optional(dir, RunFiles::JOINTS)? })
     }
-    sums.report()
+
+    /// Both hands' predicted vertices for every sample of `images` (`[B, N, 3, H, W]`).
+    pub fn predict(&self, images: Tensor<5>) -> Vec<[Vec<[f32; 3]>; 2]> {
+        let split = self.templates.hands[0].vertex_count();
+        host_points(self.model.forward(images))
+            .into_iter()
+            .map(|mut both| {
+                let right = both.split_off(split);
+                [both, right]
+            })
+            .collect()
+    }
+}
+
+/// Evaluates a run over chunks of examples (MPVE, PA-MPVPE, and MPJPE where the run has a
+/// joint regressor). With `refine`, every prediction is also refined (samples in parallel)
+/// and measured again, with its penetration and intersection volume before and after.
+/// `progress` is called with the samples done so far.
+pub fn evaluate(
+    run: &TrainedRun,
+    chunks: impl IntoIterator<Item = Vec<Example>>,
+    refine_config: Option<&RefineConfig>,
+    device: &Device,
+    mut progress: impl FnMut(usize),
+) -> Result<EvalReport, ModelError> {
+    let split = run.templates.hands[0].vertex_count();
+    let (mut sums, mut refined_sums) = (MetricSums::default(), MetricSums::default());
+    let (mut before, mut after) = (PlausibilitySums::default(), PlausibilitySums::default());
+    let (mut resolved, mut skipped, mut refine_seconds) = (0, 0, 0.0);
+    let add = |sums: &mut MetricSums, hands: &[Vec<[f32; 3]>; 2], example: &Example| {
+        let predicted: Vec<[f32; 3]> = hands.iter().flatten().copied().collect();
+        sums.add_vertices(&predicted, &triples(&example.vertices), split);
+        if let Some(regressor) = &run.joints {
+            let joints: Vec<[f32; 3]> = (0..2).flat_map(|h| regressor.joints(h, &hands[h])).collect();
+            sums.add_joints(&joints, &triples(&example.joints));
+        }
+    };
+    let mut done = 0;
+    for examples in chunks {
+        let predicted = run.predict(batch(&examples, device).images);
+        for (hands, example) in predicted.iter().zip(&examples) {
+            add(&mut sums, hands, example);
+        }
+        if let Some(config) = refine_config {
+            let started = std::time::Instant::now();
+            let outcomes: Vec<_> = predicted
+                .into_par_iter()
+                .map(|hands| refine_prediction(&run.templates, hands, config))
+                .collect::<Result<_, ModelError>>()?;
+            refine_seconds += started.elapsed().as_secs_f64();
+            for (outcome, example) in outcomes.iter().zip(&examples) {
+                match outcome {
+                    Some((hands, report)) => {
+                        add(&mut refined_sums, hands, example);
+                        before.add(&report.before);
+                        after.add(&report.after);
+                        resolved += usize::from(report.after.penetrating_vertices() == 0);
+                    }
+                    None => skipped += 1,
+                }
+            }
+        }
+        done += examples.len();
+        progress(done);
+    }
+    let mut report = sums.report();
+    if refine_config.is_some() {
+        let r = refined_sums.report();
+        report.refined = Some(RefinedReport {
+            mpve_mm: r.mpve_mm,
+            pa_mpvpe_mm: r.pa_mpvpe_mm,
+            mpjpe_mm: r.mpjpe_mm,
+            before: before.report(),
+            after: after.report(),
+            resolved,
+            skipped,
+            seconds_per_sample: refine_seconds / done.max(1) as f64,
+        });
+    }
+    Ok(report)
+}
+
+/// How much larger than its template (bounding-box diagonal) a predicted hand may be and
+/// still be refined.
+pub const REFINE_MAX_SIZE_RATIO: f64 = 2.0;
+
+/// Refines one prediction of both hands; `None` when a hand is not hand-sized (an untrained
+/// or diverged network's crumpled, half-metre-wide mesh): refining it means nothing, and its
+/// long triangles defeat the inside tests' BVH, so it would cost minutes.
+pub fn refine_prediction(
+    templates: &TemplateSet,
+    hands: [Vec<[f32; 3]>; 2],
+    config: &RefineConfig,
+) -> Result<Option<([Vec<[f32; 3]>; 2], handmesh::RefineReport)>, ModelError> {
+    let diagonal = |points: &[[f32; 3]]| {
+        let (lo, hi) = points.iter().fold(([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]), |(lo, hi), p| {
+            (std::array::from_fn(|k| lo[k].min(p[k])), std::array::from_fn(|k| hi[k].max(p[k])))
+        });
+        (0..3).map(|k| f64::from(hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt()
+    };
+    let hand_sized = (0..2).all(|h| diagonal(&hands[h]) <= REFINE_MAX_SIZE_RATIO * diagonal(&templates.hands[h].positions));
+    if !hand_sized {
+        return Ok(None);
+    }
+    let mut meshes = templates.meshes(hands);
+    let report = refine(&mut meshes, config)?;
+    let [left, right] = meshes;
+    Ok(Some(([left.positions, right.positions], report)))
+}
+
+fn triples(flat: &[f32]) -> Vec<[f32; 3]> {
+    flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+}
+
+/// The step records of a run's `metrics.jsonl`.
+pub fn read_metrics(dir: &Path) -> Result<Vec<StepMetrics>, ModelError> {
+    let path = dir.join(RunFiles::METRICS);
+    let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            serde_json::from_str(l).map_err(|e| ModelError::Json { path: path.clone(), reason: format!("line {}: {e}", i + 1) })
+        })
+        .collect()
 }
 
 /// Appends one JSON object per line to `metrics.jsonl`.

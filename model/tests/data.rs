@@ -3,7 +3,7 @@
 
 use burn::prelude::*;
 use dataset_spec::{build_index, Counts, Member, RgbFormat, Sample, SampleKey, ShardWriter, VERTS_PER_HAND};
-use synthgen_model::data::{batch, Example, ShardList};
+use synthgen_model::data::{batch, Example, Loader, LoaderConfig, ShardList};
 
 const W: u32 = 64;
 const H: u32 = 48;
@@ -14,6 +14,7 @@ fn sample(sequence: u32, frame: u32, distortion: &str) -> Sample {
     let mut s = Sample::new(SampleKey::new(sequence, frame).unwrap());
     let mut verts = [vec![[0.0f32, 0.0, 0.4]; VERTS_PER_HAND], vec![[0.0f32, 0.0, 0.4]; VERTS_PER_HAND]];
     verts[1][7] = [0.05, -0.02, 0.4];
+    verts[0][0] = [sequence as f32, frame as f32, 0.4]; // names the sample in a batch
     s.set_verts(&verts).unwrap();
     s.set_joints(&[vec![[0.0; 3]; 21], vec![[0.0; 3]; 21]]).unwrap();
     let camera = |x: f64| {
@@ -34,16 +35,20 @@ fn sample(sequence: u32, frame: u32, distortion: &str) -> Sample {
 }
 
 fn dataset(distortion: &str) -> tempfile::TempDir {
+    dataset_of(distortion, 2, 2)
+}
+
+fn dataset_of(distortion: &str, sequences: u32, frames: u32) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     let members = Member::full_set(2, RgbFormat::Png);
-    for sequence in 0..2 {
+    for sequence in 0..sequences {
         let mut writer = ShardWriter::create(dir.path(), sequence, &members).unwrap();
-        for frame in 0..2 {
+        for frame in 0..frames {
             writer.write_sample(&sample(sequence, frame, distortion)).unwrap();
         }
         writer.finish().unwrap();
     }
-    let report = build_index(dir.path(), &Counts::new(4, 2).unwrap()).unwrap();
+    let report = build_index(dir.path(), &Counts::new(u64::from(sequences * frames), frames).unwrap()).unwrap();
     report.index.write(&dir.path().join(dataset_spec::INDEX_FILE)).unwrap();
     dir
 }
@@ -79,4 +84,35 @@ fn fisheye_cameras_and_missing_splits_are_refused_by_name() {
     assert!(error.contains("s000000f0000") && error.contains("pinhole"), "{error}");
     let error = ShardList::open(dir.path(), Some("test")).unwrap_err().to_string();
     assert!(error.contains("test.json"), "{error}");
+}
+
+/// `(sequence, frame)` of every example of every batch of an epoch.
+fn epoch_order(loader: &Loader, epoch: u64) -> Vec<Vec<(u32, u32)>> {
+    loader
+        .epoch(epoch)
+        .map(|b| b.unwrap().iter().map(|e| (e.vertices[0] as u32, e.vertices[1] as u32)).collect())
+        .collect()
+}
+
+#[test]
+fn the_loader_shuffles_across_sequences_reproducibly_and_visits_every_sample_once() {
+    let dir = dataset_of("pinhole", 6, 5);
+    let list = ShardList::open(dir.path(), None).unwrap();
+    let config = LoaderConfig { batch_size: 4, image_size: 32, shuffle_buffer: 12, seed: 7, threads: 2 };
+    let loader = Loader::new(list.clone(), config.clone()).unwrap();
+    let first = epoch_order(&loader, 0);
+    assert_eq!(first.iter().map(Vec::len).collect::<Vec<_>>(), [4, 4, 4, 4, 4, 4, 4, 2]);
+    let mut all: Vec<(u32, u32)> = first.concat();
+    all.sort();
+    assert_eq!(all, (0..6).flat_map(|s| (0..5).map(move |f| (s, f))).collect::<Vec<_>>(), "every sample exactly once");
+    // Shuffled across sequences: batches mix sequences, and frames leave their order.
+    let mixed = first.iter().filter(|b| b.iter().any(|e| e.0 != b[0].0)).count();
+    assert!(mixed >= 6, "only {mixed} of 8 batches mix sequences: {first:?}");
+    assert_eq!(epoch_order(&loader, 0), first, "same seed and epoch, same order");
+    assert_ne!(epoch_order(&loader, 1), first, "each epoch has its own order");
+    let other = Loader::new(list.clone(), LoaderConfig { seed: 8, ..config.clone() }).unwrap();
+    assert_ne!(epoch_order(&other, 0), first, "the seed changes the order");
+    // Without a buffer: index order.
+    let ordered = Loader::new(list, LoaderConfig { shuffle_buffer: 0, ..config }).unwrap();
+    assert_eq!(epoch_order(&ordered, 3).concat(), (0..6).flat_map(|s| (0..5).map(move |f| (s, f))).collect::<Vec<_>>());
 }

@@ -9,7 +9,7 @@ use synthgen_model::loss::{Batch, Cameras};
 use synthgen_model::model::{GraphormerConfig, HandNet, ModelConfig};
 use synthgen_model::template::testmesh::{mirrored, tube};
 use synthgen_model::template::{SpectralFilter, TemplateConfig, TemplateSet};
-use synthgen_model::train::{load_model, MetricsLog, TrainConfig, Trainer};
+use synthgen_model::train::{MetricsLog, TrainConfig, TrainedRun, Trainer};
 use synthgen_model::transformer::EncoderConfig;
 
 fn template_config(filter: SpectralFilter) -> TemplateConfig {
@@ -115,7 +115,7 @@ fn training_on_a_fixed_batch_drives_the_loss_down_tenfold() {
         learning_rate: 1e-3,
         ..Default::default()
     };
-    let mut trainer = Trainer::new(config, &set, None, &device).unwrap();
+    let mut trainer = Trainer::new(config, set.clone(), None, None, &device).unwrap();
     let first = trainer.step(&b).loss;
     let mut best = first;
     for _ in 0..300 {
@@ -143,7 +143,7 @@ fn checkpoint_save_then_load_gives_identical_outputs() {
         ..Default::default()
     };
     for model in [ModelConfig::SpectralGraphormer(graphormer(SpectralFilter::default())), config.model.clone()] {
-        let mut trainer = Trainer::new(TrainConfig { model, ..config.clone() }, &set, Some(pca(&set, 4)), &device).unwrap();
+        let mut trainer = Trainer::new(TrainConfig { model, ..config.clone() }, set.clone(), Some(pca(&set, 4)), None, &device).unwrap();
         let mut log = MetricsLog::open(dir.path()).unwrap();
         for _ in 0..2 {
             log.append(&trainer.step(&b)).unwrap();
@@ -151,15 +151,39 @@ fn checkpoint_save_then_load_gives_identical_outputs() {
         trainer.save(dir.path()).unwrap();
         let before = trainer.predict(b.images.clone()).into_data().try_into_vec::<f32>().unwrap();
 
-        let loaded = load_model(dir.path(), &set, &device).unwrap();
-        let after = loaded.forward(b.images.clone()).into_data().try_into_vec::<f32>().unwrap();
+        let loaded = TrainedRun::load(dir.path(), &device).unwrap();
+        assert_eq!(loaded.templates, set, "the run carries its templates");
+        let after = loaded.model.forward(b.images.clone()).into_data().try_into_vec::<f32>().unwrap();
         assert_eq!(before, after);
 
-        let resumed = Trainer::resume(dir.path(), &set, &device).unwrap();
+        let resumed = Trainer::resume(dir.path(), &device).unwrap();
         assert_eq!(resumed.step, 2);
         assert_eq!(resumed.predict(b.images.clone()).into_data().try_into_vec::<f32>().unwrap(), before);
     }
     let log = std::fs::read_to_string(dir.path().join("metrics.jsonl")).unwrap();
     assert_eq!(log.lines().count(), 4);
     assert!(log.lines().all(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["loss"].is_number()));
+}
+
+/// `eval --refine`'s step on a known case: two closed spheres (2 cm radius) as the "hands",
+/// predicted overlapping by 1 cm, are pushed apart with the report before and after; a
+/// prediction far larger than its template is left alone.
+#[test]
+fn refining_a_prediction_separates_overlapping_hands_and_skips_non_hands() {
+    use handmesh::shapes::icosphere;
+    use synthgen_model::train::refine_prediction;
+    let sphere = icosphere([0.0; 3], 0.02, 3);
+    let config = TemplateConfig { clusters: 3, subsample_stride: 10, level_sizes: vec![80, 160, 320], ..Default::default() };
+    let set = TemplateSet::compute([&sphere, &sphere], &config).unwrap();
+    let shifted = |dx: f32| sphere.positions.iter().map(|p| [p[0] + dx, p[1], p[2]]).collect::<Vec<_>>();
+    let refine = handmesh::RefineConfig { voxel_sizes: vec![0.005], ..Default::default() };
+    let (hands, report) = refine_prediction(&set, [shifted(-0.015), shifted(0.015)], &refine).unwrap().expect("hand-sized");
+    let depth = report.before.max_depth_mm();
+    assert!(depth > 5.0, "1 cm overlap, depth {depth} mm");
+    assert!(report.after.max_depth_mm() < 0.05 * depth, "{} mm left of {depth}", report.after.max_depth_mm());
+    let gap = hands[1].iter().map(|p| p[0]).fold(f32::INFINITY, f32::min) - hands[0].iter().map(|p| p[0]).fold(f32::NEG_INFINITY, f32::max);
+    assert!(gap > -0.001, "the spheres still overlap by {} mm", -gap * 1000.0);
+
+    let huge: Vec<[f32; 3]> = sphere.positions.iter().map(|p| p.map(|c| c * 3.0)).collect();
+    assert!(refine_prediction(&set, [huge, shifted(0.2)], &refine).unwrap().is_none());
 }

@@ -3,20 +3,27 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use burn::prelude::Device;
+use burn::prelude::{Device, Tensor, TensorData};
 use clap::{Args, Subcommand, ValueEnum};
-use dataset_spec::{DatasetManifest, Templates};
-use handmesh::TriMesh;
+use dataset_spec::{DatasetManifest, HandPoints, Templates};
+use handmesh::{RefineConfig, TriMesh};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use synthgen_model::backbone::ResNetDepth;
-use synthgen_model::data::{batch, Example, ShardList};
+use synthgen_model::baselines::{GlobalPooling, MetroConfig, ParametricConfig, PcaModel};
+use synthgen_model::curve::plot_loss_curve;
+use synthgen_model::data::{batch, network_view, Loader, LoaderConfig, ShardList};
+use synthgen_model::joints::{HandLabels, JointRegressor};
 use synthgen_model::model::{GraphormerConfig, HandNet, ModelConfig};
 use synthgen_model::summary::Summary;
-use synthgen_model::template::TemplateSet;
-use synthgen_model::train::{evaluate, load_model, MetricsLog, RunFiles, TrainConfig, Trainer};
+use synthgen_model::template::{SpectralFilter, TemplateConfig, TemplateSet};
+use synthgen_model::train::{
+    evaluate, read_metrics, refine_prediction, MetricsLog, RunFiles, TrainConfig, TrainedRun, Trainer, REFINE_MAX_SIZE_RATIO,
+};
 
-/// Train, evaluate and inspect the bundled model (CPU backend; `--features cuda` for GPUs).
+use super::refine::write_obj;
+
+/// Train, evaluate and run the bundled model (CPU backend; `--features cuda` for GPUs).
 #[derive(Debug, Args)]
 pub struct ModelArgs {
     #[command(subcommand)]
@@ -25,29 +32,70 @@ pub struct ModelArgs {
 
 #[derive(Debug, Subcommand)]
 enum ModelCommand {
-    /// Parameter counts of the network, part by part, against the paper's.
+    /// Parameter counts of a network, part by part, against the paper's.
     Summary {
         /// A dataset whose templates to build the network on.
         #[arg(long)]
         data: PathBuf,
-        #[arg(long, value_enum, default_value_t = Backbone::Resnet50)]
-        backbone: Backbone,
+        #[command(flatten)]
+        network: NetworkArgs,
     },
     /// Train on a dataset (or one of its splits), saving checkpoints to a run directory.
     Train(TrainArgs),
-    /// MPVE, per hand and Procrustes-aligned, of a trained run on a dataset or split.
-    Eval {
-        #[arg(long)]
-        data: PathBuf,
-        /// A split of the dataset (`splits/NAME.json`); default all shards.
-        #[arg(long)]
-        split: Option<String>,
-        /// The run directory `train` wrote.
-        #[arg(long)]
-        run: PathBuf,
-        #[arg(long, default_value_t = 8)]
-        batch_size: usize,
-    },
+    /// MPVE (both hands, each hand), PA-MPVPE and MPJPE of a trained run on a dataset or
+    /// split, as JSON; with `--refine`, also after refinement, with penetration and
+    /// intersection volume before and after.
+    Eval(EvalArgs),
+    /// Meshes of both hands from one image per camera, as an OBJ with objects `left` and `right`.
+    Infer(InferArgs),
+}
+
+/// Which network.
+#[derive(Debug, Args)]
+struct NetworkArgs {
+    #[arg(long = "model", value_enum, default_value_t = Architecture::Ours)]
+    architecture: Architecture,
+    #[arg(long, value_enum, default_value_t = Backbone::Resnet50)]
+    backbone: Backbone,
+    /// Components of the parametric baseline's PCA shape space (the paper's 200).
+    #[arg(long, default_value_t = 200)]
+    pca_components: usize,
+}
+
+/// The networks of the paper's comparison (Table "main_syn").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Architecture {
+    /// The Spectral Graphormer.
+    Ours,
+    /// Ours without the graph decoder's spectral filtering: FC upsampling along the vertex
+    /// hierarchy only (our reading of the paper's "w/o graph decoder").
+    OursNoFilter,
+    /// METRO extended to multi-view by max-pooling the views' global features.
+    MetroMax,
+    /// The same with average pooling.
+    MetroAvg,
+    /// ResNet, MLP head and a PCA shape space fitted on 25 % of the training meshes.
+    Parametric,
+}
+
+impl NetworkArgs {
+    fn config(&self) -> ModelConfig {
+        let backbone = self.backbone.depth();
+        match self.architecture {
+            Architecture::Ours => ModelConfig::SpectralGraphormer(GraphormerConfig { backbone, ..GraphormerConfig::default() }),
+            Architecture::OursNoFilter => {
+                let template = TemplateConfig { filter: SpectralFilter::None, ..TemplateConfig::default() };
+                ModelConfig::SpectralGraphormer(GraphormerConfig { backbone, template, ..GraphormerConfig::default() })
+            }
+            Architecture::MetroMax | Architecture::MetroAvg => {
+                let pooling = if self.architecture == Architecture::MetroMax { GlobalPooling::Max } else { GlobalPooling::Avg };
+                ModelConfig::Metro(MetroConfig { backbone, pooling, ..MetroConfig::default() })
+            }
+            Architecture::Parametric => {
+                ModelConfig::Parametric(ParametricConfig { backbone, components: self.pca_components, ..ParametricConfig::default() })
+            }
+        }
+    }
 }
 
 #[derive(Debug, Args)]
@@ -57,8 +105,9 @@ struct TrainArgs {
     /// A split of the dataset (`splits/NAME.json`), e.g. `train` from `synthgen split`.
     #[arg(long)]
     split: Option<String>,
-    /// Run directory: config, weights, optimiser state, metrics.jsonl. An existing run resumes
-    /// with its saved config (the model and batch flags here are then not used).
+    /// Run directory: config, weights, optimiser state, templates, joint regressor,
+    /// metrics.jsonl, loss.png. An existing run resumes with its saved config (the network
+    /// and batch flags here are then not used).
     #[arg(long)]
     out: PathBuf,
     /// Optimisation steps in all (a resumed run continues up to this count).
@@ -69,13 +118,101 @@ struct TrainArgs {
     /// Side of the square network input per view, pixels (kept in the run's config).
     #[arg(long, default_value_t = 224)]
     image_size: u32,
-    #[arg(long, value_enum, default_value_t = Backbone::Resnet50)]
-    backbone: Backbone,
+    #[command(flatten)]
+    network: NetworkArgs,
     #[arg(long, default_value_t = 1e-4)]
     learning_rate: f64,
-    /// Save a checkpoint every this many steps (and at the end).
+    /// Save a checkpoint (and redraw loss.png) every this many steps, and at the end.
     #[arg(long, default_value_t = 500)]
     checkpoint_every: u64,
+    #[command(flatten)]
+    loader: LoaderArgs,
+    /// Samples shuffled across sequences (each epoch also visits the shards in a new order);
+    /// 0 reads the shards in index order.
+    #[arg(long, default_value_t = 256)]
+    shuffle_buffer: usize,
+    /// Seed of the data order.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Labelled training samples the joint regressor (MPJPE) is fitted on.
+    #[arg(long, default_value_t = 256)]
+    joint_samples: usize,
+}
+
+#[derive(Debug, Args)]
+struct LoaderArgs {
+    /// Threads decoding and resizing images (default: the available cores).
+    #[arg(long)]
+    loader_threads: Option<usize>,
+}
+
+impl LoaderArgs {
+    fn threads(&self) -> usize {
+        self.loader_threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    }
+}
+
+#[derive(Debug, Args)]
+struct EvalArgs {
+    #[arg(long)]
+    data: PathBuf,
+    /// A split of the dataset (`splits/NAME.json`); default all shards.
+    #[arg(long)]
+    split: Option<String>,
+    /// The run directory `train` wrote.
+    #[arg(long)]
+    run: PathBuf,
+    #[arg(long, default_value_t = 8)]
+    batch_size: usize,
+    /// Evaluate at most this many samples (in index order).
+    #[arg(long)]
+    limit: Option<usize>,
+    #[command(flatten)]
+    loader: LoaderArgs,
+    #[command(flatten)]
+    refine: RefineFlags,
+    /// Also write the JSON report to this file.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct RefineFlags {
+    /// Refine the predictions (collision loss + ARAP, as `synthgen refine`).
+    #[arg(long)]
+    refine: bool,
+    /// Most detect-and-deform iterations of the refinement.
+    #[arg(long, default_value_t = RefineConfig::default().max_iterations)]
+    refine_iterations: usize,
+    /// Voxel sizes (cm) of the intersection volumes, comma-separated: the paper's 0.5 and a
+    /// finer 0.1 (slow on meshes far larger than a hand, as an untrained network's).
+    #[arg(long, value_delimiter = ',', default_values_t = [0.5, 0.1])]
+    voxel_cm: Vec<f64>,
+}
+
+impl RefineFlags {
+    fn config(&self) -> Result<Option<RefineConfig>> {
+        if let Some(bad) = self.voxel_cm.iter().find(|&&v| !(v > 0.0 && v.is_finite())) {
+            bail!("--voxel-cm {bad}: expected positive voxel sizes in centimetres");
+        }
+        let voxel_sizes = self.voxel_cm.iter().map(|cm| cm / 100.0).collect();
+        Ok(self.refine.then(|| RefineConfig { max_iterations: self.refine_iterations, voxel_sizes, ..RefineConfig::default() }))
+    }
+}
+
+#[derive(Debug, Args)]
+struct InferArgs {
+    /// The run directory `train` wrote.
+    #[arg(long)]
+    run: PathBuf,
+    /// One RGB image per camera of the rig, in the rig's camera order.
+    #[arg(long, num_args = 1.., required = true)]
+    images: Vec<PathBuf>,
+    /// The OBJ to write (metres, the rig's world frame).
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    refine: RefineFlags,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -98,31 +235,20 @@ impl Backbone {
 pub fn run(args: ModelArgs) -> Result<()> {
     let device = Device::default();
     match args.command {
-        ModelCommand::Summary { data, backbone } => {
-            let config = ModelConfig::SpectralGraphormer(GraphormerConfig { backbone: backbone.depth(), ..GraphormerConfig::default() });
-            let templates = templates(&data, &config)?;
-            let net = HandNet::new(&config, &templates, None, &device)?;
+        ModelCommand::Summary { data, network } => {
+            let config = network.config();
+            let templates = templates(&data, config.template())?;
+            let pca = matches!(config, ModelConfig::Parametric(_)).then(|| {
+                let mean = templates.hands.iter().flat_map(|h| h.positions.iter().flatten().copied()).collect();
+                PcaModel::zeros(mean, network.pca_components)
+            });
+            let net = HandNet::new(&config, &templates, pca.as_ref(), &device)?;
             print!("{}", Summary::of(&net, &config).render());
             Ok(())
         }
         ModelCommand::Train(args) => train(args, &device),
-        ModelCommand::Eval { data, split, run, batch_size } => {
-            let config = run_config(&run)?;
-            let templates = templates(&data, &config.model)?;
-            let model = load_model(&run, &templates, &device)?;
-            let size = config.image_size;
-            let list = ShardList::open(&data, split.as_deref())?;
-            let examples = list.samples().map(|s| Ok(Example::from_sample(&s?, size)?));
-            // Streamed: a test split does not fit in memory as tensors.
-            let mut failure = None;
-            let stream = batches(examples, batch_size, &device).map_while(|b| b.map_err(|e| failure = Some(e)).ok());
-            let report = evaluate(&model, stream, &templates);
-            if let Some(e) = failure {
-                return Err(e);
-            }
-            println!("{}", serde_json::to_string_pretty(&report)?);
-            Ok(())
-        }
+        ModelCommand::Eval(args) => eval(args, &device),
+        ModelCommand::Infer(args) => infer(args, &device),
     }
 }
 
@@ -131,32 +257,49 @@ fn train(args: TrainArgs, device: &Device) -> Result<()> {
     if args.image_size < 64 || args.image_size % 32 != 0 {
         bail!("--image-size {}: expected a multiple of 32, at least 64 (the paper's is 224)", args.image_size);
     }
-    let mut trainer = if args.out.join(RunFiles::CONFIG).exists() {
-        let config = run_config(&args.out)?;
-        Trainer::resume(&args.out, &templates(&args.data, &config.model)?, device)?
-    } else {
-        let model = ModelConfig::SpectralGraphormer(GraphormerConfig { backbone: args.backbone.depth(), ..GraphormerConfig::default() });
-        let config = TrainConfig { model, learning_rate: args.learning_rate, batch_size: args.batch_size, image_size: args.image_size, ..TrainConfig::default() };
-        Trainer::new(config.clone(), &templates(&args.data, &config.model)?, None, device)?
-    };
-    let size = trainer.config.image_size;
     let list = ShardList::open(&args.data, args.split.as_deref())?;
+    let mut trainer = if args.out.join(RunFiles::CONFIG).exists() {
+        let trainer = Trainer::resume(&args.out, device).with_context(|| format!("resuming the run {}", args.out.display()))?;
+        check_dataset_templates(&args.data, &trainer.templates, &args.out)?;
+        trainer
+    } else {
+        let model = args.network.config();
+        let config = TrainConfig { model, learning_rate: args.learning_rate, batch_size: args.batch_size, image_size: args.image_size, ..TrainConfig::default() };
+        let templates = templates(&args.data, config.model.template())?;
+        let (joints, pca) = fit_label_models(&list, &config.model, args.joint_samples)?;
+        Trainer::new(config, templates, pca, Some(joints), device)?
+    };
+    let loader = Loader::new(
+        list,
+        LoaderConfig {
+            batch_size: trainer.config.batch_size,
+            image_size: trainer.config.image_size,
+            shuffle_buffer: args.shuffle_buffer,
+            seed: args.seed,
+            threads: args.loader.threads(),
+        },
+    )?;
     let mut log = MetricsLog::open(&args.out)?;
     let bar = ProgressBar::new(args.steps);
     bar.set_style(ProgressStyle::with_template("training [{bar:40}] {pos}/{len} steps {per_sec} eta {eta} {msg}").expect("valid template"));
     bar.set_position(trainer.step);
+    let checkpoint = |trainer: &Trainer| -> Result<()> {
+        trainer.save(&args.out)?;
+        plot_loss_curve(&read_metrics(&args.out)?, &args.out.join(RunFiles::LOSS_CURVE))?;
+        Ok(())
+    };
     while trainer.step < args.steps {
-        // Epoch after epoch over the shards, in order (sequences are already shuffled by the seed).
-        let examples = list.samples().map(|s| Ok(Example::from_sample(&s?, size)?));
+        // An epoch's order is a function of the seed and the step it starts at, so a resumed
+        // run is as reproducible as an uninterrupted one from the same checkpoint.
         let mut any = false;
-        for b in batches(examples, trainer.config.batch_size, device) {
-            let metrics = trainer.step(&b?);
+        for examples in loader.epoch(trainer.step) {
+            let metrics = trainer.step(&batch(&examples?, device));
             any = true;
             log.append(&metrics)?;
             bar.set_position(trainer.step);
             bar.set_message(format!("loss {:.4}", metrics.loss));
             if trainer.step % args.checkpoint_every == 0 || trainer.step >= args.steps {
-                trainer.save(&args.out)?;
+                checkpoint(&trainer)?;
             }
             if trainer.step >= args.steps {
                 break;
@@ -166,34 +309,115 @@ fn train(args: TrainArgs, device: &Device) -> Result<()> {
             bail!("{} has no samples to train on", args.data.display());
         }
     }
-    trainer.save(&args.out)?;
+    checkpoint(&trainer)?;
     bar.finish();
     Ok(())
 }
 
-/// The training config a run directory holds.
-fn run_config(run: &Path) -> Result<TrainConfig> {
-    let path = run.join(RunFiles::CONFIG);
-    let text = std::fs::read_to_string(&path).with_context(|| format!("reading the run's {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{}: not a training config", path.display()))
+/// The joint regressor, from the first `joint_samples` training samples, and for the
+/// parametric baseline its PCA, from the first 25 % of them (as the paper does).
+fn fit_label_models(list: &ShardList, model: &ModelConfig, joint_samples: usize) -> Result<(JointRegressor, Option<PcaModel>)> {
+    let pca_samples = match model {
+        ModelConfig::Parametric(_) => list.samples().count().div_ceil(4),
+        _ => 0,
+    };
+    let mut labels: Vec<(HandPoints, HandPoints)> = Vec::new();
+    for sample in list.samples().take(joint_samples.max(pca_samples).max(1)) {
+        let sample = sample?;
+        labels.push((sample.verts()?, sample.joints()?));
+    }
+    let hand = |h: usize| labels.iter().take(joint_samples.max(1)).map(|(v, j)| HandLabels { vertices: &v[h], joints: &j[h] }).collect::<Vec<_>>();
+    let joints = JointRegressor::fit([&hand(0), &hand(1)])?;
+    let pca = match model {
+        ModelConfig::Parametric(c) => {
+            let meshes: Vec<Vec<f32>> = labels.iter().take(pca_samples).map(|(v, _)| v.iter().flatten().flatten().copied().collect()).collect();
+            Some(PcaModel::fit(&meshes, c.components).context("fitting the parametric baseline's PCA on 25 % of the training samples (try a smaller --pca-components)")?)
+        }
+        _ => None,
+    };
+    Ok((joints, pca))
 }
 
-/// Batches of `size` examples (the last one may be smaller).
-fn batches<'a>(examples: impl Iterator<Item = Result<Example>> + 'a, size: usize, device: &'a Device) -> impl Iterator<Item = Result<synthgen_model::loss::Batch>> + 'a {
-    let mut examples = examples.peekable();
-    std::iter::from_fn(move || {
-        examples.peek()?;
-        let chunk: Result<Vec<Example>> = examples.by_ref().take(size.max(1)).collect();
-        Some(chunk.map(|c| batch(&c, device)))
-    })
+fn eval(args: EvalArgs, device: &Device) -> Result<()> {
+    let run = TrainedRun::load(&args.run, device).with_context(|| format!("loading the run {}", args.run.display()))?;
+    check_dataset_templates(&args.data, &run.templates, &args.run)?;
+    let list = ShardList::open(&args.data, args.split.as_deref())?;
+    let total = args.limit.unwrap_or(usize::MAX).min(list.samples().count());
+    let loader = Loader::new(
+        list,
+        LoaderConfig { batch_size: args.batch_size, image_size: run.config.image_size, shuffle_buffer: 0, seed: 0, threads: args.loader.threads() },
+    )?;
+    let bar = ProgressBar::new(total as u64);
+    bar.set_style(ProgressStyle::with_template("evaluating [{bar:40}] {pos}/{len} samples {per_sec} eta {eta}").expect("valid template"));
+    // Streamed: a test split does not fit in memory as tensors.
+    let mut failure = None;
+    let mut left = total;
+    let chunks = loader.epoch(0).map_while(|chunk| chunk.map_err(|e| failure = Some(e)).ok()).map_while(|mut chunk| {
+        chunk.truncate(left);
+        left -= chunk.len();
+        (!chunk.is_empty()).then_some(chunk)
+    });
+    let refine_config = args.refine.config()?;
+    let report = evaluate(&run, chunks, refine_config.as_ref(), device, |done| bar.set_position(done as u64))?;
+    if let Some(e) = failure {
+        return Err(e.into());
+    }
+    bar.finish_and_clear();
+    let json = serde_json::to_string_pretty(&report)?;
+    if let Some(out) = &args.out {
+        std::fs::write(out, format!("{json}\n")).with_context(|| format!("writing {}", out.display()))?;
+    }
+    println!("{json}");
+    Ok(())
+}
+
+fn infer(args: InferArgs, device: &Device) -> Result<()> {
+    let run = TrainedRun::load(&args.run, device).with_context(|| format!("loading the run {}", args.run.display()))?;
+    let size = run.config.image_size;
+    let mut pixels = Vec::new();
+    for path in &args.images {
+        let image = image::open(path).with_context(|| format!("reading the image {}", path.display()))?;
+        pixels.extend(network_view(&image.to_rgb8(), size));
+    }
+    let shape = [1, args.images.len(), 3, size as usize, size as usize];
+    let images = Tensor::from_data(TensorData::new(pixels, shape), device);
+    let mut hands = run.predict(images).pop().expect("one sample");
+    if let Some(config) = args.refine.config()? {
+        match refine_prediction(&run.templates, hands.clone(), &config).context("refining the predicted meshes")? {
+            Some((refined, report)) => {
+                eprint!("before refinement:\n{}after:\n{}", report.before, report.after);
+                hands = refined;
+            }
+            None => eprintln!(
+                "warning: not refined: a predicted hand is over {REFINE_MAX_SIZE_RATIO} times its template's size (is the run trained?)"
+            ),
+        }
+    }
+    let [left, right] = &run.templates.meshes(hands);
+    write_obj(&[("left", left), ("right", right)], &args.out, "predicted by synthgen model infer")?;
+    println!("wrote {} (left and right hands, {} + {} vertices)", args.out.display(), left.positions.len(), right.positions.len());
+    Ok(())
+}
+
+fn template_meshes(data: &Path) -> Result<[TriMesh; 2]> {
+    let manifest = DatasetManifest::read(data).with_context(|| format!("reading the dataset {}", data.display()))?;
+    let meshes = Templates::read(data, &manifest.templates)?;
+    Ok(std::array::from_fn(|h| TriMesh::new(meshes.verts[h].clone(), meshes.faces[h].clone())))
 }
 
 /// The precomputed templates of a dataset's two template meshes, cached in the user cache.
-fn templates(data: &Path, config: &ModelConfig) -> Result<TemplateSet> {
-    let manifest = DatasetManifest::read(data).with_context(|| format!("reading the dataset {}", data.display()))?;
-    let meshes = Templates::read(data, &manifest.templates)?;
-    let mesh = |h: usize| TriMesh::new(meshes.verts[h].clone(), meshes.faces[h].clone());
-    let (left, right) = (mesh(0), mesh(1));
+fn templates(data: &Path, config: &TemplateConfig) -> Result<TemplateSet> {
+    let [left, right] = template_meshes(data)?;
     let cache = dirs::cache_dir().unwrap_or_else(std::env::temp_dir).join("synthgen").join("templates");
-    Ok(TemplateSet::load_or_compute([&left, &right], config.template(), &cache)?)
+    Ok(TemplateSet::load_or_compute([&left, &right], config, &cache)?)
+}
+
+/// A run's network is tied to its template meshes (vertex count and order): refuse a dataset
+/// made with other ones.
+fn check_dataset_templates(data: &Path, templates: &TemplateSet, run: &Path) -> Result<()> {
+    let [left, right] = template_meshes(data)?;
+    if TemplateSet::cache_key([&left, &right], &templates.config) != templates.key {
+        bail!("{}: its template meshes differ from the ones the run {} was trained on", data.display(), run.display());
+    }
+    Ok(())
 }

@@ -74,7 +74,7 @@ pub fn run(args: RefineArgs) -> Result<()> {
         anyhow::Error::new(e).context(format!("refining {path}"))
     })?;
     for (mesh, path) in meshes.iter().zip(&args.outputs) {
-        write_obj(mesh, path)?;
+        write_obj(&[("refined", mesh)], path, "refined by synthgen refine")?;
     }
 
     let mut out = std::io::stdout().lock();
@@ -113,15 +113,21 @@ fn read_obj(path: &Path, tolerance: f32) -> Result<TriMesh> {
     Ok(weld_by_position(&positions, &triangles, tolerance).0)
 }
 
-fn write_obj(mesh: &TriMesh, path: &Path) -> Result<()> {
+/// Writes named meshes as the objects of one OBJ file (positions and triangles).
+pub(crate) fn write_obj(objects: &[(&str, &TriMesh)], path: &Path, comment: &str) -> Result<()> {
     let write = || -> std::io::Result<()> {
         let mut w = BufWriter::new(File::create(path)?);
-        writeln!(w, "# refined by synthgen refine")?;
-        for p in &mesh.positions {
-            writeln!(w, "v {} {} {}", p[0], p[1], p[2])?;
-        }
-        for t in &mesh.triangles {
-            writeln!(w, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1)?;
+        writeln!(w, "# {comment}")?;
+        let mut base = 1;
+        for (name, mesh) in objects {
+            writeln!(w, "o {name}")?;
+            for p in &mesh.positions {
+                writeln!(w, "v {} {} {}", p[0], p[1], p[2])?;
+            }
+            for t in &mesh.triangles {
+                writeln!(w, "f {} {} {}", t[0] + base, t[1] + base, t[2] + base)?;
+            }
+            base += mesh.positions.len() as u32;
         }
         w.flush()
     };

@@ -164,6 +164,8 @@ impl Level {
 pub struct HandTemplate {
     /// Template vertex positions (metres).
     pub positions: Vec<[f32; 3]>,
+    /// Template triangles, for writing and refining predicted meshes.
+    pub triangles: Vec<[u32; 3]>,
     /// Mesh edges (a < b), for the edge-length loss.
     pub edges: Vec<[u32; 2]>,
     /// Spectral cluster of every template vertex, in `0..K`.
@@ -194,10 +196,25 @@ impl HandTemplate {
 /// The precomputation for both hands (index 0 = left, 1 = right).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TemplateSet {
+    #[serde(with = "config_as_json")]
     pub config: TemplateConfig,
     /// SHA-256 (hex) of the meshes and the config; names the cache file.
     pub key: String,
     pub hands: [HandTemplate; 2],
+}
+
+/// The config as JSON text inside the binary form: postcard cannot read serde's internally
+/// tagged enums ([`SpectralFilter`]), and JSON keeps the config's one spelling.
+mod config_as_json {
+    use serde::{de::Error as _, ser::Error as _, Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(config: &super::TemplateConfig, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&serde_json::to_string(config).map_err(S::Error::custom)?)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<super::TemplateConfig, D::Error> {
+        serde_json::from_str(&String::deserialize(d)?).map_err(D::Error::custom)
+    }
 }
 
 /// What depends only on a hand's graph (shared by mirrored templates).
@@ -207,9 +224,15 @@ struct TopologyResult {
 }
 
 /// Bumped whenever the cached layout or the algorithms change.
-const CACHE_FORMAT: u32 = 1;
+const CACHE_FORMAT: u32 = 2;
 
 impl TemplateSet {
+    /// Vertices of both hands (e.g. predicted) as meshes with the template triangles.
+    pub fn meshes(&self, hands: [Vec<[f32; 3]>; 2]) -> [TriMesh; 2] {
+        let [left, right] = hands;
+        [TriMesh::new(left, self.hands[0].triangles.clone()), TriMesh::new(right, self.hands[1].triangles.clone())]
+    }
+
     /// The cache key of `meshes` under `config`.
     pub fn cache_key(meshes: [&TriMesh; 2], config: &TemplateConfig) -> String {
         let mut h = Sha256::new();
@@ -273,6 +296,7 @@ impl TemplateSet {
             let stride = config.subsample_stride;
             HandTemplate {
                 positions: mesh.positions.clone(),
+                triangles: mesh.triangles.clone(),
                 edges: graph.edges.iter().map(|&(a, b, _)| [a, b]).collect(),
                 clusters: topo.clusters,
                 coarse_indices: (0..mesh.positions.len() / stride).map(|i| (i * stride) as u32).collect(),
@@ -467,7 +491,9 @@ mod tests {
         let mesh = grid(10, 10);
         let cfg = small_config();
         let a = TemplateSet::load_or_compute([&mesh, &mesh], &cfg, dir.path()).unwrap();
-        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+        let entries: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().path()).collect();
+        assert_eq!(entries.len(), 1);
+        assert_eq!(TemplateSet::load(&entries[0]).unwrap(), a, "the cache file reads back");
         let b = TemplateSet::load_or_compute([&mesh, &mesh], &cfg, dir.path()).unwrap();
         assert_eq!(a, b);
         let mut moved = mesh.clone();
