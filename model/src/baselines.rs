@@ -68,7 +68,7 @@ impl Default for MetroConfig {
 /// token, the transformer, and FC upsampling along the vertex axis.
 #[derive(Module, Debug)]
 pub struct Metro {
-    backbone: ResNet,
+    pub(crate) backbone: ResNet,
     encoder: Encoder,
     to_xyz: Linear,
     upsample: Vec<VertexLinear>,
@@ -224,7 +224,7 @@ impl Default for ParametricConfig {
 /// ResNet, max-pooled global feature, MLP to PCA coefficients, fixed PCA decoder.
 #[derive(Module, Debug)]
 pub struct Parametric {
-    backbone: ResNet,
+    pub(crate) backbone: ResNet,
     mlp: Vec<Linear>,
     relu: Relu,
     mean: Tensor<1>,

@@ -3,7 +3,7 @@
 //!
 //! - [`template`]: precomputation from the two template meshes (spectral clustering, coarse
 //!   token template, decoder graph hierarchy and spectral filters), cached by mesh hash.
-//! - [`backbone`] (ResNet-18/34/50), [`fusion`] (soft attention → K region features),
+//! - [`backbone`] (ResNet-18/34/50; [`pretrained`] loads torchvision's ImageNet weights), [`fusion`] (soft attention → K region features),
 //!   [`transformer`] (METRO-style encoder 259 → 130 → 65 → 3), [`decoder`] (vertex-axis FC
 //!   upsampling with spectral filtering), assembled in [`model::SpectralGraphormer`];
 //!   [`baselines`] holds multi-view METRO and the PCA baseline; [`model::HandNet`] is any of
@@ -27,6 +27,7 @@ pub mod joints;
 pub mod loss;
 pub mod metrics;
 pub mod model;
+pub mod pretrained;
 pub mod summary;
 pub mod template;
 pub mod train;

@@ -237,6 +237,15 @@ impl HandNet {
         })
     }
 
+    /// The image backbone (e.g. to load pretrained weights into).
+    pub fn backbone_mut(&mut self) -> &mut ResNet {
+        match self {
+            HandNet::SpectralGraphormer(m) => &mut m.backbone,
+            HandNet::Metro(m) => &mut m.backbone,
+            HandNet::Parametric(m) => &mut m.backbone,
+        }
+    }
+
     /// # Shapes
     /// `images`: `[B, N, 3, H, W]` → vertices of both hands `[B, V_left + V_right, 3]`
     pub fn forward(&self, images: Tensor<5>) -> Tensor<3> {

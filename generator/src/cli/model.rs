@@ -15,6 +15,7 @@ use synthgen_model::curve::plot_loss_curve;
 use synthgen_model::data::{batch, network_view, Loader, LoaderConfig, ShardList};
 use synthgen_model::joints::{HandLabels, JointRegressor};
 use synthgen_model::model::{GraphormerConfig, HandNet, ModelConfig};
+use synthgen_model::pretrained::load_torchvision;
 use synthgen_model::summary::Summary;
 use synthgen_model::template::{SpectralFilter, TemplateConfig, TemplateSet};
 use synthgen_model::train::{
@@ -134,6 +135,10 @@ struct TrainArgs {
     /// Seed of the data order.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// torchvision ImageNet weights for the backbone (`resnet50-*.pth` or a `.safetensors`
+    /// conversion of the same state dict), loaded before the first step of a new run.
+    #[arg(long)]
+    pretrained: Option<PathBuf>,
     /// Labelled training samples the joint regressor (MPJPE) is fitted on.
     #[arg(long, default_value_t = 256)]
     joint_samples: usize,
@@ -267,7 +272,12 @@ fn train(args: TrainArgs, device: &Device) -> Result<()> {
         let config = TrainConfig { model, learning_rate: args.learning_rate, batch_size: args.batch_size, image_size: args.image_size, ..TrainConfig::default() };
         let templates = templates(&args.data, config.model.template())?;
         let (joints, pca) = fit_label_models(&list, &config.model, args.joint_samples)?;
-        Trainer::new(config, templates, pca, Some(joints), device)?
+        let mut trainer = Trainer::new(config, templates, pca, Some(joints), device)?;
+        if let Some(path) = &args.pretrained {
+            let applied = load_torchvision(trainer.model.backbone_mut(), path)?;
+            eprintln!("loaded {applied} backbone tensors from {}", path.display());
+        }
+        trainer
     };
     let loader = Loader::new(
         list,
