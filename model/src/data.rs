@@ -47,6 +47,8 @@ pub enum DataError {
 #[derive(Clone, Debug, PartialEq)]
 pub struct ShardList {
     pub shards: Vec<PathBuf>,
+    /// Samples in all the shards, as the index records them.
+    pub samples: u64,
 }
 
 impl ShardList {
@@ -62,7 +64,7 @@ impl ShardList {
         if shards.is_empty() {
             return Err(DataError::Empty(listing));
         }
-        Ok(ShardList { shards })
+        Ok(ShardList { shards, samples: index.shardlist.iter().map(|e| e.nsamples).sum() })
     }
 
     /// Every sample of every shard, in order.

@@ -328,7 +328,7 @@ fn train(args: TrainArgs, device: &Device) -> Result<()> {
 /// parametric baseline its PCA, from the first 25 % of them (as the paper does).
 fn fit_label_models(list: &ShardList, model: &ModelConfig, joint_samples: usize) -> Result<(JointRegressor, Option<PcaModel>)> {
     let pca_samples = match model {
-        ModelConfig::Parametric(_) => list.samples().count().div_ceil(4),
+        ModelConfig::Parametric(_) => list.samples.div_ceil(4) as usize,
         _ => 0,
     };
     let mut labels: Vec<(HandPoints, HandPoints)> = Vec::new();
@@ -352,7 +352,7 @@ fn eval(args: EvalArgs, device: &Device) -> Result<()> {
     let run = TrainedRun::load(&args.run, device).with_context(|| format!("loading the run {}", args.run.display()))?;
     check_dataset_templates(&args.data, &run.templates, &args.run)?;
     let list = ShardList::open(&args.data, args.split.as_deref())?;
-    let total = args.limit.unwrap_or(usize::MAX).min(list.samples().count());
+    let total = args.limit.unwrap_or(usize::MAX).min(list.samples as usize);
     let loader = Loader::new(
         list,
         LoaderConfig { batch_size: args.batch_size, image_size: run.config.image_size, shuffle_buffer: 0, seed: 0, threads: args.loader.threads() },
