@@ -16,7 +16,7 @@
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use handmesh::metrics::{CollisionMetrics, DEFAULT_VOXEL_SIZES};
+use handmesh::metrics::{edge_strains, CollisionMetrics, DEFAULT_VOXEL_SIZES};
 use handmesh::{refine, RefineConfig, TriMesh};
 use nalgebra::Isometry3;
 use rand::{Rng, SeedableRng};
@@ -97,23 +97,8 @@ fn volume(m: &CollisionMetrics, v: usize) -> f64 {
 
 /// Mean and largest relative change of edge length over all edges of all meshes.
 fn edge_change(before: &[TriMesh], after: &[TriMesh]) -> (f64, f64) {
-    let (mut sum, mut n, mut max) = (0.0, 0usize, 0.0f64);
-    for (a, b) in before.iter().zip(after) {
-        for t in &a.triangles {
-            for k in 0..3 {
-                let (i, j) = (t[k] as usize, t[(k + 1) % 3] as usize);
-                let len = |m: &TriMesh| {
-                    let (p, q) = (m.positions[i], m.positions[j]);
-                    (0..3).map(|c| f64::from(p[c] - q[c]).powi(2)).sum::<f64>().sqrt()
-                };
-                let change = (len(b) / len(a) - 1.0).abs();
-                sum += change;
-                max = max.max(change);
-                n += 1;
-            }
-        }
-    }
-    (sum / n.max(1) as f64, max)
+    let strains: Vec<f64> = before.iter().zip(after).flat_map(|(a, b)| edge_strains(a, b)).collect();
+    (strains.iter().sum::<f64>() / strains.len().max(1) as f64, strains.iter().copied().fold(0.0, f64::max))
 }
 
 fn main() -> Result<()> {

@@ -1,8 +1,8 @@
 //! Refinement on the real hand: a finger bent past its joint limits until its
 //! tip is sunk into the palm, as a network's prediction can be.
 
-use handmesh::metrics::CollisionMetrics;
-use handmesh::{refine, RefineConfig, Topology, TriMesh};
+use handmesh::metrics::{edge_strains, CollisionMetrics};
+use handmesh::{refine, RefineConfig, TriMesh};
 use synthgen::assets::skinning::Shape;
 use synthgen::assets::{HandAsset, HandSide, BONE_NAMES};
 use synthgen::poses::KeyPose;
@@ -20,15 +20,8 @@ fn bent_finger(hand: &HandAsset, finger: &str, flexion: [f64; 3]) -> TriMesh {
 
 /// Mean and largest relative change of edge length between two poses of one mesh.
 fn edge_change(before: &TriMesh, after: &TriMesh) -> (f64, f64) {
-    let changes: Vec<f64> = Topology::new(before)
-        .edge_faces
-        .keys()
-        .map(|&(a, b)| {
-            let l0 = (before.vertex(a) - before.vertex(b)).norm();
-            ((after.vertex(a) - after.vertex(b)).norm() - l0).abs() / l0
-        })
-        .collect();
-    (changes.iter().sum::<f64>() / changes.len() as f64, changes.iter().copied().fold(0.0, f64::max))
+    let strains = edge_strains(before, after);
+    (strains.iter().sum::<f64>() / strains.len() as f64, strains.iter().copied().fold(0.0, f64::max))
 }
 
 #[test]

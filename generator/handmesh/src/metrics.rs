@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use crate::penetration::{solids, CollisionError, DepthSummary, Detection};
 use crate::volume::{intersection_volume, self_intersection_volume};
-use crate::TriMesh;
+use crate::{Topology, TriMesh};
 
 /// The paper's voxel size (0.5 cm) and a finer one (0.1 cm), in metres:
 /// 0.5 cm voxels are coarse next to a finger.
@@ -96,6 +96,21 @@ impl CollisionMetrics {
     fn summaries(&self) -> impl Iterator<Item = &DepthSummary> {
         self.meshes.iter().map(|m| &m.penetration).chain(self.pairs.iter().flat_map(|p| [&p.a_in_b, &p.b_in_a]))
     }
+}
+
+/// Relative length change `|l₁ − l₀| / l₀` of every edge between two poses of one mesh
+/// (`after` has `before`'s triangles): how much a deformation such as [`crate::refine`]
+/// changed the shape.
+pub fn edge_strains(before: &TriMesh, after: &TriMesh) -> Vec<f64> {
+    Topology::new(before)
+        .edge_faces
+        .keys()
+        .map(|&(a, b)| {
+            let l0 = (before.vertex(a) - before.vertex(b)).norm();
+            let l1 = (after.vertex(a) - after.vertex(b)).norm();
+            (l1 - l0).abs() / l0
+        })
+        .collect()
 }
 
 fn write_volumes(f: &mut fmt::Formatter<'_>, volumes: &[VoxelVolume]) -> fmt::Result {

@@ -3,7 +3,7 @@
 
 use std::f64::consts::{PI, TAU};
 
-use handmesh::metrics::CollisionMetrics;
+use handmesh::metrics::{edge_strains, CollisionMetrics};
 use handmesh::penetration::{penetrations_into, self_penetrations};
 use handmesh::shapes::{coil, icosphere, lens_area, lens_volume, open_tube};
 use handmesh::volume::{intersection_volume, self_intersection_volume};
@@ -33,19 +33,6 @@ fn test_coil(pitch: f64) -> TriMesh {
 
 fn rel_err(got: f64, want: f64) -> f64 {
     (got - want).abs() / want
-}
-
-/// Relative length change of every edge between two poses of one mesh.
-fn edge_strains(before: &TriMesh, after: &TriMesh) -> Vec<f64> {
-    Topology::new(before)
-        .edge_faces
-        .keys()
-        .map(|&(a, b)| {
-            let l0 = (before.vertex(a) - before.vertex(b)).norm();
-            let l1 = (after.vertex(a) - after.vertex(b)).norm();
-            (l1 - l0).abs() / l0
-        })
-        .collect()
 }
 
 /// ARAP keeps the shape: edges change length by under 2% on average and
