@@ -3,9 +3,10 @@
 //!
 //! - [`template`]: precomputation from the two template meshes (spectral clustering, coarse
 //!   token template, decoder graph hierarchy and spectral filters), cached by mesh hash.
-//! - [`backbone`] (ResNet-18/34/50; [`pretrained`] loads torchvision's ImageNet weights), [`fusion`] (soft attention → K region features),
-//!   [`transformer`] (METRO-style encoder 259 → 130 → 65 → 3), [`decoder`] (vertex-axis FC
-//!   upsampling with spectral filtering), assembled in [`model::SpectralGraphormer`];
+//! - [`backbone`] (ResNet-18/34/50; [`pretrained`] loads torchvision's ImageNet weights),
+//!   [`fusion`] (soft attention → K region features), [`transformer`] (METRO-style encoder
+//!   259 → 130 → 65 → 3), [`decoder`] (vertex-axis FC upsampling with spectral filtering),
+//!   assembled in [`model::SpectralGraphormer`];
 //!   [`baselines`] holds multi-view METRO and the PCA baseline; [`model::HandNet`] is any of
 //!   the three, selected by [`model::ModelConfig`].
 //! - [`loss`] (L1 3D, L1 2D reprojection, edge length), [`train`] (Adam steps, checkpoints,

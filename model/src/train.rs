@@ -11,7 +11,7 @@ use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use handmesh::{refine, RefineConfig};
+use handmesh::{refine, RefineConfig, TriMesh};
 use rayon::prelude::*;
 
 use crate::baselines::PcaModel;
@@ -317,17 +317,14 @@ pub fn refine_prediction(
     hands: [Vec<[f32; 3]>; 2],
     config: &RefineConfig,
 ) -> Result<Option<([Vec<[f32; 3]>; 2], handmesh::RefineReport)>, ModelError> {
-    let diagonal = |points: &[[f32; 3]]| {
-        let (lo, hi) = points.iter().fold(([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]), |(lo, hi), p| {
-            (std::array::from_fn(|k| lo[k].min(p[k])), std::array::from_fn(|k| hi[k].max(p[k])))
-        });
-        (0..3).map(|k| f64::from(hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt()
+    let diagonal = |mesh: &TriMesh| {
+        mesh.bounding_box().map_or(0.0, |(lo, hi)| (0..3).map(|k| f64::from(hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt())
     };
-    let hand_sized = (0..2).all(|h| diagonal(&hands[h]) <= REFINE_MAX_SIZE_RATIO * diagonal(&templates.hands[h].positions));
-    if !hand_sized {
+    let mut meshes = templates.meshes(hands);
+    let template = templates.meshes([0, 1].map(|h| templates.hands[h].positions.clone()));
+    if (0..2).any(|h| diagonal(&meshes[h]) > REFINE_MAX_SIZE_RATIO * diagonal(&template[h])) {
         return Ok(None);
     }
-    let mut meshes = templates.meshes(hands);
     let report = refine(&mut meshes, config)?;
     let [left, right] = meshes;
     Ok(Some(([left.positions, right.positions], report)))

@@ -349,6 +349,7 @@ fn fit_label_models(list: &ShardList, model: &ModelConfig, joint_samples: usize)
 }
 
 fn eval(args: EvalArgs, device: &Device) -> Result<()> {
+    let refine_config = args.refine.config()?;
     let run = TrainedRun::load(&args.run, device).with_context(|| format!("loading the run {}", args.run.display()))?;
     check_dataset_templates(&args.data, &run.templates, &args.run)?;
     let list = ShardList::open(&args.data, args.split.as_deref())?;
@@ -367,7 +368,6 @@ fn eval(args: EvalArgs, device: &Device) -> Result<()> {
         left -= chunk.len();
         (!chunk.is_empty()).then_some(chunk)
     });
-    let refine_config = args.refine.config()?;
     let report = evaluate(&run, chunks, refine_config.as_ref(), device, |done| bar.set_position(done as u64))?;
     if let Some(e) = failure {
         return Err(e.into());
@@ -382,6 +382,7 @@ fn eval(args: EvalArgs, device: &Device) -> Result<()> {
 }
 
 fn infer(args: InferArgs, device: &Device) -> Result<()> {
+    let refine_config = args.refine.config()?;
     let run = TrainedRun::load(&args.run, device).with_context(|| format!("loading the run {}", args.run.display()))?;
     let size = run.config.image_size;
     let mut pixels = Vec::new();
@@ -392,8 +393,8 @@ fn infer(args: InferArgs, device: &Device) -> Result<()> {
     let shape = [1, args.images.len(), 3, size as usize, size as usize];
     let images = Tensor::from_data(TensorData::new(pixels, shape), device);
     let mut hands = run.predict(images).pop().expect("one sample");
-    if let Some(config) = args.refine.config()? {
-        match refine_prediction(&run.templates, hands.clone(), &config).context("refining the predicted meshes")? {
+    if let Some(config) = &refine_config {
+        match refine_prediction(&run.templates, hands.clone(), config).context("refining the predicted meshes")? {
             Some((refined, report)) => {
                 eprint!("before refinement:\n{}after:\n{}", report.before, report.after);
                 hands = refined;

@@ -286,8 +286,8 @@ fn label_problems(path: &Path, sequence: u32, labels: &LabelCheck) -> Vec<Proble
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::assets::skinning::Shape;
     use crate::assets::{HandAsset, HandSide};
+    use crate::motion::ShapeParams;
     use crate::poses::default_key_poses;
 
     /// The bounds are wide enough for every pose and shape the generator makes:
@@ -302,23 +302,15 @@ mod tests {
         };
         let check = LabelCheck::new(&templates);
         let key_poses = default_key_poses();
-        let targets = assets[0].shape_targets.iter().map(|t| t.name.clone()).collect::<Vec<_>>();
-        let shape_corner = |corner: u32| {
-            let mut target_weights = vec![0f32; targets.len()];
-            for (k, name) in crate::motion::SHAPE_PARAMETERS.iter().enumerate() {
-                let dir = if corner >> k & 1 == 1 { "incr" } else { "decr" };
-                let i = targets.iter().position(|t| *t == format!("{name}-{dir}")).unwrap();
-                target_weights[i] = 1.0;
-            }
-            Shape { target_weights }
-        };
+        // Every shape parameter at −1 or +1, through the mapping the generator itself uses.
+        let shape_corner = |corner: u32| ShapeParams(std::array::from_fn(|k| if corner >> k & 1 == 1 { 1.0 } else { -1.0 }));
         let mut worst = 0f32;
         for key_pose in &key_poses.poses {
             let right = key_pose.pose(&assets[1]);
             let poses = [right.mirrored(), right];
             for corner in 0..32 {
                 let shape = shape_corner(corner);
-                let posed = std::array::from_fn::<_, 2, _>(|h| assets[h].pose(&poses[h], &shape));
+                let posed = std::array::from_fn::<_, 2, _>(|h| assets[h].pose(&poses[h], &shape.to_shape(&assets[h])));
                 let verts = std::array::from_fn(|h| posed[h].vertices.clone());
                 let joints = std::array::from_fn(|h| posed[h].keypoints.to_vec());
                 let problems = check.check_points(&verts, &joints);
