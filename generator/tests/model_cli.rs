@@ -64,4 +64,7 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
     assert_eq!(objects, ["o left", "o right"]);
     assert_eq!(text.lines().filter(|l| l.starts_with("v ")).count(), 2 * 4023);
     assert_eq!(text.lines().filter(|l| l.starts_with("f ")).count(), 2 * 8016);
+    // The right hand's faces index its own vertices, after the left hand's 4023.
+    let right_faces: Vec<u32> = text.lines().skip_while(|l| *l != "o right").filter_map(|l| l.strip_prefix("f ")).flat_map(|f| f.split(' ').map(|i| i.parse::<u32>().unwrap())).collect();
+    assert!(right_faces.iter().all(|&i| (4024..=8046).contains(&i)), "right-hand faces outside 4024..=8046");
 }

@@ -105,19 +105,38 @@ pub fn read_obj_with_skin(path: &Path) -> Result<HandAsset, AssetError> {
 ///
 /// Written by hand: both are a few lines of text, and no maintained crate writes them.
 pub fn write_mesh(path: &Path, mesh: &TriMesh, comment: &str) -> Result<(), AssetError> {
+    write_meshes(path, &[("", mesh)], comment)
+}
+
+/// Writes several meshes into one file, atomically: in OBJ each named one as an object
+/// (`o NAME`), in PLY all as one mesh (PLY has no objects).
+pub fn write_meshes(path: &Path, objects: &[(&str, &TriMesh)], comment: &str) -> Result<(), AssetError> {
     let io = |e: std::io::Error| AssetError::Io { path: path.to_path_buf(), source: e };
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let vertices: usize = objects.iter().map(|(_, m)| m.positions.len()).sum();
+    let faces: usize = objects.iter().map(|(_, m)| m.triangles.len()).sum();
+    // First vertex index of each object in the file.
+    let offsets = objects.iter().scan(0u32, |next, (_, m)| {
+        let first = *next;
+        *next += m.positions.len() as u32;
+        Some(first)
+    });
     let mut out = Vec::new();
     match ext.as_str() {
         "obj" => {
             for line in comment.lines() {
                 writeln!(out, "# {line}").map_err(io)?;
             }
-            for p in &mesh.positions {
-                writeln!(out, "v {} {} {}", p[0], p[1], p[2]).map_err(io)?;
-            }
-            for t in &mesh.triangles {
-                writeln!(out, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1).map_err(io)?;
+            for ((name, mesh), first) in objects.iter().zip(offsets) {
+                if !name.is_empty() {
+                    writeln!(out, "o {name}").map_err(io)?;
+                }
+                for p in &mesh.positions {
+                    writeln!(out, "v {} {} {}", p[0], p[1], p[2]).map_err(io)?;
+                }
+                for t in &mesh.triangles {
+                    writeln!(out, "f {} {} {}", t[0] + first + 1, t[1] + first + 1, t[2] + first + 1).map_err(io)?;
+                }
             }
         }
         "ply" => {
@@ -125,13 +144,15 @@ pub fn write_mesh(path: &Path, mesh: &TriMesh, comment: &str) -> Result<(), Asse
             for line in comment.lines() {
                 writeln!(out, "comment {line}").map_err(io)?;
             }
-            writeln!(out, "element vertex {}\nproperty float x\nproperty float y\nproperty float z", mesh.positions.len()).map_err(io)?;
-            writeln!(out, "element face {}\nproperty list uchar uint vertex_indices\nend_header", mesh.triangles.len()).map_err(io)?;
-            for p in &mesh.positions {
+            writeln!(out, "element vertex {vertices}\nproperty float x\nproperty float y\nproperty float z").map_err(io)?;
+            writeln!(out, "element face {faces}\nproperty list uchar uint vertex_indices\nend_header").map_err(io)?;
+            for p in objects.iter().flat_map(|(_, m)| &m.positions) {
                 writeln!(out, "{} {} {}", p[0], p[1], p[2]).map_err(io)?;
             }
-            for t in &mesh.triangles {
-                writeln!(out, "3 {} {} {}", t[0], t[1], t[2]).map_err(io)?;
+            for ((_, mesh), first) in objects.iter().zip(offsets) {
+                for t in &mesh.triangles {
+                    writeln!(out, "3 {} {} {}", t[0] + first, t[1] + first, t[2] + first).map_err(io)?;
+                }
             }
         }
         _ => return Err(AssetError::Invalid { path: path.to_path_buf(), problem: format!("unknown mesh format {ext:?}: expected .obj or .ply") }),

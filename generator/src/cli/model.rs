@@ -22,7 +22,7 @@ use synthgen_model::train::{
     evaluate, read_metrics, refine_prediction, MetricsLog, RunFiles, TrainConfig, TrainedRun, Trainer, REFINE_MAX_SIZE_RATIO,
 };
 
-use super::refine::write_obj;
+use synthgen::assets::obj_io::write_meshes;
 
 /// Train, evaluate and run the bundled model (CPU backend; `--features cuda` for GPUs).
 #[derive(Debug, Args)]
@@ -375,7 +375,7 @@ fn eval(args: EvalArgs, device: &Device) -> Result<()> {
     bar.finish_and_clear();
     let json = serde_json::to_string_pretty(&report)?;
     if let Some(out) = &args.out {
-        std::fs::write(out, format!("{json}\n")).with_context(|| format!("writing {}", out.display()))?;
+        synthgen::fsutil::write_atomic(out, format!("{json}\n").as_bytes()).with_context(|| format!("writing {}", out.display()))?;
     }
     println!("{json}");
     Ok(())
@@ -405,7 +405,7 @@ fn infer(args: InferArgs, device: &Device) -> Result<()> {
         }
     }
     let [left, right] = &run.templates.meshes(hands);
-    write_obj(&[("left", left), ("right", right)], &args.out, "predicted by synthgen model infer")?;
+    write_meshes(&args.out, &[("left", left), ("right", right)], "predicted by synthgen model infer")?;
     println!("wrote {} (left and right hands, {} + {} vertices)", args.out.display(), left.positions.len(), right.positions.len());
     Ok(())
 }

@@ -1,7 +1,6 @@
 //! `synthgen refine`: remove self- and hand–hand penetration from OBJ meshes.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, ensure, Context, Result};
@@ -9,6 +8,7 @@ use clap::{Args, ValueEnum};
 
 use handmesh::arap::ArapWeights;
 use handmesh::{refine, weld_by_position, RefineConfig, TriMesh};
+use synthgen::assets::obj_io::write_mesh;
 
 /// Refine meshes at inference: push penetrating vertices out of the surface
 /// they are inside (the mesh itself, or any other input mesh) while an
@@ -24,7 +24,7 @@ pub struct RefineArgs {
     /// Input OBJ files, comma-separated (one per hand, e.g. `left.obj,right.obj`).
     #[arg(long = "in", value_delimiter = ',', required = true)]
     inputs: Vec<PathBuf>,
-    /// Output OBJ files, comma-separated, as many as inputs.
+    /// Output OBJ (or PLY) files, comma-separated, as many as inputs.
     #[arg(long = "out", value_delimiter = ',', required = true)]
     outputs: Vec<PathBuf>,
     /// Most detect-and-deform iterations.
@@ -57,6 +57,10 @@ pub fn run(args: RefineArgs) -> Result<()> {
         args.inputs.len(),
         args.outputs.len()
     );
+    for path in &args.outputs {
+        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+        ensure!(ext == "obj" || ext == "ply", "--out {}: expected an .obj or .ply file", path.display());
+    }
     ensure!(args.weld_tolerance > 0.0, "--weld-tolerance must be positive, got {}", args.weld_tolerance);
     let config = RefineConfig {
         max_iterations: args.max_iterations,
@@ -74,7 +78,7 @@ pub fn run(args: RefineArgs) -> Result<()> {
         anyhow::Error::new(e).context(format!("refining {path}"))
     })?;
     for (mesh, path) in meshes.iter().zip(&args.outputs) {
-        write_obj(&[("refined", mesh)], path, "refined by synthgen refine")?;
+        write_mesh(path, mesh, "refined by synthgen refine")?;
     }
 
     let mut out = std::io::stdout().lock();
@@ -111,25 +115,4 @@ fn read_obj(path: &Path, tolerance: f32) -> Result<TriMesh> {
         bail!("OBJ {} has no faces", path.display());
     }
     Ok(weld_by_position(&positions, &triangles, tolerance).0)
-}
-
-/// Writes named meshes as the objects of one OBJ file (positions and triangles).
-pub(crate) fn write_obj(objects: &[(&str, &TriMesh)], path: &Path, comment: &str) -> Result<()> {
-    let write = || -> std::io::Result<()> {
-        let mut w = BufWriter::new(File::create(path)?);
-        writeln!(w, "# {comment}")?;
-        let mut base = 1;
-        for (name, mesh) in objects {
-            writeln!(w, "o {name}")?;
-            for p in &mesh.positions {
-                writeln!(w, "v {} {} {}", p[0], p[1], p[2])?;
-            }
-            for t in &mesh.triangles {
-                writeln!(w, "f {} {} {}", t[0] + base, t[1] + base, t[2] + base)?;
-            }
-            base += mesh.positions.len() as u32;
-        }
-        w.flush()
-    };
-    write().with_context(|| format!("writing OBJ {}", path.display()))
 }
