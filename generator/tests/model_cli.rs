@@ -11,6 +11,43 @@ fn synthgen(args: &[&str], paths: &[&Path]) -> String {
     String::from_utf8_lossy(&output.stdout).into_owned()
 }
 
+/// stderr of a call that must fail.
+fn synthgen_fails(args: &[&str], paths: &[&Path]) -> String {
+    let output = Command::new(env!("CARGO_BIN_EXE_synthgen")).args(args).args(paths).output().unwrap();
+    assert!(!output.status.success(), "synthgen {args:?} succeeded");
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+#[test]
+fn a_printed_configuration_reads_back_and_bad_fields_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let printed = synthgen(&["model", "config", "--model", "metro-max", "--backbone", "resnet18", "--image-size", "96"], &[]);
+    let value: toml::Value = toml::from_str(&printed).unwrap();
+    assert_eq!(value["image_size"].as_integer(), Some(96));
+    assert_eq!(value["model"]["architecture"].as_str(), Some("metro"));
+    assert_eq!(value["model"]["pooling"].as_str(), Some("max"));
+    assert_eq!(value["model"]["backbone"].as_str(), Some("resnet18"));
+
+    let file = dir.path().join("metro.toml");
+    std::fs::write(&file, &printed).unwrap();
+    assert_eq!(synthgen(&["model", "config", "--config"], &[&file]), printed);
+
+    // A misspelt field is an error, not a silently ignored line.
+    let typo = dir.path().join("typo.toml");
+    std::fs::write(&typo, printed.replace("dropout = ", "dropuot = ")).unwrap();
+    let stderr = synthgen_fails(&["model", "config", "--config"], &[&typo]);
+    assert!(stderr.contains("typo.toml") && stderr.contains("dropuot"), "{stderr}");
+
+    let small = dir.path().join("small.toml");
+    std::fs::write(&small, printed.replace("image_size = 96", "image_size = 50")).unwrap();
+    let stderr = synthgen_fails(&["model", "train", "--data", "unused", "--out", "unused", "--config"], &[&small]);
+    assert!(stderr.contains("small.toml") && stderr.contains("image_size = 50") && stderr.contains("multiple of 32"), "{stderr}");
+
+    // The file replaces the flags: giving both is refused.
+    let stderr = synthgen_fails(&["model", "config", "--batch-size", "4", "--config"], &[&file]);
+    assert!(stderr.contains("--batch-size") && stderr.contains("--config"), "{stderr}");
+}
+
 #[test]
 fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
     let dir = tempfile::tempdir().unwrap();
@@ -21,14 +58,21 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
     let summary = synthgen(&["model", "summary", "--data"], &[&data]);
     assert!(summary.contains("backbone") && summary.contains("23.51M") && summary.contains("total"), "{summary}");
 
-    let train = ["model", "train", "--batch-size", "2", "--image-size", "64", "--backbone", "resnet18", "--checkpoint-every", "1"];
-    let with = |steps: &'static str| -> Vec<&'static str> { train.iter().copied().chain(["--steps", steps, "--data"]).collect() };
-    synthgen(&with("2"), &[&data, Path::new("--out"), &run]);
+    let config = dir.path().join("model.toml");
+    std::fs::write(&config, synthgen(&["model", "config", "--batch-size", "2", "--image-size", "64", "--backbone", "resnet18"], &[])).unwrap();
+    let train = |steps: &str, config: &Path| synthgen(&["model", "train", "--checkpoint-every", "1", "--steps", steps, "--data"], &[&data, Path::new("--out"), &run, Path::new("--config"), config]);
+    train("2", &config);
     // A second call continues the run: one more step, logged after the first two.
-    synthgen(&with("3"), &[&data, Path::new("--out"), &run]);
+    train("3", &config);
     let log = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
-    let steps: Vec<u64> = log.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["step"].as_u64().unwrap()).collect();
-    assert_eq!(steps, [1, 2, 3]);
+    let logged: Vec<serde_json::Value> = log.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(logged.iter().map(|m| m["step"].as_u64().unwrap()).collect::<Vec<_>>(), [1, 2, 3]);
+    assert!(logged.iter().all(|m| m["seconds"].as_f64().unwrap() > 0.0), "{log}");
+    // Resuming with another configuration is refused rather than silently ignored.
+    let other = dir.path().join("other.toml");
+    std::fs::write(&other, std::fs::read_to_string(&config).unwrap().replace("learning_rate = 0.0001", "learning_rate = 0.001")).unwrap();
+    let stderr = synthgen_fails(&["model", "train", "--steps", "4", "--data"], &[&data, Path::new("--out"), &run, Path::new("--config"), &other]);
+    assert!(stderr.contains("other.toml") && stderr.contains("differs"), "{stderr}");
 
     let report: serde_json::Value = serde_json::from_str(&synthgen(&["model", "eval", "--batch-size", "3", "--data"], &[&data, Path::new("--run"), &run])).unwrap();
     assert_eq!(report["samples"], 4);

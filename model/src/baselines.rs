@@ -38,7 +38,7 @@ fn global_feature(volumetric: Tensor<4>, views: usize, pooling: GlobalPooling) -
 
 /// Settings of the multi-view METRO baseline.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct MetroConfig {
     pub backbone: ResNetDepth,
     /// Only the coarse token template is used (positions of the V' tokens).
@@ -200,7 +200,7 @@ impl PcaModel {
 
 /// Settings of the parametric baseline.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ParametricConfig {
     pub backbone: ResNetDepth,
     pub template: TemplateConfig,

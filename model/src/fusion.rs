@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 /// Settings of the fusion block.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct FusionConfig {
     /// C, the channel width of f' (and of the region features).
     pub channels: usize,

@@ -45,6 +45,8 @@ pub enum ModelError {
     Heads(#[from] transformer::HeadsError),
     #[error("the model's template config {model} differs from the templates' {templates}")]
     TemplateMismatch { model: String, templates: String },
+    #[error("{field} = {value}: expected {expected}")]
+    Config { field: &'static str, value: String, expected: &'static str },
     #[error("shared_decoder needs both hands to have the same vertex count and decoder graphs")]
     SharedDecoder,
     #[error("the parametric baseline needs a PCA model fitted on training meshes")]

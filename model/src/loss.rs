@@ -73,7 +73,7 @@ impl Batch {
 
 /// Loss weights.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct LossWeights {
     /// L1 on vertices (metres).
     pub vertices: f32,

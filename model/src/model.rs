@@ -13,7 +13,7 @@ use crate::ModelError;
 
 /// Settings of the Spectral Graphormer.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct GraphormerConfig {
     pub backbone: ResNetDepth,
     /// What the templates are precomputed with (clusters K, subsampling, levels, filter).

@@ -25,7 +25,7 @@ use crate::ModelError;
 
 /// Settings of a training run; saved as `config.json` in the run directory before training.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
     pub model: ModelConfig,
     /// Adam's learning rate (the paper's 1e-4 on synthetic data).
@@ -43,7 +43,25 @@ impl Default for TrainConfig {
     }
 }
 
-/// Loss values of one step.
+impl TrainConfig {
+    /// Rejects settings no run can use, naming the field.
+    pub fn check(&self) -> Result<(), ModelError> {
+        let invalid = |field: &'static str, value: String, expected: &'static str| Err(ModelError::Config { field, value, expected });
+        // The backbone halves the image five times; the fusion needs at least a 2×2 map.
+        if self.image_size < 64 || self.image_size % 32 != 0 {
+            return invalid("image_size", self.image_size.to_string(), "a multiple of 32, at least 64 (the paper's is 224)");
+        }
+        if self.batch_size == 0 {
+            return invalid("batch_size", "0".into(), "at least 1");
+        }
+        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
+            return invalid("learning_rate", self.learning_rate.to_string(), "a positive number");
+        }
+        Ok(())
+    }
+}
+
+/// Loss values of one step, and how long it took.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StepMetrics {
     pub step: u64,
@@ -51,6 +69,10 @@ pub struct StepMetrics {
     pub vertices: f32,
     pub reprojection: f32,
     pub edge: f32,
+    /// Wall time of the step (forward, backward, optimiser; not data loading, which the
+    /// loader overlaps), so that a run's log gives its training throughput.
+    #[serde(default)]
+    pub seconds: f32,
 }
 
 /// Files of a run directory.
@@ -111,6 +133,7 @@ impl Trainer {
         joints: Option<JointRegressor>,
         device: &Device,
     ) -> Result<Self, ModelError> {
+        config.check()?;
         let device = device.clone().autodiff();
         let model = HandNet::new(&config.model, &templates, pca.as_ref(), &device)?;
         Ok(Self {
@@ -128,21 +151,16 @@ impl Trainer {
 
     /// One Adam step on `batch`; returns the losses before the update.
     pub fn step(&mut self, batch: &Batch) -> StepMetrics {
+        let start = std::time::Instant::now();
         let batch = batch.to_device(&self.device);
         let predicted = self.model.forward(batch.images.clone());
         let l = losses(predicted, &batch, &self.edges, &self.config.loss);
         let value = |t: &Tensor<1>| t.clone().into_scalar::<f32>();
-        self.step += 1;
-        let metrics = StepMetrics {
-            step: self.step,
-            loss: value(&l.total),
-            vertices: value(&l.vertices),
-            reprojection: value(&l.reprojection),
-            edge: value(&l.edge),
-        };
+        let [loss, vertices, reprojection, edge] = [&l.total, &l.vertices, &l.reprojection, &l.edge].map(value);
         let grads = GradientsParams::from_grads(l.total.backward(), &self.model);
         self.model = self.optimizer.step(self.config.learning_rate, self.model.clone(), grads);
-        metrics
+        self.step += 1;
+        StepMetrics { step: self.step, loss, vertices, reprojection, edge, seconds: start.elapsed().as_secs_f32() }
     }
 
     /// Writes `config.json`, the weights, the optimiser state, the step, the templates and

@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 
 /// One block of the encoder.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct BlockConfig {
     /// Output width of the block (the next block's input).
     pub out: usize,
@@ -23,7 +24,7 @@ pub struct BlockConfig {
 
 /// The whole encoder.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct EncoderConfig {
     pub blocks: Vec<BlockConfig>,
     /// Dropout of embeddings, attention and feed-forward (BERT's 0.1).

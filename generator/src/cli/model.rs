@@ -39,8 +39,12 @@ enum ModelCommand {
         #[arg(long)]
         data: PathBuf,
         #[command(flatten)]
-        network: NetworkArgs,
+        config: ConfigArgs,
     },
+    /// Print the training configuration (TOML) that `train` would use with these flags: a
+    /// file to edit and pass back with `--config` (transformer depth and dropout, filters,
+    /// clusters, loss weights, ...).
+    Config(ConfigArgs),
     /// Train on a dataset (or one of its splits), saving checkpoints to a run directory.
     Train(TrainArgs),
     /// MPVE (both hands, each hand), PA-MPVPE and MPJPE of a trained run on a dataset or
@@ -99,6 +103,49 @@ impl NetworkArgs {
     }
 }
 
+/// The training configuration: a TOML file, or flags for its most used fields.
+#[derive(Debug, Args)]
+struct ConfigArgs {
+    /// A training configuration in TOML, as `synthgen model config` prints: the network with
+    /// all its settings, loss weights, learning rate, batch and image size. Replaces the
+    /// network and batch flags.
+    #[arg(long, conflicts_with_all = ["architecture", "backbone", "pca_components", "batch_size", "image_size", "learning_rate"])]
+    config: Option<PathBuf>,
+    #[command(flatten)]
+    network: NetworkArgs,
+    #[arg(long, default_value_t = 16)]
+    batch_size: usize,
+    /// Side of the square network input per view, pixels.
+    #[arg(long, default_value_t = 224)]
+    image_size: u32,
+    #[arg(long, default_value_t = 1e-4)]
+    learning_rate: f64,
+}
+
+impl ConfigArgs {
+    fn resolve(&self) -> Result<TrainConfig> {
+        let (config, source) = match &self.config {
+            Some(path) => {
+                let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+                let config: TrainConfig = toml::from_str(&text).with_context(|| format!("{}: not a training configuration", path.display()))?;
+                (config, path.display().to_string())
+            }
+            None => {
+                let config = TrainConfig {
+                    model: self.network.config(),
+                    learning_rate: self.learning_rate,
+                    batch_size: self.batch_size,
+                    image_size: self.image_size,
+                    ..TrainConfig::default()
+                };
+                (config, "the flags --image-size, --batch-size, --learning-rate".to_owned())
+            }
+        };
+        config.check().with_context(|| format!("checking {source}"))?;
+        Ok(config)
+    }
+}
+
 #[derive(Debug, Args)]
 struct TrainArgs {
     #[arg(long)]
@@ -108,21 +155,14 @@ struct TrainArgs {
     split: Option<String>,
     /// Run directory: config, weights, optimiser state, templates, joint regressor,
     /// metrics.jsonl, loss.png. An existing run resumes with its saved config (the network
-    /// and batch flags here are then not used).
+    /// and batch flags here are then not used; a `--config` must equal the saved one).
     #[arg(long)]
     out: PathBuf,
     /// Optimisation steps in all (a resumed run continues up to this count).
     #[arg(long, default_value_t = 1000)]
     steps: u64,
-    #[arg(long, default_value_t = 16)]
-    batch_size: usize,
-    /// Side of the square network input per view, pixels (kept in the run's config).
-    #[arg(long, default_value_t = 224)]
-    image_size: u32,
     #[command(flatten)]
-    network: NetworkArgs,
-    #[arg(long, default_value_t = 1e-4)]
-    learning_rate: f64,
+    config: ConfigArgs,
     /// Save a checkpoint (and redraw loss.png) every this many steps, and at the end.
     #[arg(long, default_value_t = 500)]
     checkpoint_every: u64,
@@ -240,15 +280,22 @@ impl Backbone {
 pub fn run(args: ModelArgs) -> Result<()> {
     let device = Device::default();
     match args.command {
-        ModelCommand::Summary { data, network } => {
-            let config = network.config();
+        ModelCommand::Summary { data, config } => {
+            let config = config.resolve()?.model;
             let templates = templates(&data, config.template())?;
-            let pca = matches!(config, ModelConfig::Parametric(_)).then(|| {
-                let mean = templates.hands.iter().flat_map(|h| h.positions.iter().flatten().copied()).collect();
-                PcaModel::zeros(mean, network.pca_components)
-            });
+            let pca = match &config {
+                ModelConfig::Parametric(c) => {
+                    let mean = templates.hands.iter().flat_map(|h| h.positions.iter().flatten().copied()).collect();
+                    Some(PcaModel::zeros(mean, c.components))
+                }
+                _ => None,
+            };
             let net = HandNet::new(&config, &templates, pca.as_ref(), &device)?;
             print!("{}", Summary::of(&net, &config).render());
+            Ok(())
+        }
+        ModelCommand::Config(config) => {
+            print!("{}", toml::to_string(&config.resolve()?).context("writing the configuration as TOML")?);
             Ok(())
         }
         ModelCommand::Train(args) => train(args, &device),
@@ -258,18 +305,18 @@ pub fn run(args: ModelArgs) -> Result<()> {
 }
 
 fn train(args: TrainArgs, device: &Device) -> Result<()> {
-    // The backbone halves the image five times; the fusion needs at least a 2×2 map.
-    if args.image_size < 64 || args.image_size % 32 != 0 {
-        bail!("--image-size {}: expected a multiple of 32, at least 64 (the paper's is 224)", args.image_size);
-    }
+    let config = args.config.resolve()?;
     let list = ShardList::open(&args.data, args.split.as_deref())?;
     let mut trainer = if args.out.join(RunFiles::CONFIG).exists() {
         let trainer = Trainer::resume(&args.out, device).with_context(|| format!("resuming the run {}", args.out.display()))?;
+        if let Some(path) = &args.config.config {
+            if trainer.config != config {
+                bail!("{}: differs from the configuration the run {} was started with (its config.json)", path.display(), args.out.display());
+            }
+        }
         check_dataset_templates(&args.data, &trainer.templates, &args.out)?;
         trainer
     } else {
-        let model = args.network.config();
-        let config = TrainConfig { model, learning_rate: args.learning_rate, batch_size: args.batch_size, image_size: args.image_size, ..TrainConfig::default() };
         let templates = templates(&args.data, config.model.template())?;
         let (joints, pca) = fit_label_models(&list, &config.model, args.joint_samples)?;
         let mut trainer = Trainer::new(config, templates, pca, Some(joints), device)?;

@@ -85,7 +85,7 @@ impl SpectralFilter {
 
 /// Settings of the precomputation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TemplateConfig {
     /// K, the number of spectral clusters (regions, tokens features).
     pub clusters: usize,
