@@ -26,6 +26,11 @@ pub(crate) fn temp_file_in(dir: &Path, stem: &str) -> Result<NamedTempFile, Erro
     options.tempfile_in(dir).map_err(|e| Error::io(dir, e))
 }
 
+/// The directory of `path`, `.` for a bare file name.
+fn parent_dir(path: &Path) -> &Path {
+    path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."))
+}
+
 /// Whether `name` is a temporary file left by an interrupted [`temp_file_in`] user.
 pub(crate) fn is_temp_name(name: &str) -> bool {
     name.starts_with('.') && name.ends_with(".partial")
@@ -38,16 +43,17 @@ pub(crate) fn persist(temp: NamedTempFile, path: &Path) -> Result<(), Error> {
     #[cfg(unix)]
     {
         // The rename is durable only once the directory entry is on disk.
-        let dir = path.parent().expect("a persisted file has a parent directory");
+        let dir = parent_dir(path);
         File::open(dir).and_then(|d| d.sync_all()).map_err(|e| Error::io(dir, e))?;
     }
     Ok(())
 }
 
-/// Writes `bytes` to `path` atomically (see the module docs).
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
-    let dir = path.parent().expect("a dataset file has a parent directory");
-    let stem = path.file_name().and_then(|n| n.to_str()).expect("dataset file names are UTF-8");
+/// Writes `bytes` to `path` atomically (see the module docs): the one crash-safe writer of
+/// the workspace's small files (manifests, configs, meshes, reports).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    let dir = parent_dir(path);
+    let stem = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
     let mut temp = temp_file_in(dir, stem)?;
     temp.write_all(bytes).map_err(|e| Error::io(temp.path(), e))?;
     persist(temp, path)

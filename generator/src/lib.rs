@@ -11,7 +11,6 @@
 
 pub mod assets;
 pub mod dataset;
-pub mod fsutil;
 pub mod labels;
 pub mod motion;
 pub mod pipeline;

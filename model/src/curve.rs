@@ -66,7 +66,9 @@ pub fn plot_loss_curve(metrics: &[StepMetrics], path: &Path) -> Result<(), Model
     };
     draw(&mut pixels).map_err(|e| ModelError::Plot { path: path.into(), reason: e.to_string() })?;
     let image = image::RgbImage::from_raw(SIZE.0, SIZE.1, pixels).expect("buffer of the plot's size");
-    image.save(path).map_err(|e| ModelError::Plot { path: path.into(), reason: e.to_string() })
+    let mut png = std::io::Cursor::new(Vec::new());
+    image.write_to(&mut png, image::ImageFormat::Png).map_err(|e| ModelError::Plot { path: path.into(), reason: e.to_string() })?;
+    Ok(dataset_spec::write_atomic(path, png.get_ref())?)
 }
 
 #[cfg(test)]

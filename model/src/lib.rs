@@ -71,4 +71,6 @@ pub enum ModelError {
     Refine(#[from] handmesh::penetration::CollisionError),
     #[error("{path}: cannot save or load weights: {reason}")]
     Record { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Write(#[from] dataset_spec::Error),
 }

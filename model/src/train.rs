@@ -102,7 +102,7 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ModelError + '_ {
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), ModelError> {
     let text = serde_json::to_string_pretty(value).expect("serialisable");
-    std::fs::write(path, text).map_err(io_err(path))
+    Ok(dataset_spec::write_atomic(path, text.as_bytes())?)
 }
 
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, ModelError> {
@@ -163,12 +163,13 @@ impl Trainer {
         StepMetrics { step: self.step, loss, vertices, reprojection, edge, seconds: start.elapsed().as_secs_f32() }
     }
 
-    /// Writes `config.json`, the weights, the optimiser state, the step, the templates and
-    /// (where there are) the PCA model and the joint regressor into `dir`.
+    /// Writes `config.json`, the templates, (where there are) the PCA model and the joint
+    /// regressor, the weights, the optimiser state and last the step into `dir`. Every file
+    /// is replaced atomically and `state.json` comes last, so a run killed while saving
+    /// resumes from a complete checkpoint (or starts afresh if it had none).
     pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         write_json(&dir.join(RunFiles::CONFIG), &self.config)?;
-        write_json(&dir.join(RunFiles::STATE), &TrainState { step: self.step })?;
         self.templates.save(&dir.join(RunFiles::TEMPLATES))?;
         if let Some(pca) = &self.pca {
             write_json(&dir.join(RunFiles::PCA), pca)?;
@@ -182,7 +183,13 @@ impl Trainer {
             .save_file(&model_path)
             .map_err(|e| ModelError::Record { path: model_path, reason: e.to_string() })?;
         let optim_path = dir.join(RunFiles::OPTIMIZER);
-        self.optimizer.save(&optim_path).map_err(|e| ModelError::Record { path: optim_path, reason: e.to_string() })
+        self.optimizer.save(&optim_path).map_err(|e| ModelError::Record { path: optim_path, reason: e.to_string() })?;
+        write_json(&dir.join(RunFiles::STATE), &TrainState { step: self.step })
+    }
+
+    /// Whether `dir` holds a complete checkpoint to resume.
+    pub fn has_checkpoint(dir: &Path) -> bool {
+        dir.join(RunFiles::STATE).exists()
     }
 
     /// Continues a run saved by [`Trainer::save`].

@@ -157,5 +157,5 @@ pub fn write_meshes(path: &Path, objects: &[(&str, &TriMesh)], comment: &str) ->
         }
         _ => return Err(AssetError::Invalid { path: path.to_path_buf(), problem: format!("unknown mesh format {ext:?}: expected .obj or .ply") }),
     }
-    crate::fsutil::write_atomic(path, &out).map_err(io)
+    dataset_spec::write_atomic(path, &out).map_err(|e| io(std::io::Error::other(e)))
 }

@@ -92,10 +92,10 @@ fn bake_hands(args: BakeArgs) -> Result<()> {
     let baked = bake::bake(&source)?;
     for hand in [&baked.left, &baked.right] {
         let path = args.out.join(format!("{}.glb", hand.side.name()));
-        synthgen::fsutil::write_atomic(&path, &gltf_io::write_glb(hand)?).with_context(|| format!("writing {}", path.display()))?;
+        dataset_spec::write_atomic(&path, &gltf_io::write_glb(hand)?).with_context(|| format!("writing {}", path.display()))?;
     }
     let attribution = format!("# Attribution\n\n`left.glb` and `right.glb`: {}\n\nThe CC0 1.0 licence text as shipped with the source:\n\n{}", baked.right.attribution, source.license);
-    synthgen::fsutil::write_atomic(&args.out.join("ATTRIBUTION.md"), attribution.as_bytes())?;
+    dataset_spec::write_atomic(&args.out.join("ATTRIBUTION.md"), attribution.as_bytes())?;
     println!("{}", serde_json::to_string_pretty(&baked.report)?);
     Ok(())
 }

@@ -307,7 +307,7 @@ pub fn run(args: ModelArgs) -> Result<()> {
 fn train(args: TrainArgs, device: &Device) -> Result<()> {
     let config = args.config.resolve()?;
     let list = ShardList::open(&args.data, args.split.as_deref())?;
-    let mut trainer = if args.out.join(RunFiles::CONFIG).exists() {
+    let mut trainer = if Trainer::has_checkpoint(&args.out) {
         let trainer = Trainer::resume(&args.out, device).with_context(|| format!("resuming the run {}", args.out.display()))?;
         if let Some(path) = &args.config.config {
             if trainer.config != config {
@@ -422,7 +422,7 @@ fn eval(args: EvalArgs, device: &Device) -> Result<()> {
     bar.finish_and_clear();
     let json = serde_json::to_string_pretty(&report)?;
     if let Some(out) = &args.out {
-        synthgen::fsutil::write_atomic(out, format!("{json}\n").as_bytes()).with_context(|| format!("writing {}", out.display()))?;
+        dataset_spec::write_atomic(out, format!("{json}\n").as_bytes()).with_context(|| format!("writing {}", out.display()))?;
     }
     println!("{json}");
     Ok(())

@@ -45,7 +45,7 @@ pub fn run(args: PosesArgs) -> Result<()> {
             let set = generate::generate(&hand, a.count, a.seed, |done, _| bar.set_position(done as u64))?;
             bar.finish_and_clear();
             let path = a.out.join("key_poses.json");
-            synthgen::fsutil::write_atomic(&path, set.to_json().as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+            dataset_spec::write_atomic(&path, set.to_json().as_bytes()).with_context(|| format!("writing {}", path.display()))?;
             println!("wrote {} key poses to {}", set.poses.len(), path.display());
         }
         PosesCommand::List => {

@@ -46,6 +46,8 @@ pub enum TemplateError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("template cache {path} is unreadable: {reason}")]
     Decode { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Write(dataset_spec::Error),
 }
 
 /// The filter applied to the vertex signal after each upsampling step of the decoder.
@@ -326,11 +328,11 @@ impl TemplateSet {
         Ok(TopologyResult { clusters, levels })
     }
 
-    /// Writes the set to `path` (postcard).
+    /// Writes the set to `path` (postcard), atomically: concurrent runs share the cache.
     pub fn save(&self, path: &Path) -> Result<(), TemplateError> {
         let bytes = postcard::to_stdvec(self)
             .map_err(|e| TemplateError::Decode { path: path.into(), reason: e.to_string() })?;
-        std::fs::write(path, bytes).map_err(|source| TemplateError::Io { path: path.into(), source })
+        dataset_spec::write_atomic(path, &bytes).map_err(TemplateError::Write)
     }
 
     /// Reads a set written by [`TemplateSet::save`].
@@ -356,11 +358,7 @@ impl TemplateSet {
             }
         }
         let set = Self::compute(meshes, config)?;
-        std::fs::create_dir_all(cache_dir).map_err(|source| TemplateError::Io { path: cache_dir.into(), source })?;
-        // Write then rename, so a concurrent reader never sees half a file.
-        let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-        set.save(&tmp)?;
-        std::fs::rename(&tmp, &path).map_err(|source| TemplateError::Io { path: path.clone(), source })?;
+        set.save(&path)?;
         Ok(set)
     }
 }
