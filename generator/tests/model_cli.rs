@@ -43,6 +43,12 @@ fn a_printed_configuration_reads_back_and_bad_fields_are_named() {
     let stderr = synthgen_fails(&["model", "train", "--data", "unused", "--out", "unused", "--config"], &[&small]);
     assert!(stderr.contains("small.toml") && stderr.contains("image_size = 50") && stderr.contains("multiple of 32"), "{stderr}");
 
+    // The configurations of scripts/results-table stay readable as the config types change.
+    let table = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/results-table");
+    for model in ["ours", "ours-no-filter", "parametric", "metro-max"] {
+        synthgen(&["model", "config", "--config"], &[&table.join(format!("{model}.toml"))]);
+    }
+
     // The file replaces the flags: giving both is refused.
     let stderr = synthgen_fails(&["model", "config", "--batch-size", "4", "--config"], &[&file]);
     assert!(stderr.contains("--batch-size") && stderr.contains("--config"), "{stderr}");
