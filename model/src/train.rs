@@ -121,6 +121,9 @@ pub struct Trainer {
     joints: Option<JointRegressor>,
     device: Device,
     pub step: u64,
+    /// The run directory this trainer was resumed from or last saved to: its constant
+    /// files are already there.
+    run_dir: Option<PathBuf>,
 }
 
 impl Trainer {
@@ -146,6 +149,7 @@ impl Trainer {
             joints,
             device,
             step: 0,
+            run_dir: None,
         })
     }
 
@@ -163,19 +167,27 @@ impl Trainer {
         StepMetrics { step: self.step, loss, vertices, reprojection, edge, seconds: start.elapsed().as_secs_f32() }
     }
 
-    /// Writes `config.json`, the templates, (where there are) the PCA model and the joint
-    /// regressor, the weights, the optimiser state and last the step into `dir`. Every file
-    /// is replaced atomically and `state.json` comes last, so a run killed while saving
-    /// resumes from a complete checkpoint (or starts afresh if it had none).
-    pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
+    /// Writes a checkpoint into `dir`: unless this trainer was resumed from or saved to `dir`
+    /// before, `config.json`, the templates and (where there are) the PCA model and the joint
+    /// regressor, which stay the same for the whole run; on every save the weights, the optimiser state and last the step. The
+    /// weights are written by burn in place, so `state.json` is removed before they are and
+    /// written (atomically) after: a run killed while saving never looks resumable with
+    /// half-written weights; it resumes from a complete checkpoint or starts afresh.
+    pub fn save(&mut self, dir: &Path) -> Result<(), ModelError> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-        write_json(&dir.join(RunFiles::CONFIG), &self.config)?;
-        self.templates.save(&dir.join(RunFiles::TEMPLATES))?;
-        if let Some(pca) = &self.pca {
-            write_json(&dir.join(RunFiles::PCA), pca)?;
+        let state = dir.join(RunFiles::STATE);
+        if state.exists() {
+            std::fs::remove_file(&state).map_err(io_err(&state))?;
         }
-        if let Some(joints) = &self.joints {
-            write_json(&dir.join(RunFiles::JOINTS), joints)?;
+        if self.run_dir.as_deref() != Some(dir) {
+            write_json(&dir.join(RunFiles::CONFIG), &self.config)?;
+            self.templates.save(&dir.join(RunFiles::TEMPLATES))?;
+            if let Some(pca) = &self.pca {
+                write_json(&dir.join(RunFiles::PCA), pca)?;
+            }
+            if let Some(joints) = &self.joints {
+                write_json(&dir.join(RunFiles::JOINTS), joints)?;
+            }
         }
         let model_path = dir.join(RunFiles::MODEL);
         self.model
@@ -184,7 +196,9 @@ impl Trainer {
             .map_err(|e| ModelError::Record { path: model_path, reason: e.to_string() })?;
         let optim_path = dir.join(RunFiles::OPTIMIZER);
         self.optimizer.save(&optim_path).map_err(|e| ModelError::Record { path: optim_path, reason: e.to_string() })?;
-        write_json(&dir.join(RunFiles::STATE), &TrainState { step: self.step })
+        write_json(&state, &TrainState { step: self.step })?;
+        self.run_dir = Some(dir.to_path_buf());
+        Ok(())
     }
 
     /// Whether `dir` holds a complete checkpoint to resume.
@@ -205,6 +219,7 @@ impl Trainer {
             .load(&optim_path)
             .map_err(|e| ModelError::Record { path: optim_path, reason: e.to_string() })?;
         trainer.step = state.step;
+        trainer.run_dir = Some(dir.to_path_buf());
         Ok(trainer)
     }
 

@@ -9,7 +9,7 @@ use synthgen_model::loss::{Batch, Cameras};
 use synthgen_model::model::{GraphormerConfig, HandNet, ModelConfig};
 use synthgen_model::template::testmesh::{mirrored, tube};
 use synthgen_model::template::{SpectralFilter, TemplateConfig, TemplateSet};
-use synthgen_model::train::{MetricsLog, TrainConfig, TrainedRun, Trainer};
+use synthgen_model::train::{MetricsLog, RunFiles, TrainConfig, TrainedRun, Trainer};
 use synthgen_model::transformer::EncoderConfig;
 
 fn template_config(filter: SpectralFilter) -> TemplateConfig {
@@ -156,9 +156,18 @@ fn checkpoint_save_then_load_gives_identical_outputs() {
         let after = loaded.model.forward(b.images.clone()).into_data().try_into_vec::<f32>().unwrap();
         assert_eq!(before, after);
 
-        let resumed = Trainer::resume(dir.path(), &device).unwrap();
+        let mut resumed = Trainer::resume(dir.path(), &device).unwrap();
         assert_eq!(resumed.step, 2);
         assert_eq!(resumed.predict(b.images.clone()).into_data().try_into_vec::<f32>().unwrap(), before);
+
+        // Checkpointing a resumed run replaces the weights and the step, not the run's
+        // constant files (each write is a rename, so a rewritten file has a new inode).
+        let inode = |name: &str| std::os::unix::fs::MetadataExt::ino(&std::fs::metadata(dir.path().join(name)).unwrap());
+        let constants = [RunFiles::CONFIG, RunFiles::TEMPLATES].map(inode);
+        resumed.step(&b);
+        resumed.save(dir.path()).unwrap();
+        assert_eq!([RunFiles::CONFIG, RunFiles::TEMPLATES].map(inode), constants);
+        assert_eq!(Trainer::resume(dir.path(), &device).unwrap().step, 3);
     }
     let log = std::fs::read_to_string(dir.path().join("metrics.jsonl")).unwrap();
     assert_eq!(log.lines().count(), 4);

@@ -340,7 +340,7 @@ fn train(args: TrainArgs, device: &Device) -> Result<()> {
     let bar = ProgressBar::new(args.steps);
     bar.set_style(ProgressStyle::with_template("training [{bar:40}] {pos}/{len} steps {per_sec} eta {eta} {msg}").expect("valid template"));
     bar.set_position(trainer.step);
-    let checkpoint = |trainer: &Trainer| -> Result<()> {
+    let checkpoint = |trainer: &mut Trainer| -> Result<()> {
         trainer.save(&args.out)?;
         plot_loss_curve(&read_metrics(&args.out)?, &args.out.join(RunFiles::LOSS_CURVE))?;
         Ok(())
@@ -355,8 +355,8 @@ fn train(args: TrainArgs, device: &Device) -> Result<()> {
             log.append(&metrics)?;
             bar.set_position(trainer.step);
             bar.set_message(format!("loss {:.4}", metrics.loss));
-            if trainer.step % args.checkpoint_every == 0 || trainer.step >= args.steps {
-                checkpoint(&trainer)?;
+            if trainer.step % args.checkpoint_every == 0 {
+                checkpoint(&mut trainer)?;
             }
             if trainer.step >= args.steps {
                 break;
@@ -366,7 +366,9 @@ fn train(args: TrainArgs, device: &Device) -> Result<()> {
             bail!("{} has no samples to train on", args.data.display());
         }
     }
-    checkpoint(&trainer)?;
+    if trainer.step % args.checkpoint_every != 0 || !Trainer::has_checkpoint(&args.out) {
+        checkpoint(&mut trainer)?;
+    }
     bar.finish();
     Ok(())
 }
