@@ -4,11 +4,14 @@
 //! ```text
 //! cargo bench -p synthgen --no-default-features --bench refine_hands -- [--meshes 200] [--pairs 50] [--seed 0]
 //!     [--iterations 100] [--collision-weight 3] [--push-fraction 0.5]
+//!     [--extra-flexion 20] [--overflex 1.2,1.6]
 //! ```
 //!
 //! Self-penetration: the right hand in a key pose drawn at random, with every finger and
-//! thumb joint flexed 20° further and then by a factor in [1.2, 1.6], mostly past its limit,
-//! so that fingertips cut into the palm and into each other. Hand–hand: the right hand in one
+//! thumb joint flexed `--extra-flexion` degrees further and then by a factor drawn from
+//! `--overflex`, mostly past its limit, so that fingertips cut into the palm and into each
+//! other (the defaults give packed fists, deeper than the paper's network predictions;
+//! `--extra-flexion 0 --overflex 1.0,1.3` gives milder contacts). Hand–hand: the right hand in one
 //! key pose and the mirrored left hand in another, pushed into each other by 0.5–2 cm.
 //! Only meshes that penetrate before refinement are counted. Refinement is timed alone
 //! (no volumes in its report); metrics use 0.5 cm voxels (the paper's) and 0.1 cm.
@@ -28,6 +31,8 @@ struct Totals {
     name: &'static str,
     count: usize,
     resolved: usize,
+    /// Meshes whose maximum penetration fell by at least 95 %.
+    reduced_95: usize,
     depth: [f64; 2],
     volume: [[f64; 2]; 2],
     seconds: f64,
@@ -39,7 +44,7 @@ struct Totals {
 
 impl Totals {
     fn new(name: &'static str) -> Self {
-        Totals { name, count: 0, resolved: 0, depth: [0.0; 2], volume: [[0.0; 2]; 2], seconds: 0.0, edge_change: 0.0, max_edge_change: 0.0, worst_after_mm: 0.0 }
+        Totals { name, count: 0, resolved: 0, reduced_95: 0, depth: [0.0; 2], volume: [[0.0; 2]; 2], seconds: 0.0, edge_change: 0.0, max_edge_change: 0.0, worst_after_mm: 0.0 }
     }
 
     fn add(&mut self, meshes: Vec<TriMesh>, config: &RefineConfig) -> Result<()> {
@@ -54,6 +59,7 @@ impl Totals {
         let after = CollisionMetrics::measure(&refined, &DEFAULT_VOXEL_SIZES)?;
         self.count += 1;
         self.resolved += usize::from(report.converged);
+        self.reduced_95 += usize::from(after.max_depth_mm() <= 0.05 * before.max_depth_mm());
         for (i, m) in [&before, &after].into_iter().enumerate() {
             self.depth[i] += m.max_depth_mm();
             for v in 0..2 {
@@ -70,12 +76,13 @@ impl Totals {
     fn print(&self) {
         let n = self.count.max(1) as f64;
         println!(
-            "{}: {} penetrating meshes, {} fully resolved; mean max penetration {:.2} → {:.3} mm (worst after {:.3}); \
+            "{}: {} penetrating meshes, {} fully resolved, {} with ≥ 95 % of their depth removed; mean max penetration {:.2} → {:.3} mm (worst after {:.3}); \
              mean volume {:.3} → {:.4} cm³ at 0.5 cm voxels, {:.3} → {:.4} cm³ at 0.1 cm; \
              mean |edge length change| {:.2} % (largest {:.0} %); refine {:.2} s per mesh",
             self.name,
             self.count,
             self.resolved,
+            self.reduced_95,
             self.depth[0] / n,
             self.depth[1] / n,
             self.worst_after_mm,
@@ -103,6 +110,7 @@ fn edge_change(before: &[TriMesh], after: &[TriMesh]) -> (f64, f64) {
 
 fn main() -> Result<()> {
     let (mut meshes, mut pairs, mut seed) = (200usize, 50usize, 0u64);
+    let (mut extra_flexion, mut overflex) = (20.0f64, 1.2f64..1.6);
     // Refinement timed alone: no volumes in its own report.
     let mut config = RefineConfig { voxel_sizes: Vec::new(), ..RefineConfig::default() };
     let mut args = std::env::args().skip(1);
@@ -114,8 +122,17 @@ fn main() -> Result<()> {
             "--iterations" => config.max_iterations = args.next().context("--iterations N")?.parse()?,
             "--collision-weight" => config.collision_weight = args.next().context("--collision-weight W")?.parse()?,
             "--push-fraction" => config.push_fraction = args.next().context("--push-fraction F")?.parse()?,
+            "--extra-flexion" => extra_flexion = args.next().context("--extra-flexion DEGREES")?.parse()?,
+            "--overflex" => {
+                let range = args.next().context("--overflex LO,HI")?;
+                let (lo, hi) = range.split_once(',').with_context(|| format!("--overflex {range}: expected LO,HI"))?;
+                overflex = lo.parse()?..hi.parse()?;
+                anyhow::ensure!(overflex.start < overflex.end, "--overflex {range}: expected LO < HI");
+            }
             "--bench" => {}
-            other => anyhow::bail!("unknown argument {other}; expected --meshes, --pairs, --seed, --iterations, --collision-weight, --push-fraction"),
+            other => anyhow::bail!(
+                "unknown argument {other}; expected --meshes, --pairs, --seed, --iterations, --collision-weight, --push-fraction, --extra-flexion, --overflex"
+            ),
         }
     }
     let right = HandAsset::default_hand(HandSide::Right)?;
@@ -131,10 +148,10 @@ fn main() -> Result<()> {
     let mut single = Totals::new("self-penetration");
     for _ in 0..meshes {
         let mut pose = poses[rng.random_range(0..poses.len())].clone();
-        let factor = rng.random_range(1.2..1.6);
+        let factor = rng.random_range(overflex.clone());
         for (b, joint) in pose.joints.iter_mut().enumerate() {
             if BONE_NAMES[b].starts_with("finger") {
-                joint.flexion = (joint.flexion.max(0.0) + 20.0) * factor;
+                joint.flexion = (joint.flexion.max(0.0) + extra_flexion) * factor;
             }
         }
         single.add(vec![mesh(&right, &pose, Isometry3::identity())], &config)?;

@@ -1,9 +1,11 @@
 //! Refinement on the real hand: a finger bent past its joint limits until its
-//! tip is sunk into the palm, as a network's prediction can be.
+//! tip is sunk into the palm, as a network's prediction can be, and two hands
+//! pushed into each other by a known offset.
 
 use handmesh::metrics::{edge_strains, CollisionMetrics};
 use handmesh::{refine, RefineConfig, TriMesh};
-use synthgen::assets::skinning::Shape;
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use synthgen::assets::skinning::{Pose, Shape};
 use synthgen::assets::{HandAsset, HandSide, BONE_NAMES};
 use synthgen::poses::KeyPose;
 
@@ -15,7 +17,12 @@ fn bent_finger(hand: &HandAsset, finger: &str, flexion: [f64; 3]) -> TriMesh {
         let bone = BONE_NAMES.iter().position(|&b| b == format!("{finger}-{}", k + 1)).expect("finger bone");
         pose.joints[bone].flexion = angle;
     }
-    TriMesh::new(hand.pose(&pose.pose(hand), &Shape::default()).vertices, hand.mesh.triangles.clone())
+    posed(hand, &pose.pose(hand))
+}
+
+/// `hand`'s mesh in `pose` (root included), at the template's shape.
+fn posed(hand: &HandAsset, pose: &Pose) -> TriMesh {
+    TriMesh::new(hand.pose(pose, &Shape::default()).vertices, hand.mesh.triangles.clone())
 }
 
 /// Mean and largest relative change of edge length between two poses of one mesh.
@@ -44,4 +51,58 @@ fn refinement_pulls_an_index_fingertip_out_of_the_palm() {
 
     let (mean, max) = edge_change(&input, &meshes[0]);
     assert!(mean < 0.02, "mean edge change {mean}, largest {max}");
+}
+
+#[test]
+fn refinement_separates_two_flat_hands_mirrored_into_each_other_by_a_known_offset() {
+    let (right, left) = (HandAsset::default_hand(HandSide::Right).unwrap(), HandAsset::default_hand(HandSide::Left).unwrap());
+    let flat = KeyPose::flat("flat");
+    let r = right.pose(&flat.pose(&right), &Shape::default());
+    // The palm's normal from the wrist and the index and little knuckles, signed
+    // towards where a flexed finger goes, made perpendicular to the forearm: along
+    // the palm normal itself the forearm's cut rim (a sharp edge) sticks out
+    // furthest, here the thumb's pad does.
+    let point = |k: [f32; 3]| Vector3::new(f64::from(k[0]), f64::from(k[1]), f64::from(k[2]));
+    let [wrist, index, little] = [0, 5, 17].map(|k| point(r.keypoints[k]));
+    let mut n = (index - wrist).cross(&(little - wrist)).normalize();
+    let mut bent = flat.clone();
+    bent.joints[BONE_NAMES.iter().position(|&b| b == "finger3-1").unwrap()].flexion = 60.0;
+    if n.dot(&(point(right.pose(&bent.pose(&right), &Shape::default()).keypoints[12]) - point(r.keypoints[12]))) < 0.0 {
+        n = -n;
+    }
+    let axis = (wrist - r.bones[0].translation.vector).normalize();
+    n = (n - n.dot(&axis) * axis).normalize();
+    // The left hand is the right one mirrored in x (its flat pose included), so
+    // reflecting it back in x and then in the plane n·x = d puts the mirror image
+    // of the right hand on the far side of that plane, as a rigid motion. With d
+    // `offset`/2 below the right hand's extreme h along n, the two hands overlap
+    // by `offset` along n: the left one reaches down to h − offset.
+    let input_right = TriMesh::new(r.vertices, right.mesh.triangles.clone());
+    let extent = |m: &TriMesh, s: f64| m.positions.iter().map(|&p| s * n.dot(&point(p))).fold(f64::MIN, f64::max);
+    let h = extent(&input_right, 1.0);
+    let offset = 0.006;
+    let d = h - offset / 2.0;
+    let reflect = Matrix3::identity() - 2.0 * n * n.transpose();
+    let rotation = Rotation3::from_matrix_unchecked(reflect * Matrix3::from_diagonal(&Vector3::new(-1.0, 1.0, 1.0)));
+    let mut pose = flat.pose(&left);
+    pose.root = Isometry3::from_parts(Translation3::from(2.0 * d * n), UnitQuaternion::from_rotation_matrix(&rotation));
+    let input = [posed(&left, &pose), input_right];
+    assert!((-extent(&input[0], -1.0) - (h - offset)).abs() < 1e-5, "the left hand reaches down to h − offset");
+
+    let mut meshes = input.clone();
+    let report = refine(&mut meshes, &RefineConfig { voxel_sizes: vec![0.001], ..RefineConfig::default() }).unwrap();
+    // No vertex can be deeper than the overlap (the plane at the other hand's
+    // extreme is outside it); at a rounded extreme, as for two spheres, the
+    // extreme itself is nearly `offset` deep.
+    let before = report.before.max_depth_mm();
+    eprintln!("before: {}\nafter ({} iterations): {}", report.before, report.iterations, report.after);
+    assert!(before <= 1e3 * offset + 0.01 && before >= 0.5e3 * offset, "max depth {before} mm for a {offset} m overlap");
+    let volume = |m: &CollisionMetrics| m.pairs[0].volumes[0].volume_cm3;
+    assert!(volume(&report.before) > 0.0, "{}", report.before);
+    assert!(report.after.max_depth_mm() <= 0.05 * before, "max depth {before} → {} mm", report.after.max_depth_mm());
+    assert!(volume(&report.after) <= 0.05 * volume(&report.before), "{}", report.after);
+    for (a, b) in input.iter().zip(&meshes) {
+        let (mean, max) = edge_change(a, b);
+        assert!(mean < 0.02, "mean edge change {mean}, largest {max}");
+    }
 }
