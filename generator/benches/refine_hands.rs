@@ -10,8 +10,9 @@
 //! Self-penetration: the right hand in a key pose drawn at random, with every finger and
 //! thumb joint flexed `--extra-flexion` degrees further and then by a factor drawn from
 //! `--overflex`, mostly past its limit, so that fingertips cut into the palm and into each
-//! other (the defaults give packed fists, deeper than the paper's network predictions;
-//! `--extra-flexion 0 --overflex 1.0,1.3` gives milder contacts). Hand–hand: the right hand in one
+//! other. The defaults give packed fists (about 9 mm deep), deeper than the paper's network
+//! predictions; `--extra-flexion 10 --overflex 1.0,1.4` starts near the paper's 5 mm and
+//! `--extra-flexion 0 --overflex 1.0,1.3` gives mild contacts (about 1 mm). Hand–hand: the right hand in one
 //! key pose and the mirrored left hand in another, pushed into each other by 0.5–2 cm.
 //! Only meshes that penetrate before refinement are counted. Refinement is timed alone
 //! (no volumes in its report); metrics use 0.5 cm voxels (the paper's) and 0.1 cm.
@@ -74,7 +75,11 @@ impl Totals {
     }
 
     fn print(&self) {
-        let n = self.count.max(1) as f64;
+        if self.count == 0 {
+            println!("{}: no penetrating meshes", self.name);
+            return;
+        }
+        let n = self.count as f64;
         println!(
             "{}: {} penetrating meshes, {} fully resolved, {} with ≥ 95 % of their depth removed; mean max penetration {:.2} → {:.3} mm (worst after {:.3}); \
              mean volume {:.3} → {:.4} cm³ at 0.5 cm voxels, {:.3} → {:.4} cm³ at 0.1 cm; \
