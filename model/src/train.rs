@@ -121,9 +121,9 @@ pub struct Trainer {
     joints: Option<JointRegressor>,
     device: Device,
     pub step: u64,
-    /// The run directory this trainer was resumed from or last saved to: its constant
-    /// files are already there.
-    run_dir: Option<PathBuf>,
+    /// The run directory this trainer was resumed from or last saved to, and the step saved
+    /// there: the directory already holds the run's constant files.
+    saved: Option<(PathBuf, u64)>,
 }
 
 impl Trainer {
@@ -149,7 +149,7 @@ impl Trainer {
             joints,
             device,
             step: 0,
-            run_dir: None,
+            saved: None,
         })
     }
 
@@ -168,18 +168,19 @@ impl Trainer {
     }
 
     /// Writes a checkpoint into `dir`: unless this trainer was resumed from or saved to `dir`
-    /// before, `config.json`, the templates and (where there are) the PCA model and the joint
-    /// regressor, which stay the same for the whole run; on every save the weights, the optimiser state and last the step. The
-    /// weights are written by burn in place, so `state.json` is removed before they are and
-    /// written (atomically) after: a run killed while saving never looks resumable with
-    /// half-written weights; it resumes from a complete checkpoint or starts afresh.
+    /// before, `config.json`, the templates and (where there are) the PCA model and the
+    /// joint regressor, which stay the same for the whole run; on every save the weights,
+    /// the optimiser state and last the step. The weights are written by burn in place, so
+    /// `state.json` is removed before they are and written (atomically) after: a run killed
+    /// while saving never looks resumable with half-written weights; it resumes from a
+    /// complete checkpoint or starts afresh.
     pub fn save(&mut self, dir: &Path) -> Result<(), ModelError> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         let state = dir.join(RunFiles::STATE);
         if state.exists() {
             std::fs::remove_file(&state).map_err(io_err(&state))?;
         }
-        if self.run_dir.as_deref() != Some(dir) {
+        if self.saved.as_ref().is_none_or(|(saved, _)| saved != dir) {
             write_json(&dir.join(RunFiles::CONFIG), &self.config)?;
             self.templates.save(&dir.join(RunFiles::TEMPLATES))?;
             if let Some(pca) = &self.pca {
@@ -197,8 +198,14 @@ impl Trainer {
         let optim_path = dir.join(RunFiles::OPTIMIZER);
         self.optimizer.save(&optim_path).map_err(|e| ModelError::Record { path: optim_path, reason: e.to_string() })?;
         write_json(&state, &TrainState { step: self.step })?;
-        self.run_dir = Some(dir.to_path_buf());
+        self.saved = Some((dir.to_path_buf(), self.step));
         Ok(())
+    }
+
+    /// Whether `dir` holds this trainer's current step (it was saved or resumed there since
+    /// its last optimisation step).
+    pub fn is_saved_in(&self, dir: &Path) -> bool {
+        self.saved.as_ref().is_some_and(|(saved, step)| saved == dir && *step == self.step)
     }
 
     /// Whether `dir` holds a complete checkpoint to resume.
@@ -219,7 +226,7 @@ impl Trainer {
             .load(&optim_path)
             .map_err(|e| ModelError::Record { path: optim_path, reason: e.to_string() })?;
         trainer.step = state.step;
-        trainer.run_dir = Some(dir.to_path_buf());
+        trainer.saved = Some((dir.to_path_buf(), state.step));
         Ok(trainer)
     }
 

@@ -164,8 +164,11 @@ fn checkpoint_save_then_load_gives_identical_outputs() {
         // constant files (each write is a rename, so a rewritten file has a new inode).
         let inode = |name: &str| std::os::unix::fs::MetadataExt::ino(&std::fs::metadata(dir.path().join(name)).unwrap());
         let constants = [RunFiles::CONFIG, RunFiles::TEMPLATES].map(inode);
+        assert!(resumed.is_saved_in(dir.path()));
         resumed.step(&b);
+        assert!(!resumed.is_saved_in(dir.path()), "step 3 is not saved yet");
         resumed.save(dir.path()).unwrap();
+        assert!(resumed.is_saved_in(dir.path()) && !resumed.is_saved_in(&dir.path().join("other")));
         assert_eq!([RunFiles::CONFIG, RunFiles::TEMPLATES].map(inode), constants);
         assert_eq!(Trainer::resume(dir.path(), &device).unwrap().step, 3);
     }

@@ -366,7 +366,7 @@ fn train(args: TrainArgs, device: &Device) -> Result<()> {
             bail!("{} has no samples to train on", args.data.display());
         }
     }
-    if trainer.step % args.checkpoint_every != 0 || !Trainer::has_checkpoint(&args.out) {
+    if !trainer.is_saved_in(&args.out) {
         checkpoint(&mut trainer)?;
     }
     bar.finish();
