@@ -40,12 +40,28 @@ pub(crate) fn is_temp_name(name: &str) -> bool {
 pub(crate) fn persist(temp: NamedTempFile, path: &Path) -> Result<(), Error> {
     temp.as_file().sync_all().map_err(|e| Error::io(temp.path(), e))?;
     temp.persist(path).map_err(|e| Error::io(path, e.error))?;
+    sync_dir(path)
+}
+
+/// Fsyncs the finished file `from` and renames it to `to` durably: for files written in
+/// place under a name of their own (a resumable download's partial file) rather than through
+/// [`write_atomic`].
+pub fn rename_durably(from: &Path, to: &Path) -> Result<(), Error> {
+    File::open(from).and_then(|f| f.sync_all()).map_err(|e| Error::io(from, e))?;
+    std::fs::rename(from, to).map_err(|e| Error::io(to, e))?;
+    sync_dir(to)
+}
+
+/// Makes a rename into `path`'s directory durable: it is only once the directory entry is on
+/// disk.
+fn sync_dir(path: &Path) -> Result<(), Error> {
     #[cfg(unix)]
     {
-        // The rename is durable only once the directory entry is on disk.
         let dir = parent_dir(path);
         File::open(dir).and_then(|d| d.sync_all()).map_err(|e| Error::io(dir, e))?;
     }
+    #[cfg(not(unix))]
+    let _ = path;
     Ok(())
 }
 

@@ -31,7 +31,7 @@ pub mod verify;
 
 pub use codec::{DepthMap, HandPoints, HandTriangles, HANDS, JOINTS_PER_HAND, VERTS_PER_HAND};
 pub use error::{Error, ErrorKind, Location, Result};
-pub use fsutil::write_atomic;
+pub use fsutil::{rename_durably, write_atomic};
 pub use index::{
     build_index, write_split, IndexReport, ShardEntry, ShardIndex, INDEX_FILE, SPLITS_DIR, WIDS_KIND, WIDS_VERSION,
 };

@@ -11,6 +11,7 @@
 
 pub mod assets;
 pub mod dataset;
+pub mod download;
 pub mod labels;
 pub mod motion;
 pub mod pipeline;

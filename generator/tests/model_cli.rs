@@ -82,23 +82,26 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
 
     let report: serde_json::Value = serde_json::from_str(&synthgen(&["model", "eval", "--batch-size", "3", "--data"], &[&data, Path::new("--run"), &run])).unwrap();
     assert_eq!(report["samples"], 4);
-    for field in ["mpve_mm", "pa_mpvpe_mm", "mpjpe_mm"] {
-        let value = report[field].as_f64().unwrap_or(f64::NAN);
-        assert!(value.is_finite() && value > 0.0, "{field}: {report}");
+    assert_eq!(report["frame"], "rig", "{report}");
+    for metrics in [&report, &report["mean_mesh"]] {
+        for field in ["mpve_mm", "mpve_left_mm", "mpve_right_mm", "pa_mpvpe_mm", "mpjpe_mm"] {
+            let value = metrics[field].as_f64().unwrap_or(f64::NAN);
+            assert!(value.is_finite() && value > 0.0, "{field}: {report}");
+        }
     }
     assert!(report.get("refined").is_none(), "{report}");
     let curve = image::open(run.join("loss.png")).unwrap();
     assert_eq!((curve.width(), curve.height()), (960, 540));
 
-    // The untrained network's meshes are crumpled and half a metre wide: `--refine` leaves
-    // them out and says so (refinement of real predictions: the model crate's tests).
+    // Three steps from the mean mesh: hand-sized meshes, which `--refine` refines and measures.
     let refined: serde_json::Value = serde_json::from_str(&synthgen(
-        &["model", "eval", "--limit", "2", "--refine", "--data"],
+        &["model", "eval", "--limit", "1", "--refine", "--refine-iterations", "5", "--voxel-cm", "0.5", "--data"],
         &[&data, Path::new("--run"), &run],
     ))
     .unwrap();
-    assert_eq!(refined["samples"], 2);
-    assert_eq!(refined["refined"]["skipped"], 2, "{refined}");
+    assert_eq!(refined["samples"], 1);
+    assert_eq!(refined["refined"]["skipped"], 0, "{refined}");
+    assert!(refined["refined"]["mpve_mm"].as_f64().is_some_and(f64::is_finite), "{refined}");
 
     // Inference from the first sample's two camera images.
     let mut reader = dataset_spec::ShardReader::open(&dataset_spec::shard_path(&data, 0)).unwrap();
@@ -108,7 +111,7 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
         sample.rgb(c as u8).unwrap().save(path).unwrap();
     }
     let obj = dir.path().join("hands.obj");
-    synthgen(&["model", "infer", "--refine", "--run"], &[&run, Path::new("--images"), &images[0], &images[1], Path::new("--out"), &obj]);
+    synthgen(&["model", "infer", "--refine", "--refine-iterations", "5", "--run"], &[&run, Path::new("--images"), &images[0], &images[1], Path::new("--out"), &obj]);
     let text = std::fs::read_to_string(&obj).unwrap();
     let objects: Vec<&str> = text.lines().filter(|l| l.starts_with("o ")).collect();
     assert_eq!(objects, ["o left", "o right"]);
@@ -117,4 +120,15 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
     // The right hand's faces index its own vertices, after the left hand's 4023.
     let right_faces: Vec<u32> = text.lines().skip_while(|l| *l != "o right").filter_map(|l| l.strip_prefix("f ")).flat_map(|f| f.split(' ').map(|i| i.parse::<u32>().unwrap())).collect();
     assert!(right_faces.iter().all(|&i| (4024..=8046).contains(&i)), "right-hand faces outside 4024..=8046");
+
+    // A run from before the rig frame (its state.json has no format) is refused, saying why
+    // and what to do, by every command that reads runs.
+    std::fs::write(run.join("state.json"), r#"{"step": 3}"#).unwrap();
+    let stderr = synthgen_fails(&["model", "eval", "--data"], &[&data, Path::new("--run"), &run]);
+    assert!(stderr.contains("run format 1") && stderr.contains("rig frame") && stderr.contains("train a new run"), "{stderr}");
+    let stderr = synthgen_fails(&["model", "train", "--steps", "4", "--data"], &[&data, Path::new("--out"), &run]);
+    assert!(stderr.contains("run format 1"), "{stderr}");
+    // A GPU backend this binary was built without names the feature to build with.
+    let stderr = synthgen_fails(&["model", "eval", "--device", "cuda", "--data"], &[&data, Path::new("--run"), &run]);
+    assert!(stderr.contains("--features cuda"), "{stderr}");
 }

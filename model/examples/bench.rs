@@ -7,6 +7,7 @@ use std::time::Instant;
 use burn::prelude::*;
 use synthgen_model::backbone::ResNetDepth;
 use synthgen_model::fusion::FusionConfig;
+use synthgen_model::label_models::{LabelModels, MeanMesh};
 use synthgen_model::loss::{Batch, Cameras};
 use synthgen_model::model::{GraphormerConfig, ModelConfig};
 use synthgen_model::template::testmesh::{mirrored, tube};
@@ -41,7 +42,7 @@ fn main() {
             intrinsics: Tensor::from_data(TensorData::new((0..b * n).flat_map(|_| [64.0f32, 64.0, 32.0, 32.0]).collect::<Vec<_>>(), [b, n, 4]), &device),
         },
     };
-    let mut trainer = Trainer::new(config, set.clone(), None, None, &device).expect("model");
+    let mut trainer = Trainer::new(config, set.clone(), LabelModels { mean_mesh: MeanMesh::of_templates(&set), joints: None, pca: None }, &device).expect("model");
     trainer.step(&batch);
     let steps = 10;
     let start = Instant::now();

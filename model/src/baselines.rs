@@ -8,10 +8,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::backbone::{ResNet, ResNetDepth};
 use crate::decoder::VertexLinear;
-use crate::model::{check_templates, fold_views, TokenTemplate};
+use crate::label_models::MeanMesh;
+use crate::model::{base_mesh, check_templates, fold_views, TokenTemplate};
 use crate::summary::parameter_count;
 use crate::template::{TemplateConfig, TemplateSet};
-use crate::transformer::{Encoder, EncoderConfig};
+use crate::transformer::{zeroed, Encoder, EncoderConfig};
 use crate::ModelError;
 
 /// How the multi-view feature maps become one global feature.
@@ -73,12 +74,16 @@ pub struct Metro {
     to_xyz: Linear,
     upsample: Vec<VertexLinear>,
     tokens: TokenTemplate,
+    base: Tensor<3>,
     #[module(skip)]
     pooling: GlobalPooling,
 }
 
 impl Metro {
-    pub fn new(config: &MetroConfig, templates: &TemplateSet, device: &Device) -> Result<Self, ModelError> {
+    /// METRO predicting offsets from `mean`, as the Spectral Graphormer does (its last layer
+    /// starts at zero); its upsampling sizes have no template points, so those layers start
+    /// random as in METRO.
+    pub fn new(config: &MetroConfig, templates: &TemplateSet, mean: &MeanMesh, device: &Device) -> Result<Self, ModelError> {
         check_templates(&config.template, templates)?;
         let tokens = TokenTemplate::new(templates, device);
         let total = templates.hands.iter().map(|h| h.vertex_count()).sum::<usize>();
@@ -97,9 +102,10 @@ impl Metro {
         Ok(Self {
             backbone: ResNet::new(config.backbone, device),
             encoder: Encoder::new(&config.encoder, channels + 3, tokens.len(), device)?,
-            to_xyz: LinearConfig::new(last, 3).init(device),
+            to_xyz: zeroed(&LinearConfig::new(last, 3).init(device)),
             upsample,
             tokens,
+            base: base_mesh(mean, templates, device)?,
             pooling: config.pooling,
         })
     }
@@ -126,7 +132,7 @@ impl Metro {
         let feats = global.unsqueeze_dim::<3>(1).expand([b, v, c]);
         let tokens = Tensor::cat(vec![feats, self.tokens.positions(b)], 2); // [B, V', C + 3]
         let coarse = self.to_xyz.forward(self.encoder.forward(tokens)); // [B, V', 3]
-        self.upsample.iter().fold(coarse, |x, up| up.forward(x))
+        self.upsample.iter().fold(coarse, |x, up| up.forward(x)) + self.base.clone()
     }
 }
 
@@ -241,9 +247,14 @@ impl Parametric {
         let mut widths = vec![config.backbone.out_channels()];
         widths.extend(&config.hidden);
         widths.push(config.components);
+        let mut mlp: Vec<Linear> = widths.windows(2).map(|w| LinearConfig::new(w[0], w[1]).init(device)).collect();
+        // Coefficients start at zero: the untrained model predicts the PCA mean.
+        if let Some(last) = mlp.last_mut() {
+            *last = zeroed(last);
+        }
         Ok(Self {
             backbone: ResNet::new(config.backbone, device),
-            mlp: widths.windows(2).map(|w| LinearConfig::new(w[0], w[1]).init(device)).collect(),
+            mlp,
             relu: Relu::new(),
             mean: Tensor::from_data(TensorData::new(pca.mean.clone(), [d]), device),
             components: Tensor::from_data(TensorData::new(pca.components.clone(), [pca.count, d]), device),

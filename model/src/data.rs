@@ -21,8 +21,9 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use burn::prelude::*;
-use dataset_spec::{Sample, ShardIndex, ShardReader, INDEX_FILE, SPLITS_DIR};
+use dataset_spec::{HandPoints, Sample, ShardIndex, ShardReader, INDEX_FILE, SPLITS_DIR};
 use image::imageops::FilterType;
+use nalgebra::{Matrix3, Matrix4, Point3};
 
 use crate::loss::{Batch, Cameras};
 
@@ -157,16 +158,19 @@ impl Loader {
     }
 }
 
-/// One sample as the network sees it, on the host.
+/// One sample as the network sees it, on the host. Every 3D quantity is in the **rig frame**
+/// of its frame (the headset at that frame: `x_rig = head⁻¹ · x_world`), the frame the network
+/// predicts in: the world frame moves with respect to the cameras, so part of a world-frame
+/// target could not be seen in the images.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Example {
     /// `[N, 3, size, size]`, normalised.
     pub images: Vec<f32>,
-    /// `[V_left + V_right, 3]`, world frame, metres.
+    /// `[V_left + V_right, 3]`, rig frame, metres.
     pub vertices: Vec<f32>,
-    /// `[2 · 21, 3]`, the keypoints of both hands, world frame, metres.
+    /// `[2 · 21, 3]`, the keypoints of both hands, rig frame, metres.
     pub joints: Vec<f32>,
-    /// `[N, 3, 3]` row-major world → camera rotations.
+    /// `[N, 3, 3]` row-major rig → camera rotations.
     pub rotation: Vec<f32>,
     /// `[N, 3]` (metres).
     pub translation: Vec<f32>,
@@ -180,40 +184,108 @@ fn sample_error(sample: &Sample, reason: impl Into<String>) -> DataError {
     DataError::Sample { key: sample.key().to_string(), reason: reason.into() }
 }
 
+/// The part of a sample's `json` labels the network needs (SPEC.md names every field).
+#[derive(serde::Deserialize)]
+struct FrameLabels {
+    head: Matrix4Rows,
+    cameras: Vec<CameraLabels>,
+}
+
+#[derive(serde::Deserialize)]
+struct CameraLabels {
+    #[serde(rename = "K")]
+    k: [[f64; 3]; 3],
+    #[serde(rename = "T_cam_world")]
+    t_cam_world: Matrix4Rows,
+    distortion: String,
+}
+
+/// A 4×4 matrix as SPEC.md writes it: row-major rows.
+type Matrix4Rows = [[f64; 4]; 4];
+
+fn matrix(rows: &Matrix4Rows) -> Matrix4<f64> {
+    Matrix4::from_fn(|i, j| rows[i][j])
+}
+
+/// `rig → world` of a sample's labels (its `head`), checked to be a rigid pose so that its
+/// inverse is exact: `[Rᵀ, −Rᵀt]`.
+fn head_pose(sample: &Sample, head: &Matrix4Rows) -> Result<(Matrix4<f64>, Matrix4<f64>), DataError> {
+    let m = matrix(head);
+    let r = m.fixed_view::<3, 3>(0, 0).into_owned();
+    let orthonormal = (r.transpose() * r - Matrix3::identity()).amax() < 1e-5 && (r.determinant() - 1.0).abs() < 1e-5;
+    if !orthonormal || m.row(3) != Matrix4::<f64>::identity().row(3) {
+        return Err(sample_error(sample, "`head` is not a rigid 4×4 pose (orthonormal rotation, last row 0 0 0 1)"));
+    }
+    let mut inverse = Matrix4::identity();
+    inverse.fixed_view_mut::<3, 3>(0, 0).copy_from(&r.transpose());
+    inverse.fixed_view_mut::<3, 1>(0, 3).copy_from(&(-(r.transpose() * m.fixed_view::<3, 1>(0, 3))));
+    Ok((m, inverse))
+}
+
+/// A sample's 3D labels in its rig frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RigPoints {
+    pub vertices: HandPoints,
+    pub joints: HandPoints,
+}
+
+/// Vertices and keypoints of `sample` in its rig frame (without decoding any image).
+pub fn rig_points(sample: &Sample) -> Result<RigPoints, DataError> {
+    #[derive(serde::Deserialize)]
+    struct Head {
+        head: Matrix4Rows,
+    }
+    let labels: Head = sample.labels()?;
+    points_in_rig(sample, &labels.head)
+}
+
+fn points_in_rig(sample: &Sample, head: &Matrix4Rows) -> Result<RigPoints, DataError> {
+    let (_, world_to_rig) = head_pose(sample, head)?;
+    let to_rig = |points: HandPoints| -> HandPoints {
+        points.map(|hand| {
+            hand.iter()
+                .map(|p| {
+                    let q = world_to_rig.transform_point(&Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])));
+                    [q.x as f32, q.y as f32, q.z as f32]
+                })
+                .collect()
+        })
+    };
+    Ok(RigPoints { vertices: to_rig(sample.verts()?), joints: to_rig(sample.joints()?) })
+}
+
 impl Example {
-    /// The network's view of `sample` at `size × size` pixels per camera.
+    /// The network's view of `sample` at `size × size` pixels per camera, in its rig frame.
     pub fn from_sample(sample: &Sample, size: u32) -> Result<Self, DataError> {
-        let labels: serde_json::Value = sample.labels()?;
-        let cameras = labels["cameras"].as_array().ok_or_else(|| sample_error(sample, "the labels have no `cameras` list"))?;
+        let labels: FrameLabels = sample.labels()?;
+        let (rig_to_world, _) = head_pose(sample, &labels.head)?;
+        let points = points_in_rig(sample, &labels.head)?;
+        let flat = |p: &HandPoints| p.iter().flatten().flatten().copied().collect::<Vec<f32>>();
         let mut example = Example {
-            images: Vec::with_capacity(cameras.len() * 3 * (size * size) as usize),
-            vertices: sample.verts()?.iter().flatten().flatten().copied().collect(),
-            joints: sample.joints()?.iter().flatten().flatten().copied().collect(),
+            images: Vec::with_capacity(labels.cameras.len() * 3 * (size * size) as usize),
+            vertices: flat(&points.vertices),
+            joints: flat(&points.joints),
             rotation: Vec::new(),
             translation: Vec::new(),
             intrinsics: Vec::new(),
-            views: cameras.len(),
+            views: labels.cameras.len(),
             size,
         };
-        for (c, camera) in cameras.iter().enumerate() {
-            let field = |name: &str| camera.get(name).ok_or_else(|| sample_error(sample, format!("camera {c} has no `{name}`")));
-            if field("distortion")?.as_str() != Some("pinhole") {
-                return Err(sample_error(sample, format!("camera {c} is {}: the reprojection loss projects pinhole cameras only", field("distortion")?)));
+        for (c, camera) in labels.cameras.iter().enumerate() {
+            if camera.distortion != "pinhole" {
+                return Err(sample_error(sample, format!("camera {c} is {}: the reprojection loss projects pinhole cameras only", camera.distortion)));
             }
-            let number = |v: &serde_json::Value| v.as_f64().ok_or_else(|| sample_error(sample, format!("camera {c}: {v} is not a number")));
-            let rows = |name: &str, n: usize| -> Result<Vec<Vec<f64>>, DataError> {
-                let m = field(name)?.as_array().filter(|r| r.len() >= n).ok_or_else(|| sample_error(sample, format!("camera {c}: `{name}` is not a matrix")))?;
-                m.iter().take(n).map(|r| r.as_array().ok_or_else(|| sample_error(sample, format!("camera {c}: `{name}` row is not a list")))?.iter().map(number).collect()).collect()
-            };
-            let (k, t) = (rows("K", 3)?, rows("T_cam_world", 3)?);
+            let k = &camera.k;
             let rgb = sample.rgb(c as u8)?;
             let (w, h) = rgb.dimensions();
-            let (sx, sy) = (size as f64 / w as f64, size as f64 / h as f64);
+            let (sx, sy) = (f64::from(size) / f64::from(w), f64::from(size) / f64::from(h));
             example.intrinsics.extend([k[0][0] * sx, k[1][1] * sy, k[0][2] * sx, k[1][2] * sy].map(|v| v as f32));
+            // x_cam = T_cam_world · head · x_rig.
+            let t = matrix(&camera.t_cam_world) * rig_to_world;
             for r in 0..3 {
-                example.rotation.extend(t[r][..3].iter().map(|&v| v as f32));
+                example.rotation.extend((0..3).map(|j| t[(r, j)] as f32));
             }
-            example.translation.extend((0..3).map(|r| t[r][3] as f32));
+            example.translation.extend((0..3).map(|r| t[(r, 3)] as f32));
             example.images.extend(network_view(&rgb, size));
         }
         Ok(example)

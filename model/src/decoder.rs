@@ -5,7 +5,7 @@ use burn::module::Param;
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 
-use crate::template::{FilterOperator, HandTemplate, Level, SpectralFilter};
+use crate::template::{interpolation_weights, FilterOperator, HandTemplate, Level, SpectralFilter};
 
 /// Applies an `n × n` operator to every channel of every sample.
 ///
@@ -119,8 +119,27 @@ pub struct VertexLinear {
 }
 
 impl VertexLinear {
+    /// Random weights (burn's default) and zero bias, for vertex sets without template
+    /// points.
     pub fn new(from: usize, to: usize, device: &Device) -> Self {
-        Self { linear: LinearConfig::new(from, to).init(device) }
+        let mut linear = LinearConfig::new(from, to).init(device);
+        linear.bias = Some(Param::from_tensor(Tensor::zeros([to], device)));
+        Self { linear }
+    }
+
+    /// Starts as the interpolation from template points `from` to `to` (no bias).
+    pub fn interpolating(from: &[[f32; 3]], to: &[[f32; 3]], device: &Device) -> Self {
+        let (n_in, n_out) = (from.len(), to.len());
+        let mut weight = vec![0f32; n_in * n_out];
+        for (t, sources) in interpolation_weights(from, to).iter().enumerate() {
+            for &(s, w) in sources {
+                weight[s as usize * n_out + t] = w;
+            }
+        }
+        let mut linear = LinearConfig::new(n_in, n_out).init(device);
+        linear.weight = Param::from_tensor(Tensor::from_data(TensorData::new(weight, [n_in, n_out]), device));
+        linear.bias = Some(Param::from_tensor(Tensor::zeros([n_out], device)));
+        Self { linear }
     }
 
     /// # Shapes
@@ -140,16 +159,17 @@ pub struct SpectralDecoder {
 
 impl SpectralDecoder {
     /// The decoder for `hand`'s template hierarchy with feature width `features` (F = 3).
+    /// Each FC layer starts as the interpolation from its level's template points to the
+    /// next's and each filter as the identity, so the untrained decoder up-samples its
+    /// coarse input smoothly (a coarse displacement field becomes the same field on the full
+    /// mesh) and training learns corrections, not the mesh structure itself.
     pub fn new(hand: &HandTemplate, filter: &SpectralFilter, features: usize, device: &Device) -> Self {
-        let mut from = hand.coarse_indices.len();
-        let mut upsample = Vec::new();
-        let mut filters = Vec::new();
-        for level in &hand.levels {
-            upsample.push(VertexLinear::new(from, level.size(), device));
-            filters.push(LevelFilter::new(level, filter, features, device));
-            from = level.size();
-        }
-        Self { upsample, filters, output: VertexLinear::new(from, hand.vertex_count(), device) }
+        let stages = hand.stage_positions();
+        let mut upsample: Vec<VertexLinear> =
+            stages.windows(2).map(|pair| VertexLinear::interpolating(&pair[0], &pair[1], device)).collect();
+        let output = upsample.pop().expect("the token template and the full mesh are stages");
+        let filters = hand.levels.iter().map(|level| LevelFilter::new(level, filter, features, device)).collect();
+        Self { upsample, filters, output }
     }
 
     /// # Shapes

@@ -23,8 +23,10 @@ pub mod baselines;
 pub mod curve;
 pub mod data;
 pub mod decoder;
+pub mod device;
 pub mod fusion;
 pub mod joints;
+pub mod label_models;
 pub mod loss;
 pub mod metrics;
 pub mod model;
@@ -49,6 +51,8 @@ pub enum ModelError {
     Config { field: &'static str, value: String, expected: &'static str },
     #[error("shared_decoder needs both hands to have the same vertex count and decoder graphs")]
     SharedDecoder,
+    #[error("the mean mesh has {len} vertices: expected {expected} (both hands' templates)")]
+    MeanMesh { len: usize, expected: usize },
     #[error("the parametric baseline needs a PCA model fitted on training meshes")]
     MissingPca,
     #[error("PCA of {samples} meshes cannot give {components} components: expected more meshes than components")]
@@ -69,6 +73,11 @@ pub enum ModelError {
     Plot { path: PathBuf, reason: String },
     #[error("refinement: {0}")]
     Refine(#[from] handmesh::penetration::CollisionError),
+    #[error(
+        "{}: written by run format {found}, this synthgen reads format {expected} (targets and predictions in the rig frame of each frame, offsets from the training mean mesh); train a new run with `synthgen model train --out NEW_DIR`",
+        dir.display()
+    )]
+    RunFormat { dir: PathBuf, found: u32, expected: u32 },
     #[error("{path}: cannot save or load weights: {reason}")]
     Record { path: PathBuf, reason: String },
     #[error(transparent)]

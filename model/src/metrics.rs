@@ -57,10 +57,9 @@ pub struct MetricSums {
     joint_samples: usize,
 }
 
-/// Metrics of a whole evaluation, in millimetres.
+/// Mesh errors of one predictor over an evaluation, in millimetres.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct EvalReport {
-    pub samples: usize,
+pub struct MeshMetrics {
     /// Mean per-vertex error over both hands.
     pub mpve_mm: f64,
     pub mpve_left_mm: f64,
@@ -69,6 +68,21 @@ pub struct EvalReport {
     pub pa_mpvpe_mm: f64,
     /// Mean per-joint error, when joints were given.
     pub mpjpe_mm: Option<f64>,
+}
+
+/// The frame every 3D metric and prediction is in: the rig (headset) frame of each frame.
+pub const FRAME: &str = "rig";
+
+/// Metrics of a whole evaluation: the network's, and beside them the trivial predictor's
+/// (the training split's mean mesh for every sample), measured by the same code.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    /// [`FRAME`].
+    pub frame: String,
+    pub samples: usize,
+    #[serde(flatten)]
+    pub network: MeshMetrics,
+    pub mean_mesh: MeshMetrics,
     /// The same after refinement, with the plausibility metrics before and after
     /// (`eval --refine`).
     #[serde(skip_serializing_if = "Option::is_none", default)]
@@ -78,9 +92,8 @@ pub struct EvalReport {
 /// Evaluation of refined predictions.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RefinedReport {
-    pub mpve_mm: f64,
-    pub pa_mpvpe_mm: f64,
-    pub mpjpe_mm: Option<f64>,
+    #[serde(flatten)]
+    pub metrics: MeshMetrics,
     /// Of the predictions as the network made them.
     pub before: PlausibilityReport,
     pub after: PlausibilityReport,
@@ -110,19 +123,22 @@ impl MetricSums {
         self.joint_samples += 1;
     }
 
+    /// Samples added.
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
     /// The averages in millimetres. Both-hand MPVE is the mean of the two hands' MPVE (equal to
     /// the plain per-vertex mean when both templates have the same vertex count).
-    pub fn report(&self) -> EvalReport {
+    pub fn metrics(&self) -> MeshMetrics {
         let s = self.samples.max(1) as f64;
         let mm = |x: f64| x / s * 1000.0;
-        EvalReport {
-            samples: self.samples,
+        MeshMetrics {
             mpve_mm: mm((self.mpve[0] + self.mpve[1]) / 2.0),
             mpve_left_mm: mm(self.mpve[0]),
             mpve_right_mm: mm(self.mpve[1]),
             pa_mpvpe_mm: mm((self.pa_mpvpe[0] + self.pa_mpvpe[1]) / 2.0),
             mpjpe_mm: (self.joint_samples > 0).then(|| self.mpjpe / self.joint_samples as f64 * 1000.0),
-            refined: None,
         }
     }
 }
@@ -197,11 +213,11 @@ mod tests {
         let pred = [[0.003, 0.0, 0.0], [0.0, 0.004, 0.0], [0.0, 0.0, 0.0], [0.0, 0.003, 0.004]];
         let mut sums = MetricSums::default();
         sums.add_vertices(&pred, &gt, 2);
-        let r = sums.report();
+        let r = sums.metrics();
         assert!((r.mpve_left_mm - 3.5).abs() < 1e-4, "{r:?}");
         assert!((r.mpve_right_mm - 2.5).abs() < 1e-4);
         assert!((r.mpve_mm - 3.0).abs() < 1e-4);
-        assert_eq!(r.samples, 1);
+        assert_eq!(sums.samples(), 1);
         assert_eq!(r.mpjpe_mm, None);
     }
 

@@ -4,11 +4,13 @@ use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::backbone::{ResNet, ResNetDepth};
-use crate::baselines::{Metro, MetroConfig, Parametric, ParametricConfig, PcaModel};
+use crate::baselines::{Metro, MetroConfig, Parametric, ParametricConfig};
 use crate::decoder::SpectralDecoder;
 use crate::fusion::{FusionConfig, SoftAttentionFusion};
+use crate::label_models::{LabelModels, MeanMesh};
 use crate::template::{TemplateConfig, TemplateSet};
 use crate::transformer::{Encoder, EncoderConfig};
+use crate::train::Freeze;
 use crate::ModelError;
 
 /// Settings of the Spectral Graphormer.
@@ -65,6 +67,15 @@ impl Default for ModelConfig {
 }
 
 impl ModelConfig {
+    /// The image backbone.
+    pub fn backbone(&self) -> ResNetDepth {
+        match self {
+            ModelConfig::SpectralGraphormer(c) => c.backbone,
+            ModelConfig::Metro(c) => c.backbone,
+            ModelConfig::Parametric(c) => c.backbone,
+        }
+    }
+
     /// The template precomputation this model needs.
     pub fn template(&self) -> &TemplateConfig {
         match self {
@@ -141,6 +152,17 @@ pub(crate) fn fold_views(images: Tensor<5>) -> Tensor<4> {
     images.reshape([b * n, c, h, w])
 }
 
+/// The mesh a network's output is an offset from, `[1, V_left + V_right, 3]`: the training
+/// split's mean mesh. With the last layer starting at zero, an untrained network predicts it
+/// exactly (the trivial baseline) and training only has to learn each frame's deviation.
+pub(crate) fn base_mesh(mean: &MeanMesh, templates: &TemplateSet, device: &Device) -> Result<Tensor<3>, ModelError> {
+    let expected: usize = templates.hands.iter().map(|h| h.vertex_count()).sum();
+    if mean.vertices.len() != expected {
+        return Err(ModelError::MeanMesh { len: mean.vertices.len(), expected });
+    }
+    Ok(Tensor::from_data(TensorData::new(mean.flat(), [1, expected, 3]), device))
+}
+
 /// The Spectral Graphormer.
 #[derive(Module, Debug)]
 pub struct SpectralGraphormer {
@@ -150,10 +172,13 @@ pub struct SpectralGraphormer {
     /// One per hand, or a single shared one.
     pub decoders: Vec<SpectralDecoder>,
     tokens: TokenTemplate,
+    base: Tensor<3>,
 }
 
 impl SpectralGraphormer {
-    pub fn new(config: &GraphormerConfig, templates: &TemplateSet, device: &Device) -> Result<Self, ModelError> {
+    /// The network on `templates`, predicting offsets from `mean`. The encoder's last block
+    /// starts at zero and the decoder as interpolation along the template hierarchy.
+    pub fn new(config: &GraphormerConfig, templates: &TemplateSet, mean: &MeanMesh, device: &Device) -> Result<Self, ModelError> {
         check_templates(&config.template, templates)?;
         let tokens = TokenTemplate::new(templates, device);
         let filter = &config.template.filter;
@@ -171,13 +196,15 @@ impl SpectralGraphormer {
         Ok(Self {
             backbone: ResNet::new(config.backbone, device),
             fusion: SoftAttentionFusion::new(&config.fusion, config.backbone.out_channels(), config.template.clusters, device),
-            encoder: Encoder::new(&config.encoder, config.fusion.channels + 3, tokens.len(), device)?,
+            encoder: Encoder::new(&config.encoder, config.fusion.channels + 3, tokens.len(), device)?.with_zero_output(),
             decoders,
             tokens,
+            base: base_mesh(mean, templates, device)?,
         })
     }
 
-    /// The coarse mesh f_c from the transformer (before the decoder).
+    /// The coarse mesh f_c from the transformer (before the decoder), as offsets from the base
+    /// mesh's coarse vertices.
     ///
     /// # Shapes
     /// `[B, N, 3, H, W]` → `[B, V', 3]`
@@ -197,7 +224,7 @@ impl SpectralGraphormer {
         let left = coarse.clone().slice([0..b, 0..split, 0..f]);
         let right = coarse.slice([0..b, split..v, 0..f]);
         let decoder = |hand: usize| &self.decoders[hand.min(self.decoders.len() - 1)];
-        Tensor::cat(vec![decoder(0).forward(left), decoder(1).forward(right)], 1)
+        Tensor::cat(vec![decoder(0).forward(left), decoder(1).forward(right)], 1) + self.base.clone()
     }
 }
 
@@ -220,21 +247,35 @@ pub enum HandNet {
 }
 
 impl HandNet {
-    /// Builds the network `config` names. The parametric baseline needs its PCA model, fitted
-    /// on training meshes ([`PcaModel::fit`]).
-    pub fn new(
-        config: &ModelConfig,
-        templates: &TemplateSet,
-        pca: Option<&PcaModel>,
-        device: &Device,
-    ) -> Result<Self, ModelError> {
+    /// Builds the network `config` names on the run's label models: the mean mesh the
+    /// output starts from, and for the parametric baseline its PCA ([`PcaModel::fit`]).
+    pub fn new(config: &ModelConfig, templates: &TemplateSet, labels: &LabelModels, device: &Device) -> Result<Self, ModelError> {
         Ok(match config {
-            ModelConfig::SpectralGraphormer(c) => HandNet::SpectralGraphormer(SpectralGraphormer::new(c, templates, device)?),
-            ModelConfig::Metro(c) => HandNet::Metro(Metro::new(c, templates, device)?),
+            ModelConfig::SpectralGraphormer(c) => {
+                HandNet::SpectralGraphormer(SpectralGraphormer::new(c, templates, &labels.mean_mesh, device)?)
+            }
+            ModelConfig::Metro(c) => HandNet::Metro(Metro::new(c, templates, &labels.mean_mesh, device)?),
             ModelConfig::Parametric(c) => {
-                HandNet::Parametric(Parametric::new(c, templates, pca.ok_or(ModelError::MissingPca)?, device)?)
+                HandNet::Parametric(Parametric::new(c, templates, labels.pca.as_ref().ok_or(ModelError::MissingPca)?, device)?)
             }
         })
+    }
+
+    /// The network with the parts `freeze` names frozen (no gradients, batch norm on its
+    /// running statistics).
+    pub fn frozen(self, freeze: Freeze) -> Self {
+        match freeze {
+            Freeze::Nothing => self,
+            Freeze::Backbone => self.map_backbone(ResNet::freeze),
+            Freeze::AllButBackbone => self.freeze().map_backbone(ResNet::unfreeze),
+        }
+    }
+
+    fn map_backbone(mut self, f: impl FnOnce(ResNet) -> ResNet) -> Self {
+        let backbone = self.backbone_mut();
+        let taken = std::mem::replace(backbone, backbone.clone());
+        *backbone = f(taken);
+        self
     }
 
     /// The image backbone (e.g. to load pretrained weights into).

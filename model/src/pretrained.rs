@@ -13,7 +13,45 @@ use std::path::{Path, PathBuf};
 
 use burn::store::{ApplyResult, ModuleSnapshot, PyTorchToBurnAdapter, PytorchStore, SafetensorsStore};
 
-use crate::backbone::ResNet;
+use crate::backbone::{ResNet, ResNetDepth};
+
+/// torchvision's ImageNet weights of a ResNet, as its `models/resnet.py` publishes them
+/// (`IMAGENET1K_V1`). The file name carries the first eight hex digits of the file's SHA-256,
+/// which is what torch's `check_hash` verifies.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TorchvisionWeights {
+    pub file_name: &'static str,
+}
+
+/// Where torchvision's weights are published.
+pub const TORCHVISION_BASE_URL: &str = "https://download.pytorch.org/models/";
+
+impl TorchvisionWeights {
+    pub fn of(depth: ResNetDepth) -> Self {
+        let file_name = match depth {
+            ResNetDepth::ResNet18 => "resnet18-f37072fd.pth",
+            ResNetDepth::ResNet34 => "resnet34-b627a593.pth",
+            ResNetDepth::ResNet50 => "resnet50-0676ba61.pth",
+        };
+        Self { file_name }
+    }
+
+    /// The SHA-256 prefix from the file name (`resnet50-0676ba61.pth` → `0676ba61`).
+    pub fn sha256_prefix(&self) -> &'static str {
+        let stem = self.file_name.trim_end_matches(".pth");
+        stem.rsplit('-').next().unwrap_or(stem)
+    }
+
+    /// The download URL under `base` (torchvision's, or a mirror's).
+    pub fn url(&self, base: &str) -> String {
+        format!("{}/{}", base.trim_end_matches('/'), self.file_name)
+    }
+
+    /// Where `synthgen model fetch-weights` keeps them: `<cache>/weights/<file name>`.
+    pub fn cached_path(&self, cache: &Path) -> PathBuf {
+        cache.join("weights").join(self.file_name)
+    }
+}
 
 /// Why a weight file cannot be loaded into the backbone.
 #[derive(Debug, thiserror::Error)]

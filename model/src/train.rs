@@ -14,12 +14,12 @@ use serde::{Deserialize, Serialize};
 use handmesh::{refine, RefineConfig, TriMesh};
 use rayon::prelude::*;
 
-use crate::baselines::PcaModel;
 use crate::data::{batch, Example};
-use crate::joints::JointRegressor;
+use crate::label_models::LabelModels;
 use crate::loss::{losses, Batch, EdgeIndex, LossWeights};
-use crate::metrics::{host_points, EvalReport, MetricSums, PlausibilitySums, RefinedReport};
-use crate::model::{HandNet, ModelConfig};
+use crate::metrics::{host_points, EvalReport, MetricSums, PlausibilitySums, RefinedReport, FRAME};
+use crate::backbone::ResNetDepth;
+use crate::model::{GraphormerConfig, HandNet, ModelConfig};
 use crate::template::TemplateSet;
 use crate::ModelError;
 
@@ -35,15 +35,47 @@ pub struct TrainConfig {
     pub batch_size: usize,
     /// Side of the square network input per view (pixels): the data loader resizes to it.
     pub image_size: u32,
+    /// Parts that keep their weights (and batch-norm statistics) during training.
+    pub freeze: Freeze,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        Self { model: ModelConfig::default(), learning_rate: 1e-4, loss: LossWeights::default(), batch_size: 16, image_size: 224 }
+        Self {
+            model: ModelConfig::default(),
+            learning_rate: 1e-4,
+            loss: LossWeights::default(),
+            batch_size: 16,
+            image_size: 224,
+            freeze: Freeze::Nothing,
+        }
     }
 }
 
+/// Which parameters a run leaves untouched.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Freeze {
+    /// Everything trains.
+    #[default]
+    Nothing,
+    /// The image backbone keeps its (pretrained) weights and statistics.
+    Backbone,
+    /// Only the backbone trains: the paper's synthetic-to-real fine-tuning, where a network
+    /// trained on synthetic data adapts its image features to real images.
+    AllButBackbone,
+}
+
 impl TrainConfig {
+    /// A network that trains on two CPU cores in minutes: ResNet-18 at 64 × 64, one
+    /// transformer layer per block, no dropout, batch 4.
+    pub fn cpu_small() -> Self {
+        let mut graphormer = GraphormerConfig { backbone: ResNetDepth::ResNet18, ..GraphormerConfig::default() };
+        graphormer.encoder.dropout = 0.0;
+        graphormer.encoder.blocks.iter_mut().for_each(|b| b.layers = 1);
+        Self { model: ModelConfig::SpectralGraphormer(graphormer), batch_size: 4, image_size: 64, ..Self::default() }
+    }
+
     /// Rejects settings no run can use, naming the field.
     pub fn check(&self) -> Result<(), ModelError> {
         let invalid = |field: &'static str, value: String, expected: &'static str| Err(ModelError::Config { field, value, expected });
@@ -84,6 +116,8 @@ impl RunFiles {
     pub const OPTIMIZER: &'static str = "optimizer.bpk";
     pub const STATE: &'static str = "state.json";
     pub const PCA: &'static str = "pca.json";
+    /// The training split's mean mesh, rig frame: the network's base and eval's reference.
+    pub const MEAN_MESH: &'static str = "mean_mesh.json";
     pub const METRICS: &'static str = "metrics.jsonl";
     /// The template precomputation the network was built on (so a run infers on its own).
     pub const TEMPLATES: &'static str = "templates.bin";
@@ -91,9 +125,29 @@ impl RunFiles {
     pub const LOSS_CURVE: &'static str = "loss.png";
 }
 
+/// The layout and conventions of a run directory, recorded in `state.json`. Format 2: targets,
+/// metrics and predictions in the rig frame of each frame, outputs offsets from
+/// `mean_mesh.json`. Format 1 (no field): the sequence's world frame.
+pub const RUN_FORMAT: u32 = 2;
+
 #[derive(Serialize, Deserialize)]
 struct TrainState {
     step: u64,
+    #[serde(default = "first_format")]
+    format: u32,
+}
+
+fn first_format() -> u32 {
+    1
+}
+
+/// Refuses a run directory written by another run format, saying what to do.
+fn check_format(dir: &Path) -> Result<TrainState, ModelError> {
+    let state: TrainState = read_json(&dir.join(RunFiles::STATE))?;
+    if state.format != RUN_FORMAT {
+        return Err(ModelError::RunFormat { dir: dir.to_path_buf(), found: state.format, expected: RUN_FORMAT });
+    }
+    Ok(state)
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ModelError + '_ {
@@ -117,8 +171,7 @@ pub struct Trainer {
     edges: EdgeIndex,
     pub config: TrainConfig,
     pub templates: TemplateSet,
-    pca: Option<PcaModel>,
-    joints: Option<JointRegressor>,
+    pub labels: LabelModels,
     device: Device,
     pub step: u64,
     /// The run directory this trainer was resumed from or last saved to, and the step saved
@@ -127,26 +180,19 @@ pub struct Trainer {
 }
 
 impl Trainer {
-    /// A fresh model on `device` (made autodiff here). `pca` is the parametric baseline's
-    /// shape space; `joints` the regressor that evaluation uses for MPJPE.
-    pub fn new(
-        config: TrainConfig,
-        templates: TemplateSet,
-        pca: Option<PcaModel>,
-        joints: Option<JointRegressor>,
-        device: &Device,
-    ) -> Result<Self, ModelError> {
+    /// A fresh model on `device` (made autodiff here), built on the label models fitted on
+    /// the training split ([`LabelModels::fit`]).
+    pub fn new(config: TrainConfig, templates: TemplateSet, labels: LabelModels, device: &Device) -> Result<Self, ModelError> {
         config.check()?;
         let device = device.clone().autodiff();
-        let model = HandNet::new(&config.model, &templates, pca.as_ref(), &device)?;
+        let model = HandNet::new(&config.model, &templates, &labels, &device)?.frozen(config.freeze);
         Ok(Self {
             model,
             optimizer: AdamConfig::new().init(),
             edges: EdgeIndex::new(&templates, &device),
             config,
             templates,
-            pca,
-            joints,
+            labels,
             device,
             step: 0,
             saved: None,
@@ -168,8 +214,8 @@ impl Trainer {
     }
 
     /// Writes a checkpoint into `dir`: unless this trainer was resumed from or saved to `dir`
-    /// before, `config.json`, the templates and (where there are) the PCA model and the
-    /// joint regressor, which stay the same for the whole run; on every save the weights,
+    /// before, `config.json`, the templates, the mean mesh and (where there are) the PCA model
+    /// and the joint regressor, which stay the same for the whole run; on every save the weights,
     /// the optimiser state and last the step. The weights are written by burn in place, so
     /// `state.json` is removed before they are and written (atomically) after: a run killed
     /// while saving never looks resumable with half-written weights; it resumes from a
@@ -183,10 +229,11 @@ impl Trainer {
         if self.saved.as_ref().is_none_or(|(saved, _)| saved != dir) {
             write_json(&dir.join(RunFiles::CONFIG), &self.config)?;
             self.templates.save(&dir.join(RunFiles::TEMPLATES))?;
-            if let Some(pca) = &self.pca {
+            write_json(&dir.join(RunFiles::MEAN_MESH), &self.labels.mean_mesh)?;
+            if let Some(pca) = &self.labels.pca {
                 write_json(&dir.join(RunFiles::PCA), pca)?;
             }
-            if let Some(joints) = &self.joints {
+            if let Some(joints) = &self.labels.joints {
                 write_json(&dir.join(RunFiles::JOINTS), joints)?;
             }
         }
@@ -197,7 +244,7 @@ impl Trainer {
             .map_err(|e| ModelError::Record { path: model_path, reason: e.to_string() })?;
         let optim_path = dir.join(RunFiles::OPTIMIZER);
         self.optimizer.save(&optim_path).map_err(|e| ModelError::Record { path: optim_path, reason: e.to_string() })?;
-        write_json(&state, &TrainState { step: self.step })?;
+        write_json(&state, &TrainState { step: self.step, format: RUN_FORMAT })?;
         self.saved = Some((dir.to_path_buf(), self.step));
         Ok(())
     }
@@ -215,10 +262,10 @@ impl Trainer {
 
     /// Continues a run saved by [`Trainer::save`].
     pub fn resume(dir: &Path, device: &Device) -> Result<Self, ModelError> {
+        let state = check_format(dir)?;
         let config: TrainConfig = read_json(&dir.join(RunFiles::CONFIG))?;
-        let state: TrainState = read_json(&dir.join(RunFiles::STATE))?;
         let templates = TemplateSet::load(&dir.join(RunFiles::TEMPLATES))?;
-        let mut trainer = Self::new(config, templates, read_optional(dir, RunFiles::PCA)?, read_optional(dir, RunFiles::JOINTS)?, device)?;
+        let mut trainer = Self::new(config, templates, read_label_models(dir)?, device)?;
         trainer.model = load_weights(trainer.model, dir)?;
         let optim_path = dir.join(RunFiles::OPTIMIZER);
         trainer.optimizer = trainer
@@ -228,6 +275,12 @@ impl Trainer {
         trainer.step = state.step;
         trainer.saved = Some((dir.to_path_buf(), state.step));
         Ok(trainer)
+    }
+
+    /// The current weights in inference mode with what they were trained with, as a loaded
+    /// run directory would give them (for evaluating during training).
+    pub fn to_run(&self) -> TrainedRun {
+        TrainedRun { config: self.config.clone(), model: self.model.valid(), templates: self.templates.clone(), labels: self.labels.clone() }
     }
 
     /// Predictions of the current weights in inference mode (no dropout, running batch-norm
@@ -247,6 +300,14 @@ fn read_optional<T: for<'de> Deserialize<'de>>(dir: &Path, name: &str) -> Result
     if path.exists() { read_json(&path).map(Some) } else { Ok(None) }
 }
 
+fn read_label_models(dir: &Path) -> Result<LabelModels, ModelError> {
+    Ok(LabelModels {
+        mean_mesh: read_json(&dir.join(RunFiles::MEAN_MESH))?,
+        joints: read_optional(dir, RunFiles::JOINTS)?,
+        pca: read_optional(dir, RunFiles::PCA)?,
+    })
+}
+
 fn load_weights(model: HandNet, dir: &Path) -> Result<HandNet, ModelError> {
     let path = dir.join(RunFiles::MODEL);
     model.try_load_file(&path).map_err(|e| ModelError::Record { path, reason: e.to_string() })
@@ -258,17 +319,18 @@ pub struct TrainedRun {
     pub config: TrainConfig,
     pub model: HandNet,
     pub templates: TemplateSet,
-    pub joints: Option<JointRegressor>,
+    pub labels: LabelModels,
 }
 
 impl TrainedRun {
     pub fn load(dir: &Path, device: &Device) -> Result<Self, ModelError> {
+        check_format(dir)?;
         let config: TrainConfig = read_json(&dir.join(RunFiles::CONFIG))?;
         let templates = TemplateSet::load(&dir.join(RunFiles::TEMPLATES))?;
-        let pca: Option<PcaModel> = read_optional(dir, RunFiles::PCA)?;
-        let model = HandNet::new(&config.model, &templates, pca.as_ref(), device)?;
+        let labels = read_label_models(dir)?;
+        let model = HandNet::new(&config.model, &templates, &labels, device)?;
         let model = load_weights(model, dir)?.valid();
-        Ok(Self { config, model, templates, joints: read_optional(dir, RunFiles::JOINTS)? })
+        Ok(Self { config, model, templates, labels })
     }
 
     /// Both hands' predicted vertices for every sample of `images` (`[B, N, 3, H, W]`).
@@ -296,13 +358,18 @@ pub fn evaluate(
     mut progress: impl FnMut(usize),
 ) -> Result<EvalReport, ModelError> {
     let split = run.templates.hands[0].vertex_count();
-    let (mut sums, mut refined_sums) = (MetricSums::default(), MetricSums::default());
+    let mean_mesh = {
+        let mut both = run.labels.mean_mesh.vertices.clone();
+        let right = both.split_off(split);
+        [both, right]
+    };
+    let (mut sums, mut refined_sums, mut mean_sums) = (MetricSums::default(), MetricSums::default(), MetricSums::default());
     let (mut before, mut after) = (PlausibilitySums::default(), PlausibilitySums::default());
     let (mut resolved, mut skipped, mut refine_seconds) = (0, 0, 0.0);
     let add = |sums: &mut MetricSums, hands: &[Vec<[f32; 3]>; 2], example: &Example| {
         let predicted: Vec<[f32; 3]> = hands.iter().flatten().copied().collect();
         sums.add_vertices(&predicted, &triples(&example.vertices), split);
-        if let Some(regressor) = &run.joints {
+        if let Some(regressor) = &run.labels.joints {
             let joints: Vec<[f32; 3]> = (0..2).flat_map(|h| regressor.joints(h, &hands[h])).collect();
             sums.add_joints(&joints, &triples(&example.joints));
         }
@@ -312,6 +379,7 @@ pub fn evaluate(
         let predicted = run.predict(batch(&examples, device).images);
         for (hands, example) in predicted.iter().zip(&examples) {
             add(&mut sums, hands, example);
+            add(&mut mean_sums, &mean_mesh, example);
         }
         if let Some(config) = refine_config {
             let started = std::time::Instant::now();
@@ -335,13 +403,11 @@ pub fn evaluate(
         done += examples.len();
         progress(done);
     }
-    let mut report = sums.report();
+    let mut report =
+        EvalReport { frame: FRAME.into(), samples: sums.samples(), network: sums.metrics(), mean_mesh: mean_sums.metrics(), refined: None };
     if refine_config.is_some() {
-        let r = refined_sums.report();
         report.refined = Some(RefinedReport {
-            mpve_mm: r.mpve_mm,
-            pa_mpvpe_mm: r.pa_mpvpe_mm,
-            mpjpe_mm: r.mpjpe_mm,
+            metrics: refined_sums.metrics(),
             before: before.report(),
             after: after.report(),
             resolved,

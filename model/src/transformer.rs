@@ -6,6 +6,7 @@
 //! the next width with a linear head plus a linear residual of its input.
 
 use burn::nn::transformer::{TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput};
+use burn::module::Param;
 use burn::nn::{Dropout, DropoutConfig, Embedding, EmbeddingConfig, Linear, LinearConfig};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -118,10 +119,31 @@ impl Encoder {
         Ok(Self { blocks })
     }
 
+    /// The same encoder with its last block's head and residual set to zero, so that it
+    /// starts by outputting zeros (offsets from a base mesh). Their gradients are not zero, so
+    /// the first step already moves them and the rest of the network learns through them.
+    pub fn with_zero_output(mut self) -> Self {
+        if let Some(last) = self.blocks.last_mut() {
+            for linear in [&mut last.head, &mut last.residual] {
+                *linear = zeroed(linear);
+            }
+        }
+        self
+    }
+
     /// # Shapes
     /// `[B, T, input]` → `[B, T, out of the last block]`
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
         self.blocks.iter().fold(x, |x, b| b.forward(x))
+    }
+}
+
+/// A linear layer of the same shape with zero weights and bias.
+pub(crate) fn zeroed(linear: &Linear) -> Linear {
+    let device = linear.weight.device();
+    Linear {
+        weight: Param::from_tensor(Tensor::zeros(linear.weight.dims(), &device)),
+        bias: linear.bias.as_ref().map(|b| Param::from_tensor(Tensor::zeros(b.dims(), &device))),
     }
 }
 

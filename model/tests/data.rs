@@ -3,29 +3,48 @@
 
 use burn::prelude::*;
 use dataset_spec::{build_index, Counts, Member, RgbFormat, Sample, SampleKey, ShardWriter, VERTS_PER_HAND};
+use nalgebra::{Matrix4, Point3, Rotation3, Vector3};
 use synthgen_model::data::{batch, Example, Loader, LoaderConfig, ShardList};
 
 const W: u32 = 64;
 const H: u32 = 48;
 
-/// A sample whose cameras look down +z from x = ±3 cm, with a marked vertex 40 cm ahead; the
-/// image is mid-grey with the vertex's pixel white.
+/// A sample whose cameras look down +z from x = ±3 cm of the headset, with a marked vertex 40 cm
+/// ahead of it; the image is mid-grey. `head` is the headset's `world ← head` pose: the world
+/// vertices and `T_cam_world` are written through it, as the generator does.
 fn sample(sequence: u32, frame: u32, distortion: &str) -> Sample {
+    sample_with_head(sequence, frame, distortion, Matrix4::identity())
+}
+
+fn sample_with_head(sequence: u32, frame: u32, distortion: &str, head: Matrix4<f64>) -> Sample {
     let mut s = Sample::new(SampleKey::new(sequence, frame).unwrap());
-    let mut verts = [vec![[0.0f32, 0.0, 0.4]; VERTS_PER_HAND], vec![[0.0f32, 0.0, 0.4]; VERTS_PER_HAND]];
-    verts[1][7] = [0.05, -0.02, 0.4];
-    verts[0][0] = [sequence as f32, frame as f32, 0.4]; // names the sample in a batch
-    s.set_verts(&verts).unwrap();
+    let mut rig = [vec![[0.0f32, 0.0, 0.4]; VERTS_PER_HAND], vec![[0.0f32, 0.0, 0.4]; VERTS_PER_HAND]];
+    rig[1][7] = [0.05, -0.02, 0.4];
+    rig[0][0] = [sequence as f32, frame as f32, 0.4]; // names the sample in a batch
+    let world = rig.map(|hand| {
+        hand.iter()
+            .map(|p| {
+                let q = head.transform_point(&Point3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+                [q.x as f32, q.y as f32, q.z as f32]
+            })
+            .collect::<Vec<_>>()
+    });
+    s.set_verts(&world).unwrap();
     s.set_joints(&[vec![[0.0; 3]; 21], vec![[0.0; 3]; 21]]).unwrap();
+    let rows = |m: Matrix4<f64>| (0..4).map(|i| (0..4).map(|j| m[(i, j)]).collect::<Vec<_>>()).collect::<Vec<_>>();
     let camera = |x: f64| {
+        let cam_rig = Matrix4::new_translation(&Vector3::new(-x, 0.0, 0.0));
         serde_json::json!({
             "distortion": distortion,
             "width": W, "height": H,
             "K": [[50.0, 0.0, 32.0], [0.0, 50.0, 24.0], [0.0, 0.0, 1.0]],
-            "T_cam_world": [[1.0, 0.0, 0.0, -x], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]],
+            "T_cam_world": rows(cam_rig * head.try_inverse().unwrap()),
         })
     };
-    s.set_labels(&serde_json::json!({ "sequence": sequence, "frame": frame, "cameras": [camera(0.03), camera(-0.03)] })).unwrap();
+    s.set_labels(&serde_json::json!({
+        "sequence": sequence, "frame": frame, "head": rows(head), "cameras": [camera(0.03), camera(-0.03)],
+    }))
+    .unwrap();
     for c in 0..2 {
         s.set_rgb(c, RgbFormat::Png, &image::RgbImage::from_pixel(W, H, image::Rgb([128, 128, 128]))).unwrap();
         s.set_depth(c, &dataset_spec::DepthMap { width: W, height: H, metres: vec![0.0; (W * H) as usize] }).unwrap();
@@ -73,6 +92,25 @@ fn a_batch_holds_resized_normalised_views_and_rescaled_cameras() {
     // 64×48 image of camera 0, so (17.25, 14.333…) in the 32×32 one.
     let projected: Vec<f32> = batch.cameras.project(batch.vertices.clone()).slice([0..1, 0..1, VERTS_PER_HAND + 7..VERTS_PER_HAND + 8, 0..2]).into_data().try_into_vec::<f32>().unwrap();
     assert!((projected[0] - 17.25).abs() < 1e-4 && (projected[1] - 21.5 * 32.0 / 48.0).abs() < 1e-4, "{projected:?}");
+}
+
+#[test]
+fn examples_are_in_the_rig_frame_of_their_frame() {
+    // The headset turned 20° about y and 15° about x and moved: the world vertices and cameras
+    // move with it, the rig-frame example does not.
+    let rotation = Rotation3::from_euler_angles(0.26, 0.35, 0.0).to_homogeneous();
+    let head = Matrix4::new_translation(&Vector3::new(0.01, -0.02, 0.015)) * rotation;
+    let moved = Example::from_sample(&sample_with_head(0, 0, "pinhole", head), 32).unwrap();
+    let still = Example::from_sample(&sample(0, 0, "pinhole"), 32).unwrap();
+    let marked = 3 * (VERTS_PER_HAND + 7);
+    let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
+    assert!(close(&moved.vertices[marked..marked + 3], &[0.05, -0.02, 0.4]), "{:?}", &moved.vertices[marked..marked + 3]);
+    assert!(close(&moved.vertices, &still.vertices));
+    assert!(close(&moved.rotation, &still.rotation) && close(&moved.translation, &still.translation));
+    // A head that is not a pose is refused by name.
+    let skewed = sample_with_head(0, 0, "pinhole", Matrix4::new_nonuniform_scaling(&Vector3::new(1.0, 2.0, 1.0)));
+    let error = Example::from_sample(&skewed, 32).unwrap_err().to_string();
+    assert!(error.contains("s000000f0000") && error.contains("`head`"), "{error}");
 }
 
 #[test]

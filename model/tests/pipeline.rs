@@ -5,6 +5,7 @@ use burn::prelude::*;
 use synthgen_model::baselines::{MetroConfig, ParametricConfig, PcaModel};
 use synthgen_model::backbone::ResNetDepth;
 use synthgen_model::fusion::FusionConfig;
+use synthgen_model::label_models::{LabelModels, MeanMesh};
 use synthgen_model::loss::{Batch, Cameras};
 use synthgen_model::model::{GraphormerConfig, HandNet, ModelConfig};
 use synthgen_model::template::testmesh::{mirrored, tube};
@@ -63,6 +64,11 @@ fn batch(set: &TemplateSet, device: &Device) -> Batch {
     }
 }
 
+/// Label models with the templates as the mean mesh (the batch's hands are 40 cm away from it).
+fn labels(set: &TemplateSet, pca: Option<PcaModel>) -> LabelModels {
+    LabelModels { mean_mesh: MeanMesh::of_templates(set), joints: None, pca }
+}
+
 fn pca(set: &TemplateSet, count: usize) -> PcaModel {
     let meshes: Vec<Vec<f32>> = (0..count + 2)
         .map(|i| {
@@ -92,15 +98,15 @@ fn every_architecture_maps_views_to_both_hands_vertices() {
             components: 4,
         }),
     ];
-    let pca = pca(&set, 4);
+    let with_pca = labels(&set, Some(pca(&set, 4)));
     for config in &configs {
-        let net = HandNet::new(config, &set, Some(&pca), &device).unwrap();
+        let net = HandNet::new(config, &set, &with_pca, &device).unwrap();
         assert_eq!(net.forward(b.images.clone()).dims(), [2, 288, 3], "{config:?}");
     }
     // The fixed filters and the FC-only decoder build and run as well.
     for filter in [SpectralFilter::Gaussian { sigma: 0.5 }, SpectralFilter::Laplacian { tolerance: 1e-3 }, SpectralFilter::None] {
         let set = templates(filter.clone());
-        let net = HandNet::new(&ModelConfig::SpectralGraphormer(graphormer(filter)), &set, None, &device).unwrap();
+        let net = HandNet::new(&ModelConfig::SpectralGraphormer(graphormer(filter)), &set, &labels(&set, None), &device).unwrap();
         assert_eq!(net.forward(b.images.clone()).dims(), [2, 288, 3]);
     }
 }
@@ -115,7 +121,7 @@ fn training_on_a_fixed_batch_drives_the_loss_down_tenfold() {
         learning_rate: 1e-3,
         ..Default::default()
     };
-    let mut trainer = Trainer::new(config, set.clone(), None, None, &device).unwrap();
+    let mut trainer = Trainer::new(config, set.clone(), labels(&set, None), &device).unwrap();
     let first = trainer.step(&b).loss;
     let mut best = first;
     for _ in 0..300 {
@@ -143,7 +149,7 @@ fn checkpoint_save_then_load_gives_identical_outputs() {
         ..Default::default()
     };
     for model in [ModelConfig::SpectralGraphormer(graphormer(SpectralFilter::default())), config.model.clone()] {
-        let mut trainer = Trainer::new(TrainConfig { model, ..config.clone() }, set.clone(), Some(pca(&set, 4)), None, &device).unwrap();
+        let mut trainer = Trainer::new(TrainConfig { model, ..config.clone() }, set.clone(), labels(&set, Some(pca(&set, 4))), &device).unwrap();
         let mut log = MetricsLog::open(dir.path()).unwrap();
         for _ in 0..2 {
             log.append(&trainer.step(&b)).unwrap();

@@ -5,26 +5,28 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use burn::prelude::{Device, Tensor, TensorData};
 use clap::{Args, Subcommand, ValueEnum};
-use dataset_spec::{DatasetManifest, HandPoints, Templates};
+use dataset_spec::{DatasetManifest, Templates};
 use handmesh::{RefineConfig, TriMesh};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use synthgen_model::backbone::ResNetDepth;
 use synthgen_model::baselines::{GlobalPooling, MetroConfig, ParametricConfig, PcaModel};
 use synthgen_model::curve::plot_loss_curve;
+use synthgen_model::device::ComputeDevice;
 use synthgen_model::data::{batch, network_view, Loader, LoaderConfig, ShardList};
-use synthgen_model::joints::{HandLabels, JointRegressor};
+use synthgen_model::label_models::{LabelModels, MeanMesh};
 use synthgen_model::model::{GraphormerConfig, HandNet, ModelConfig};
-use synthgen_model::pretrained::load_torchvision;
+use synthgen_model::pretrained::{load_torchvision, TorchvisionWeights, TORCHVISION_BASE_URL};
 use synthgen_model::summary::Summary;
 use synthgen_model::template::{SpectralFilter, TemplateConfig, TemplateSet};
 use synthgen_model::train::{
-    evaluate, read_metrics, refine_prediction, MetricsLog, RunFiles, TrainConfig, TrainedRun, Trainer, REFINE_MAX_SIZE_RATIO,
+    evaluate, read_metrics, refine_prediction, Freeze, MetricsLog, RunFiles, TrainConfig, TrainedRun, Trainer, REFINE_MAX_SIZE_RATIO,
 };
 
 use synthgen::assets::obj_io::write_meshes;
+use synthgen::download::{verify, Checksum, Download, Downloader, Fetched};
 
-/// Train, evaluate and run the bundled model (CPU backend; `--features cuda` for GPUs).
+/// Train, evaluate and run the bundled model (`--device cpu|cuda|wgpu`).
 #[derive(Debug, Args)]
 pub struct ModelArgs {
     #[command(subcommand)]
@@ -53,6 +55,22 @@ enum ModelCommand {
     Eval(EvalArgs),
     /// Meshes of both hands from one image per camera, as an OBJ with objects `left` and `right`.
     Infer(InferArgs),
+    /// Download torchvision's ImageNet weights of a backbone into the user cache (verified
+    /// against the SHA-256 prefix in their file name), for `train --pretrained imagenet`.
+    FetchWeights(FetchWeightsArgs),
+}
+
+#[derive(Debug, Args)]
+struct FetchWeightsArgs {
+    #[arg(value_enum)]
+    backbone: Backbone,
+    /// Directory to keep them in (default: the user cache, where `--pretrained imagenet`
+    /// looks).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Where the files are published (a mirror's URL, or a test server's).
+    #[arg(long, default_value = TORCHVISION_BASE_URL)]
+    base_url: String,
 }
 
 /// Which network.
@@ -109,7 +127,7 @@ struct ConfigArgs {
     /// A training configuration in TOML, as `synthgen model config` prints: the network with
     /// all its settings, loss weights, learning rate, batch and image size. Replaces the
     /// network and batch flags.
-    #[arg(long, conflicts_with_all = ["architecture", "backbone", "pca_components", "batch_size", "image_size", "learning_rate"])]
+    #[arg(long, conflicts_with_all = ["architecture", "backbone", "pca_components", "batch_size", "image_size", "learning_rate", "freeze"])]
     config: Option<PathBuf>,
     #[command(flatten)]
     network: NetworkArgs,
@@ -120,6 +138,18 @@ struct ConfigArgs {
     image_size: u32,
     #[arg(long, default_value_t = 1e-4)]
     learning_rate: f64,
+    /// Parts whose weights stay as they are: `backbone` (keep pretrained image features),
+    /// `all-but-backbone` (only the backbone trains: the paper's synthetic-to-real fine-tuning
+    /// of a trained run's network on real images).
+    #[arg(long, value_enum, default_value_t = FreezeArg::Nothing)]
+    freeze: FreezeArg,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum FreezeArg {
+    Nothing,
+    Backbone,
+    AllButBackbone,
 }
 
 impl ConfigArgs {
@@ -136,9 +166,14 @@ impl ConfigArgs {
                     learning_rate: self.learning_rate,
                     batch_size: self.batch_size,
                     image_size: self.image_size,
+                    freeze: match self.freeze {
+                        FreezeArg::Nothing => Freeze::Nothing,
+                        FreezeArg::Backbone => Freeze::Backbone,
+                        FreezeArg::AllButBackbone => Freeze::AllButBackbone,
+                    },
                     ..TrainConfig::default()
                 };
-                (config, "the flags --image-size, --batch-size, --learning-rate".to_owned())
+                (config, "the flags --image-size, --batch-size, --learning-rate, --freeze".to_owned())
             }
         };
         config.check().with_context(|| format!("checking {source}"))?;
@@ -175,13 +210,46 @@ struct TrainArgs {
     /// Seed of the data order.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// torchvision ImageNet weights for the backbone (`resnet50-*.pth` or a `.safetensors`
-    /// conversion of the same state dict), loaded before the first step of a new run.
+    /// ImageNet weights for the backbone, loaded before the first step of a new run:
+    /// `imagenet` (torchvision's, from `synthgen model fetch-weights BACKBONE`), or a file
+    /// (`resnet50-*.pth` or a `.safetensors` conversion of the same state dict).
     #[arg(long)]
     pretrained: Option<PathBuf>,
     /// Labelled training samples the joint regressor (MPJPE) is fitted on.
     #[arg(long, default_value_t = 256)]
     joint_samples: usize,
+    #[command(flatten)]
+    device: DeviceArgs,
+}
+
+/// Where the network computes.
+#[derive(Debug, Args)]
+struct DeviceArgs {
+    /// `cuda` and `wgpu` need a binary built with that cargo feature
+    /// (`cargo build --release -p synthgen --features cuda`).
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    device: DeviceArg,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum DeviceArg {
+    /// burn's CPU backend (flex).
+    Cpu,
+    /// The first NVIDIA GPU.
+    Cuda,
+    /// The default GPU adapter through wgpu (Vulkan, Metal, DX12).
+    Wgpu,
+}
+
+impl DeviceArgs {
+    fn device(&self) -> Result<Device> {
+        let kind = match self.device {
+            DeviceArg::Cpu => ComputeDevice::Cpu,
+            DeviceArg::Cuda => ComputeDevice::Cuda,
+            DeviceArg::Wgpu => ComputeDevice::Wgpu,
+        };
+        Ok(kind.device()?)
+    }
 }
 
 #[derive(Debug, Args)]
@@ -219,6 +287,8 @@ struct EvalArgs {
     /// Also write the JSON report to this file.
     #[arg(long)]
     out: Option<PathBuf>,
+    #[command(flatten)]
+    device: DeviceArgs,
 }
 
 #[derive(Debug, Args)]
@@ -253,11 +323,13 @@ struct InferArgs {
     /// One RGB image per camera of the rig, in the rig's camera order.
     #[arg(long, num_args = 1.., required = true)]
     images: Vec<PathBuf>,
-    /// The OBJ to write (metres, the rig's world frame).
+    /// The OBJ to write (metres, the rig frame: the headset's, x right, y down, z forward).
     #[arg(long)]
     out: PathBuf,
     #[command(flatten)]
     refine: RefineFlags,
+    #[command(flatten)]
+    device: DeviceArgs,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -268,6 +340,19 @@ enum Backbone {
 }
 
 impl Backbone {
+    fn of(depth: ResNetDepth) -> Self {
+        match depth {
+            ResNetDepth::ResNet18 => Backbone::Resnet18,
+            ResNetDepth::ResNet34 => Backbone::Resnet34,
+            ResNetDepth::ResNet50 => Backbone::Resnet50,
+        }
+    }
+
+    /// The name on the command line.
+    fn name(self) -> String {
+        self.to_possible_value().map(|v| v.get_name().to_owned()).unwrap_or_default()
+    }
+
     fn depth(self) -> ResNetDepth {
         match self {
             Backbone::Resnet18 => ResNetDepth::ResNet18,
@@ -278,19 +363,16 @@ impl Backbone {
 }
 
 pub fn run(args: ModelArgs) -> Result<()> {
-    let device = Device::default();
     match args.command {
         ModelCommand::Summary { data, config } => {
             let config = config.resolve()?.model;
             let templates = templates(&data, config.template())?;
+            let mean_mesh = MeanMesh::of_templates(&templates);
             let pca = match &config {
-                ModelConfig::Parametric(c) => {
-                    let mean = templates.hands.iter().flat_map(|h| h.positions.iter().flatten().copied()).collect();
-                    Some(PcaModel::zeros(mean, c.components))
-                }
+                ModelConfig::Parametric(c) => Some(PcaModel::zeros(mean_mesh.flat(), c.components)),
                 _ => None,
             };
-            let net = HandNet::new(&config, &templates, pca.as_ref(), &device)?;
+            let net = HandNet::new(&config, &templates, &LabelModels { mean_mesh, joints: None, pca }, &Device::default())?;
             print!("{}", Summary::of(&net, &config).render());
             Ok(())
         }
@@ -298,14 +380,17 @@ pub fn run(args: ModelArgs) -> Result<()> {
             print!("{}", toml::to_string(&config.resolve()?).context("writing the configuration as TOML")?);
             Ok(())
         }
-        ModelCommand::Train(args) => train(args, &device),
-        ModelCommand::Eval(args) => eval(args, &device),
-        ModelCommand::Infer(args) => infer(args, &device),
+        ModelCommand::Train(args) => train(&args.device.device()?, args),
+        ModelCommand::Eval(args) => eval(&args.device.device()?, args),
+        ModelCommand::Infer(args) => infer(&args.device.device()?, args),
+        ModelCommand::FetchWeights(args) => fetch_weights(args),
     }
 }
 
-fn train(args: TrainArgs, device: &Device) -> Result<()> {
+fn train(device: &Device, args: TrainArgs) -> Result<()> {
     let config = args.config.resolve()?;
+    // Before any data is read: a missing or damaged weights file is the first thing to fix.
+    let pretrained = args.pretrained.as_deref().map(|p| pretrained_file(p, config.model.backbone())).transpose()?;
     let list = ShardList::open(&args.data, args.split.as_deref())?;
     let mut trainer = if Trainer::has_checkpoint(&args.out) {
         let trainer = Trainer::resume(&args.out, device).with_context(|| format!("resuming the run {}", args.out.display()))?;
@@ -318,9 +403,11 @@ fn train(args: TrainArgs, device: &Device) -> Result<()> {
         trainer
     } else {
         let templates = templates(&args.data, config.model.template())?;
-        let (joints, pca) = fit_label_models(&list, &config.model, args.joint_samples)?;
-        let mut trainer = Trainer::new(config, templates, pca, Some(joints), device)?;
-        if let Some(path) = &args.pretrained {
+        let labels = LabelModels::fit(&list, &config.model, args.joint_samples).context(
+            "fitting the mean mesh, the joint regressor and (parametric) the PCA on the training labels (try a smaller --pca-components)",
+        )?;
+        let mut trainer = Trainer::new(config, templates, labels, device)?;
+        if let Some(path) = &pretrained {
             let applied = load_torchvision(trainer.model.backbone_mut(), path)?;
             eprintln!("loaded {applied} backbone tensors from {}", path.display());
         }
@@ -373,31 +460,7 @@ fn train(args: TrainArgs, device: &Device) -> Result<()> {
     Ok(())
 }
 
-/// The joint regressor, from the first `joint_samples` training samples, and for the
-/// parametric baseline its PCA, from the first 25 % of them (as the paper does).
-fn fit_label_models(list: &ShardList, model: &ModelConfig, joint_samples: usize) -> Result<(JointRegressor, Option<PcaModel>)> {
-    let pca_samples = match model {
-        ModelConfig::Parametric(_) => list.samples.div_ceil(4) as usize,
-        _ => 0,
-    };
-    let mut labels: Vec<(HandPoints, HandPoints)> = Vec::new();
-    for sample in list.samples().take(joint_samples.max(pca_samples).max(1)) {
-        let sample = sample?;
-        labels.push((sample.verts()?, sample.joints()?));
-    }
-    let hand = |h: usize| labels.iter().take(joint_samples.max(1)).map(|(v, j)| HandLabels { vertices: &v[h], joints: &j[h] }).collect::<Vec<_>>();
-    let joints = JointRegressor::fit([&hand(0), &hand(1)])?;
-    let pca = match model {
-        ModelConfig::Parametric(c) => {
-            let meshes: Vec<Vec<f32>> = labels.iter().take(pca_samples).map(|(v, _)| v.iter().flatten().flatten().copied().collect()).collect();
-            Some(PcaModel::fit(&meshes, c.components).context("fitting the parametric baseline's PCA on 25 % of the training samples (try a smaller --pca-components)")?)
-        }
-        _ => None,
-    };
-    Ok((joints, pca))
-}
-
-fn eval(args: EvalArgs, device: &Device) -> Result<()> {
+fn eval(device: &Device, args: EvalArgs) -> Result<()> {
     let refine_config = args.refine.config()?;
     let run = TrainedRun::load(&args.run, device).with_context(|| format!("loading the run {}", args.run.display()))?;
     check_dataset_templates(&args.data, &run.templates, &args.run)?;
@@ -430,7 +493,7 @@ fn eval(args: EvalArgs, device: &Device) -> Result<()> {
     Ok(())
 }
 
-fn infer(args: InferArgs, device: &Device) -> Result<()> {
+fn infer(device: &Device, args: InferArgs) -> Result<()> {
     let refine_config = args.refine.config()?;
     let run = TrainedRun::load(&args.run, device).with_context(|| format!("loading the run {}", args.run.display()))?;
     let size = run.config.image_size;
@@ -459,6 +522,61 @@ fn infer(args: InferArgs, device: &Device) -> Result<()> {
     Ok(())
 }
 
+/// The user cache of synthgen (templates, weights).
+fn cache_dir() -> PathBuf {
+    dirs::cache_dir().unwrap_or_else(std::env::temp_dir).join("synthgen")
+}
+
+/// `--pretrained`: a file as given, or for `imagenet` torchvision's weights of `backbone`
+/// from the cache, verified again (a damaged file is never loaded).
+fn pretrained_file(given: &Path, backbone: ResNetDepth) -> Result<PathBuf> {
+    if given != Path::new("imagenet") {
+        return Ok(given.to_path_buf());
+    }
+    let weights = TorchvisionWeights::of(backbone);
+    let path = weights.cached_path(&cache_dir());
+    let name = Backbone::of(backbone).name();
+    if !path.exists() {
+        bail!("--pretrained imagenet: {} is not downloaded yet; run `synthgen model fetch-weights {name}` first", path.display());
+    }
+    if let Err(actual) = verify(&path, &Checksum::Sha256Prefix(weights.sha256_prefix().into()))? {
+        bail!(
+            "--pretrained imagenet: {} is damaged (SHA-256 {actual}, expected one starting {}); run `synthgen model fetch-weights {name}` again",
+            path.display(),
+            weights.sha256_prefix()
+        );
+    }
+    Ok(path)
+}
+
+fn fetch_weights(args: FetchWeightsArgs) -> Result<()> {
+    let weights = TorchvisionWeights::of(args.backbone.depth());
+    let dest = match &args.out {
+        Some(dir) => dir.join(weights.file_name),
+        None => weights.cached_path(&cache_dir()),
+    };
+    let download = Download {
+        url: weights.url(&args.base_url),
+        dest: dest.clone(),
+        checksum: Checksum::Sha256Prefix(weights.sha256_prefix().into()),
+        size: None,
+    };
+    let bar = ProgressBar::new(0);
+    bar.set_style(ProgressStyle::with_template("{msg} [{bar:40}] {bytes}/{total_bytes} {bytes_per_sec} eta {eta}").expect("valid template"));
+    bar.set_message(weights.file_name);
+    let fetched = Downloader::default().fetch(&download, &bar)?;
+    bar.finish_and_clear();
+    match fetched {
+        Fetched::Present => println!("{} is already downloaded and verified", dest.display()),
+        Fetched::Downloaded { bytes, resumed } => println!(
+            "downloaded {} ({bytes} bytes{}), SHA-256 verified",
+            dest.display(),
+            if resumed { ", resumed" } else { "" }
+        ),
+    }
+    Ok(())
+}
+
 fn template_meshes(data: &Path) -> Result<[TriMesh; 2]> {
     let manifest = DatasetManifest::read(data).with_context(|| format!("reading the dataset {}", data.display()))?;
     let meshes = Templates::read(data, &manifest.templates)?;
@@ -468,7 +586,7 @@ fn template_meshes(data: &Path) -> Result<[TriMesh; 2]> {
 /// The precomputed templates of a dataset's two template meshes, cached in the user cache.
 fn templates(data: &Path, config: &TemplateConfig) -> Result<TemplateSet> {
     let [left, right] = template_meshes(data)?;
-    let cache = dirs::cache_dir().unwrap_or_else(std::env::temp_dir).join("synthgen").join("templates");
+    let cache = cache_dir().join("templates");
     Ok(TemplateSet::load_or_compute([&left, &right], config, &cache)?)
 }
 

@@ -193,6 +193,57 @@ impl HandTemplate {
     pub fn coarse_clusters(&self) -> Vec<u32> {
         self.coarse_indices.iter().map(|&i| self.clusters[i as usize]).collect()
     }
+
+    /// Where each vertex of decoder level `level` sits on the template: the centroid of the
+    /// template vertices it stands for.
+    pub fn level_positions(&self, level: usize) -> Vec<[f32; 3]> {
+        let level = &self.levels[level];
+        let mut sums = vec![([0f64; 3], 0usize); level.size()];
+        for (p, &v) in self.positions.iter().zip(&level.assignment) {
+            let (sum, count) = &mut sums[v as usize];
+            (0..3).for_each(|k| sum[k] += f64::from(p[k]));
+            *count += 1;
+        }
+        sums.into_iter().map(|(sum, count)| sum.map(|c| (c / count.max(1) as f64) as f32)).collect()
+    }
+
+    /// Template positions of every stage of the decoder, coarse to fine: the token template,
+    /// each level, the full template.
+    pub fn stage_positions(&self) -> Vec<Vec<[f32; 3]>> {
+        let mut stages = vec![self.coarse_positions()];
+        stages.extend((0..self.levels.len()).map(|l| self.level_positions(l)));
+        stages.push(self.positions.clone());
+        stages
+    }
+}
+
+/// Sources each interpolated point takes its value from.
+pub const INTERPOLATION_NEIGHBOURS: usize = 4;
+
+/// Interpolation from points `from` to points `to` on the same template: each target gets the
+/// inverse-distance weights (summing to one) of its [`INTERPOLATION_NEIGHBOURS`] nearest
+/// sources, or weight one on a source it coincides with. As a matrix `[from, to]` it maps any
+/// signal sampled at `from` (the template itself, or a smooth displacement of it) to `to`, so a
+/// decoder initialised with it starts as up-sampling along the template hierarchy instead of
+/// random mixing. A brute-force search: a few thousand points, once per network.
+pub fn interpolation_weights(from: &[[f32; 3]], to: &[[f32; 3]]) -> Vec<Vec<(u32, f32)>> {
+    let k = INTERPOLATION_NEIGHBOURS.min(from.len());
+    to.iter()
+        .map(|t| {
+            let mut nearest: Vec<(u32, f64)> = from
+                .iter()
+                .enumerate()
+                .map(|(i, f)| (i as u32, (0..3).map(|c| f64::from(f[c] - t[c]).powi(2)).sum::<f64>().sqrt()))
+                .collect();
+            nearest.select_nth_unstable_by(k - 1, |a, b| a.1.total_cmp(&b.1));
+            nearest.truncate(k);
+            if let Some(&(i, _)) = nearest.iter().find(|(_, d)| *d < 1e-9) {
+                return vec![(i, 1.0)];
+            }
+            let total: f64 = nearest.iter().map(|(_, d)| 1.0 / d).sum();
+            nearest.into_iter().map(|(i, d)| (i, (1.0 / d / total) as f32)).collect()
+        })
+        .collect()
 }
 
 /// The precomputation for both hands (index 0 = left, 1 = right).
@@ -442,6 +493,30 @@ mod tests {
             assert!(seen.iter().all(|&s| s), "every cluster is used");
         }
         assert_eq!(set.hands[0].clusters, set.hands[1].clusters);
+    }
+
+    #[test]
+    fn interpolation_reproduces_the_template_at_every_stage() {
+        let right = tube(12, 12);
+        let set = TemplateSet::compute([&mirrored(&right), &right], &small_config()).unwrap();
+        let stages = set.hands[1].stage_positions();
+        assert_eq!(stages.iter().map(Vec::len).collect::<Vec<_>>(), [144 / 5, 20, 45, 90, 144]);
+        let distance = |a: &[f32; 3], b: &[f32; 3]| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f32>().sqrt();
+        for pair in stages.windows(2) {
+            let weights = interpolation_weights(&pair[0], &pair[1]);
+            let (mut error, mut nearest) = (0.0, 0.0);
+            for (t, w) in pair[1].iter().zip(&weights) {
+                // Weights sum to one: a constant offset of the mesh is reproduced exactly.
+                assert!((w.iter().map(|(_, w)| w).sum::<f32>() - 1.0).abs() < 1e-5);
+                let p: [f32; 3] = std::array::from_fn(|c| w.iter().map(|&(i, w)| w * pair[0][i as usize][c]).sum());
+                error += distance(&p, t);
+                nearest += pair[0].iter().map(|s| distance(s, t)).fold(f32::INFINITY, f32::min);
+            }
+            // Better on average than copying the nearest source point.
+            assert!(error < nearest, "interpolation error {error} vs nearest-source distance {nearest}");
+        }
+        // A point that is a source takes exactly its value.
+        assert_eq!(interpolation_weights(&stages[3], &stages[3][..1]), vec![vec![(0, 1.0)]]);
     }
 
     #[test]

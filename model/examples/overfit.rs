@@ -1,0 +1,90 @@
+//! Can the network memorise a handful of frames? Loads every sample of a dataset split into
+//! memory, trains on random batches of it and reports, every `--eval-every` steps, the split's
+//! MPVE in inference mode beside the mean mesh's on the same frames:
+//!
+//! `cargo run --release -p synthgen-model --example overfit -- DATASET --split train --steps 300 [--config model.toml]`
+//!
+//! The configuration file is `synthgen model config`'s TOML (default: a small CPU network).
+
+use std::path::PathBuf;
+
+use burn::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use synthgen_model::data::{batch, Example, ShardList};
+use synthgen_model::label_models::LabelModels;
+use synthgen_model::template::TemplateSet;
+use synthgen_model::train::{evaluate, StepMetrics, TrainConfig, Trainer};
+
+struct Args {
+    data: PathBuf,
+    split: Option<String>,
+    steps: u64,
+    eval_every: u64,
+    config: Option<PathBuf>,
+    seed: u64,
+}
+
+fn args() -> Args {
+    let mut args = Args { data: PathBuf::new(), split: None, steps: 300, eval_every: 50, config: None, seed: 0 };
+    let mut it = std::env::args().skip(1);
+    while let Some(a) = it.next() {
+        let mut value = || it.next().unwrap_or_else(|| panic!("{a} needs a value"));
+        match a.as_str() {
+            "--split" => args.split = Some(value()),
+            "--steps" => args.steps = value().parse().expect("--steps N"),
+            "--eval-every" => args.eval_every = value().parse().expect("--eval-every N"),
+            "--config" => args.config = Some(value().into()),
+            "--seed" => args.seed = value().parse().expect("--seed N"),
+            _ => args.data = a.into(),
+        }
+    }
+    args
+}
+
+fn main() {
+    let args = args();
+    let config: TrainConfig = match &args.config {
+        Some(path) => toml::from_str(&std::fs::read_to_string(path).expect("config file")).expect("a training configuration"),
+        None => TrainConfig::cpu_small(),
+    };
+    let device = Device::default();
+    let list = ShardList::open(&args.data, args.split.as_deref()).expect("dataset split");
+    let examples: Vec<Example> = list.samples().map(|s| Example::from_sample(&s.unwrap(), config.image_size).unwrap()).collect();
+    let manifest = dataset_spec::DatasetManifest::read(&args.data).expect("dataset.json");
+    let meshes = dataset_spec::Templates::read(&args.data, &manifest.templates).expect("templates");
+    let meshes: [handmesh::TriMesh; 2] = std::array::from_fn(|h| handmesh::TriMesh::new(meshes.verts[h].clone(), meshes.faces[h].clone()));
+    let templates = TemplateSet::compute([&meshes[0], &meshes[1]], config.model.template()).expect("templates");
+    let labels = LabelModels::fit(&list, &config.model, 256).expect("label models");
+    let batch_size = config.batch_size;
+    let mut trainer = Trainer::new(config, templates, labels, &device).expect("model");
+    let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
+    println!("{} samples", examples.len());
+    let started = std::time::Instant::now();
+    let report = |trainer: &Trainer, m: &StepMetrics| {
+        let run = trainer.to_run();
+        let r = evaluate(&run, examples.chunks(8).map(<[Example]>::to_vec), None, &device, |_| {}).expect("evaluation");
+        println!(
+            "step {:4}: loss {:.4} (3D {:.4}, 2D {:.4}, edge {:.2e})  MPVE {:.1} mm (PA {:.1})  mean mesh {:.1} mm (PA {:.1})  {:.0} s",
+            trainer.step,
+            m.loss,
+            m.vertices,
+            m.reprojection,
+            m.edge,
+            r.network.mpve_mm,
+            r.network.pa_mpvpe_mm,
+            r.mean_mesh.mpve_mm,
+            r.mean_mesh.pa_mpvpe_mm,
+            started.elapsed().as_secs_f64()
+        );
+    };
+    report(&trainer, &StepMetrics { step: 0, loss: f32::NAN, vertices: f32::NAN, reprojection: f32::NAN, edge: f32::NAN, seconds: 0.0 });
+    while trainer.step < args.steps {
+        let picked: Vec<Example> = (0..batch_size).map(|_| examples[rng.random_range(0..examples.len())].clone()).collect();
+        let metrics = trainer.step(&batch(&picked, &device));
+        if trainer.step % args.eval_every == 0 {
+            report(&trainer, &metrics);
+        }
+    }
+}
