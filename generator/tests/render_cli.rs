@@ -161,43 +161,137 @@ fn rasterise(rig: &Rig, camera: usize, labels: &FrameLabels, verts: &[Vec<[f32; 
     mask
 }
 
-fn rendered_masks_match_the_labels(extra: &[&str]) {
+/// How well one camera's pixels agree with its labels over a rendered dataset.
+#[derive(Default)]
+struct CameraAgreement {
+    /// Smallest IoU of a hand's rendered mask with its rasterised labels, over the views
+    /// where either covers more than 20 pixels; `None` when no view of it was that large.
+    worst_iou: Option<f64>,
+    /// Visible keypoints whose pixel shows a surface, and by how much (m) that surface lies
+    /// in front of the keypoint (its depth minus the rendered depth there).
+    in_front_of_visible: Vec<f64>,
+}
+
+/// Renders `frames` frames (2-frame sequences) with `extra` flags and compares every camera's
+/// mask with the labels rasterised in Rust and every visible keypoint with the rendered depth.
+fn labels_against_pixels(frames: u32, extra: &[&str]) -> Vec<CameraAgreement> {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("data");
-    render(&out, extra);
+    let output = render_command(&out, frames, extra).output().unwrap();
+    assert!(output.status.success(), "synthgen render failed:\n{}", String::from_utf8_lossy(&output.stderr));
     let manifest = DatasetManifest::read(&out).unwrap();
     let rig: Rig = serde_json::from_value(manifest.rig.clone()).unwrap();
     let templates = dataset_spec::Templates::read(&out, &manifest.templates).unwrap();
-    let mut worst = 1.0f64;
-    for sequence in 0..2 {
+    let mut cameras: Vec<CameraAgreement> = rig.cameras().iter().map(|_| CameraAgreement::default()).collect();
+    for sequence in 0..manifest.counts.sequences {
         for sample in ShardReader::open(&shard(&out, sequence)).unwrap().map(Result::unwrap) {
             let labels: FrameLabels = sample.labels().unwrap();
-            let verts = sample.verts().unwrap();
-            for c in 0..labels.cameras.len() {
+            let (verts, joints) = (sample.verts().unwrap(), sample.joints().unwrap());
+            for (c, agreement) in cameras.iter_mut().enumerate() {
                 let rendered = sample.mask(c as u8).unwrap().into_raw();
                 let expected = rasterise(&rig, c, &labels, &verts, &templates.faces);
                 for hand in [1u8, 2] {
                     let both = rendered.iter().zip(&expected).filter(|(r, e)| **r == hand && **e == hand).count();
                     let either = rendered.iter().zip(&expected).filter(|(r, e)| **r == hand || **e == hand).count();
                     if either > 20 {
-                        worst = worst.min(both as f64 / either as f64);
+                        let iou = both as f64 / either as f64;
+                        agreement.worst_iou = Some(agreement.worst_iou.map_or(iou, |w| w.min(iou)));
+                    }
+                }
+                let cam = &labels.cameras[c];
+                let depth = sample.depth(c as u8).unwrap();
+                let t = cam.t_cam_world;
+                for h in 0..2 {
+                    for k in 0..21 {
+                        if !cam.keypoints_visible[h][k] {
+                            continue;
+                        }
+                        // Visible means on the image, whose far edges belong to the last pixels.
+                        let [u, v] = cam.keypoints_2d[h][k].unwrap().map(|x| x.floor() as u32);
+                        let (u, v) = (u.min(cam.width - 1), v.min(cam.height - 1));
+                        let seen = depth.metres[(v * cam.width + u) as usize];
+                        if seen > 0.0 {
+                            let p = joints[h][k].map(f64::from);
+                            let z = t[2][0] * p[0] + t[2][1] * p[1] + t[2][2] * p[2] + t[2][3];
+                            agreement.in_front_of_visible.push(z - f64::from(seen));
+                        }
                     }
                 }
             }
         }
     }
-    eprintln!("{extra:?}: worst IoU of a hand in a view {worst:.4}");
-    assert!(worst >= 0.98, "worst IoU {worst}");
+    for (camera, agreement) in rig.cameras().iter().zip(&cameras) {
+        let mut in_front = agreement.in_front_of_visible.clone();
+        in_front.sort_by(f64::total_cmp);
+        let over = |mm: f64| in_front.iter().filter(|&&d| d > mm / 1000.0).count();
+        eprintln!(
+            "{extra:?} {}: worst hand IoU {:?}; {} visible keypoints on a surface, {} with > 20 mm and {} with > 30 mm in front, largest {:.1} mm",
+            camera.name(),
+            agreement.worst_iou,
+            in_front.len(),
+            over(20.0),
+            over(30.0),
+            1000.0 * in_front.last().copied().unwrap_or(0.0)
+        );
+    }
+    cameras
+}
+
+/// Every camera of a rig renders the view its labels describe: each shows a hand somewhere in
+/// the frames, and every hand it shows matches the labels' mask (IoU ≥ 0.98).
+fn assert_every_camera_renders_its_labels(rig: &str, cameras: &[CameraAgreement]) {
+    for (c, agreement) in cameras.iter().enumerate() {
+        let worst = agreement.worst_iou.unwrap_or_else(|| panic!("{rig}: camera index {c} shows no hand in any frame; the test scene is wrong"));
+        assert!(worst >= 0.98, "{rig}: camera index {c} renders another view than its labels: hand mask IoU {worst:.3}");
+    }
 }
 
 #[test]
-fn pinhole_masks_match_the_labels_rasterised_in_rust() {
-    rendered_masks_match_the_labels(&["--rig", "stereo-headset", "--scale", "0.2"]);
+fn every_stereo_headset_camera_renders_its_labels() {
+    let cameras = labels_against_pixels(4, &["--rig", "stereo-headset", "--scale", "0.2"]);
+    assert_every_camera_renders_its_labels("stereo-headset", &cameras);
 }
 
 #[test]
-fn fisheye_masks_match_the_labels_rasterised_in_rust() {
-    rendered_masks_match_the_labels(&["--rig", "quad-headset", "--scale", "0.15"]);
+fn every_quad_headset_camera_renders_its_labels() {
+    let cameras = labels_against_pixels(4, &["--rig", "quad-headset", "--scale", "0.15"]);
+    assert_every_camera_renders_its_labels("quad-headset", &cameras);
+}
+
+#[test]
+fn every_studio_18_camera_renders_its_labels() {
+    // Camera index 14 (`cam15`, above the hands) is a 180° rotation from the world frame.
+    let cameras = labels_against_pixels(2, &["--rig", "studio-18", "--scale", "0.2"]);
+    assert_every_camera_renders_its_labels("studio-18", &cameras);
+}
+
+#[test]
+fn cameras_turned_180_degrees_render_their_labels() {
+    // Static cameras rotated by exactly 180° about the world's x, y and z axes, all looking at
+    // the hands: rotations that an iterative fit from the identity cannot recover.
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("turned.toml");
+    let camera = |name: &str, diagonal: [f64; 3], at: [f64; 3]| {
+        let [a, b, c] = diagonal;
+        format!(
+            "[[cameras]]\nname = \"{name}\"\nmodel = \"pinhole\"\n\
+             [cameras.intrinsics]\nfx = 150.0\nfy = 150.0\ncx = 79.5\ncy = 59.5\nwidth = 160\nheight = 120\n\
+             [cameras.rig_from_camera]\nrotation = [[{a}, 0.0, 0.0], [0.0, {b}, 0.0], [0.0, 0.0, {c}]]\ntranslation = {at:?}\n"
+        )
+    };
+    let rig = [
+        "name = \"turned\"\nmounting = \"static\"\n".to_string(),
+        // About x: looking back (−z) from in front of the hands, image up = world up.
+        camera("about-x", [1.0, -1.0, -1.0], [0.0, 0.25, 1.2]),
+        // About y: looking back, mirrored left to right.
+        camera("about-y", [-1.0, 1.0, -1.0], [0.05, 0.2, 1.2]),
+        // About z: looking forward from behind the head, upside down.
+        camera("about-z", [-1.0, -1.0, 1.0], [0.0, 0.25, -0.5]),
+    ]
+    .concat();
+    std::fs::write(&file, rig).unwrap();
+    let cameras = labels_against_pixels(2, &["--rig", file.to_str().unwrap()]);
+    assert_every_camera_renders_its_labels("turned", &cameras);
 }
 
 #[test]
