@@ -14,10 +14,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, Context, Result};
 use dataset_spec::{DepthMap, Member, RgbFormat, Sample, SampleKey, ShardWriter};
 use indicatif::ProgressBar;
-use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 
 use crate::dataset::DatasetPlan;
-use crate::labels::{FrameLabels, LabelGenerator, Matrix4Rows};
+use crate::labels::{FrameLabels, LabelGenerator};
 use crate::render::look::{skin_params, world_params};
 use crate::render::{CameraFrame, FrameRequest, ImageFormat, OutputPaths, PoolEvent, RenderPool};
 use crate::rig::blender::blender_camera;
@@ -55,7 +54,8 @@ pub struct PixelStage<'a> {
 
 impl PixelStage<'_> {
     /// The worker request of a frame: both hands' vertices, the sequence's skin and world,
-    /// and every camera at its labelled pose with its own Cycles seed.
+    /// and every camera with its own Cycles seed, at the pose its labels were computed from
+    /// (the rig's camera at the labels' exact head pose, not a pose re-fitted to `T_cam_world`).
     pub fn request(&self, frame_id: u64, labels: &FrameLabels) -> Result<FrameRequest> {
         let environment = &labels.scene.environment;
         let id = environment.hdri.as_deref().context("the scene has no environment map; rendering needs one (an HDRI id)")?;
@@ -69,10 +69,9 @@ impl PixelStage<'_> {
             .rig
             .cameras()
             .iter()
-            .zip(&labels.cameras)
             .enumerate()
-            .map(|(c, (camera, labelled))| {
-                let world_from_camera = isometry(&labelled.t_cam_world).inverse();
+            .map(|(c, camera)| {
+                let world_from_camera = self.rig.world_from_camera(camera, &labels.head);
                 let file = |suffix: &str| self.staging.join(format!("f{frame_id}-cam{c}-{suffix}"));
                 Ok(CameraFrame {
                     blender: blender_camera(camera, &world_from_camera)?,
@@ -132,13 +131,6 @@ impl PixelStage<'_> {
 fn cycles_seed(labels: &FrameLabels, camera: usize) -> u32 {
     let mixed = (u64::from(labels.sequence) << 32 | u64::from(labels.frame)).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ camera as u64;
     (mixed.wrapping_mul(0xBF58_476D_1CE4_E5B9) >> 33) as u32 & 0x7FFF_FFFF
-}
-
-/// A rigid transform from its row-major 4×4 form.
-fn isometry(m: &Matrix4Rows) -> Isometry3<f64> {
-    let r = Matrix3::from_fn(|i, j| m[i][j]);
-    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&r));
-    Isometry3::from_parts(Translation3::new(m[0][3], m[1][3], m[2][3]), rotation)
 }
 
 /// A single-channel float32 EXR (the worker's depth) as a depth map.

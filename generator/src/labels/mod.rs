@@ -59,6 +59,37 @@ fn rows(m: &Isometry3<f64>) -> Matrix4Rows {
     std::array::from_fn(|r| std::array::from_fn(|c| h[(r, c)]))
 }
 
+/// A rigid transform kept exact in memory and written as its row-major 4×4 matrix.
+///
+/// Labels keep the headset pose as the [`Isometry3`] the frame was made from, so that the
+/// renderer places its cameras with exactly the poses of the labels ([`Rig::world_from_camera`]
+/// on this value) and never re-fits a rotation to the rounded matrix: nalgebra's
+/// `Rotation3::from_matrix` is an iterative fit from the identity that returns the identity
+/// for an exact 180° rotation, which rendered such a camera silently wrong (issue 17).
+/// Reading labels back uses the closed-form conversion of an orthonormal matrix instead,
+/// which is exact to rounding for every rotation, 180° included.
+mod pose_rows {
+    use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use super::Matrix4Rows;
+
+    pub fn serialize<S: Serializer>(pose: &Isometry3<f64>, s: S) -> Result<S::Ok, S::Error> {
+        super::rows(pose).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Isometry3<f64>, D::Error> {
+        let m = Matrix4Rows::deserialize(d)?;
+        let r = Matrix3::from_fn(|i, j| m[i][j]);
+        let deviation = (r.transpose() * r - Matrix3::identity()).abs().max();
+        if !(deviation < 1e-6 && r.determinant() > 0.0) {
+            return Err(serde::de::Error::custom(format!("not a rigid transform: its rotation part is off orthonormal by {deviation:.1e}")));
+        }
+        let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
+        Ok(Isometry3::from_parts(Translation3::new(m[0][3], m[1][3], m[2][3]), rotation))
+    }
+}
+
 /// A pixel in the dataset convention: origin at the top-left *corner* of the
 /// image, so the centre of the top-left pixel is (0.5, 0.5) (SPEC.md). The rig
 /// module puts pixel centres at integers; this adds the half pixel.
@@ -156,8 +187,10 @@ pub struct FrameLabels {
     /// World keypoints `[hand][keypoint]` (m).
     #[serde(skip)]
     pub keypoints: [[[f32; 3]; 21]; 2],
-    /// Headset pose, world ← head, 4×4 row-major.
-    pub head: Matrix4Rows,
+    /// Headset pose, world ← head; 4×4 row-major in the JSON. The exact pose every camera's
+    /// `T_cam_world` was computed from (see [`pose_rows`]).
+    #[serde(with = "pose_rows")]
+    pub head: Isometry3<f64>,
     pub cameras: Vec<CameraLabels>,
     pub hands: [HandLabels; 2],
     /// Distance (m) the hands were pushed apart to stop them interpenetrating (0: they did not touch).
@@ -336,11 +369,31 @@ impl<'a> LabelGenerator<'a> {
             frame,
             keypoints: [left.keypoints, right.keypoints],
             vertices: [left.vertices, right.vertices],
-            head: rows(&head),
+            head,
             cameras,
             hands,
             collision_push_m: 2.0 * push.shift.norm(),
             scene: scene.clone(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+    #[derive(serde::Serialize, serde::Deserialize)]
+    struct Pose(#[serde(with = "super::pose_rows")] Isometry3<f64>);
+
+    #[test]
+    fn poses_read_back_from_their_rows_keep_half_turns() {
+        for axis in [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis(), nalgebra::Unit::new_normalize(Vector3::new(0.0, 0.79, 0.61))] {
+            let pose = Isometry3::from_parts(Translation3::new(0.1, -0.2, 0.3), UnitQuaternion::from_axis_angle(&axis, std::f64::consts::PI));
+            let Pose(read) = serde_json::from_str(&serde_json::to_string(&Pose(pose)).unwrap()).unwrap();
+            let error = (read.to_homogeneous() - pose.to_homogeneous()).abs().max();
+            assert!(error < 1e-12, "a half turn about {axis:?} read back {error:e} off");
+        }
+        let skewed = "[[1.0, 0.1, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]";
+        assert!(serde_json::from_str::<Pose>(skewed).is_err(), "a sheared matrix is no pose");
     }
 }
