@@ -5,7 +5,8 @@ use std::sync::OnceLock;
 
 use handmesh::penetration::penetrations_into;
 use handmesh::{Solid, TriMesh};
-use synthgen::assets::{HandAsset, HandSide};
+use synthgen::assets::{is_fingertip, HandAsset, HandSide};
+use synthgen::labels::visibility::JOINT_DEPTH_TOLERANCE;
 use synthgen::labels::{FrameLabels, LabelConfig, LabelGenerator};
 use synthgen::motion::keyframes::{ease, KeyPoseLibrary};
 use synthgen::poses::{default_key_poses, KeyPose};
@@ -183,6 +184,24 @@ fn visibility_matches_brute_force_ray_casting() {
             }
             // f32 against f64 ray tests may differ for rays that graze an edge.
             assert!(disagree * 200 <= tested, "frame {k} camera {ci}: {disagree} of {tested} vertices disagree with brute force");
+
+            // Joints: seen when the segment to them enters the skin exactly once, within the tolerance.
+            let (mut joints, mut joints_disagree) = (0, 0);
+            for h in 0..2 {
+                for j in (0..21).filter(|&j| !is_fingertip(j)) {
+                    let Some([x, y]) = cam.keypoints_2d[h][j] else { continue };
+                    if !(x >= 0.0 && y >= 0.0 && x <= f64::from(cam.width) && y <= f64::from(cam.height)) {
+                        continue;
+                    }
+                    let p = to_cam(&frame.keypoints[h][j]);
+                    let len = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+                    let crossings: Vec<f64> = tris.iter().filter_map(|&(_, _, tri)| hit(p, tri).filter(|&s| s < 1.0)).collect();
+                    let seen = matches!(crossings[..], [s] if (1.0 - s) * len <= f64::from(JOINT_DEPTH_TOLERANCE));
+                    joints += 1;
+                    joints_disagree += usize::from(seen != cam.keypoints_visible[h][j]);
+                }
+            }
+            assert!(joints >= 20 && joints_disagree <= 1, "frame {k} camera {ci}: {joints_disagree} of {joints} joints disagree with brute force");
         }
     }
 }

@@ -1,7 +1,8 @@
 //! `synthgen render` with pixels, end to end through the binary and a real Blender (the
 //! same self-provisioned `bpy` as the other render tests), at tiny sizes: the shards hold
-//! every member, masks and depth line up with the labels, and a resumed run rewrites a
-//! lost shard byte for byte.
+//! every member, masks and depth line up with the labels, every camera of every preset rig
+//! (and cameras turned 180°) renders the view of its labels, keypoints labelled visible are
+//! seen in the rendered depth, and a resumed run rewrites a lost shard byte for byte.
 
 use std::path::Path;
 use std::process::Command;
@@ -10,6 +11,7 @@ use dataset_spec::{DatasetManifest, Member, RgbFormat, ShardReader};
 use nalgebra::Point2;
 use parry3d::math::Vector;
 use parry3d::query::{Ray, RayCast};
+use synthgen::labels::visibility::JOINT_DEPTH_TOLERANCE;
 use synthgen::labels::FrameLabels;
 use synthgen::rig::{unproject, Rig};
 
@@ -167,13 +169,14 @@ struct CameraAgreement {
     /// Smallest IoU of a hand's rendered mask with its rasterised labels, over the views
     /// where either covers more than 20 pixels; `None` when no view of it was that large.
     worst_iou: Option<f64>,
-    /// Visible keypoints whose pixel shows a surface, and by how much (m) that surface lies
-    /// in front of the keypoint (its depth minus the rendered depth there).
+    /// Per visible keypoint whose surroundings show a surface, by how much (m) that surface
+    /// lies in front of it (its depth minus the rendered depth there).
     in_front_of_visible: Vec<f64>,
 }
 
 /// Renders `frames` frames (2-frame sequences) with `extra` flags and compares every camera's
 /// mask with the labels rasterised in Rust and every visible keypoint with the rendered depth.
+/// Prints the figures per camera.
 fn labels_against_pixels(frames: u32, extra: &[&str]) -> Vec<CameraAgreement> {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("data");
@@ -206,10 +209,15 @@ fn labels_against_pixels(frames: u32, extra: &[&str]) -> Vec<CameraAgreement> {
                         if !cam.keypoints_visible[h][k] {
                             continue;
                         }
-                        // Visible means on the image, whose far edges belong to the last pixels.
-                        let [u, v] = cam.keypoints_2d[h][k].unwrap().map(|x| x.floor() as u32);
-                        let (u, v) = (u.min(cam.width - 1), v.min(cam.height - 1));
-                        let seen = depth.metres[(v * cam.width + u) as usize];
+                        // The four pixels whose centres surround the keypoint's projection: the
+                        // surface nearest its ray is the farthest of what they show (at these tiny
+                        // sizes one pixel's centre can miss a finger that the keypoint's ray hits).
+                        let [x, y] = cam.keypoints_2d[h][k].unwrap().map(|x| (x - 0.5).floor() as i64);
+                        let around = [(x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1)].map(|(u, v)| {
+                            let (u, v) = (u.clamp(0, i64::from(cam.width) - 1) as u32, v.clamp(0, i64::from(cam.height) - 1) as u32);
+                            depth.metres[(v * cam.width + u) as usize]
+                        });
+                        let seen = around.into_iter().fold(0f32, f32::max);
                         if seen > 0.0 {
                             let p = joints[h][k].map(f64::from);
                             let z = t[2][0] * p[0] + t[2][1] * p[1] + t[2][2] * p[2] + t[2][3];
@@ -225,11 +233,12 @@ fn labels_against_pixels(frames: u32, extra: &[&str]) -> Vec<CameraAgreement> {
         in_front.sort_by(f64::total_cmp);
         let over = |mm: f64| in_front.iter().filter(|&&d| d > mm / 1000.0).count();
         eprintln!(
-            "{extra:?} {}: worst hand IoU {:?}; {} visible keypoints on a surface, {} with > 20 mm and {} with > 30 mm in front, largest {:.1} mm",
+            "{extra:?} {}: worst hand IoU {:?}; {} visible keypoints on a surface, {} with > 20 mm, {} > 25 mm, {} > 30 mm in front, largest {:.1} mm",
             camera.name(),
             agreement.worst_iou,
             in_front.len(),
             over(20.0),
+            over(25.0),
             over(30.0),
             1000.0 * in_front.last().copied().unwrap_or(0.0)
         );
@@ -238,12 +247,26 @@ fn labels_against_pixels(frames: u32, extra: &[&str]) -> Vec<CameraAgreement> {
 }
 
 /// Every camera of a rig renders the view its labels describe: each shows a hand somewhere in
-/// the frames, and every hand it shows matches the labels' mask (IoU ≥ 0.98).
+/// the frames, every hand it shows matches the labels' mask (IoU ≥ 0.98), and the keypoints
+/// labelled visible are seen: the surface rendered around them lies at most
+/// [`JOINT_DEPTH_TOLERANCE`] in front of them, up to 5 mm, for at least 97 % of them (at these
+/// tiny sizes a pixel is 5–15 mm wide, so a keypoint at a silhouette can have only nearer
+/// surfaces around it; under the old single-crossing rule about 10 % were more than 30 mm behind).
 fn assert_every_camera_renders_its_labels(rig: &str, cameras: &[CameraAgreement]) {
     for (c, agreement) in cameras.iter().enumerate() {
         let worst = agreement.worst_iou.unwrap_or_else(|| panic!("{rig}: camera index {c} shows no hand in any frame; the test scene is wrong"));
         assert!(worst >= 0.98, "{rig}: camera index {c} renders another view than its labels: hand mask IoU {worst:.3}");
     }
+    let in_front: Vec<f64> = cameras.iter().flat_map(|c| c.in_front_of_visible.iter().copied()).collect();
+    let limit = f64::from(JOINT_DEPTH_TOLERANCE) + 0.005;
+    let hidden = in_front.iter().filter(|&&d| d > limit).count();
+    assert!(in_front.len() >= 100, "{rig}: only {} visible keypoints on a surface; the test scene is wrong", in_front.len());
+    assert!(
+        hidden as f64 <= 0.03 * in_front.len() as f64,
+        "{rig}: {hidden} of {} keypoints labelled visible have more than {:.0} mm of surface in front of them",
+        in_front.len(),
+        1000.0 * limit
+    );
 }
 
 #[test]

@@ -28,9 +28,30 @@
 //!   vertex (so a surface grazing the ray right at the vertex does not hide it).
 //! * A **keypoint** that is a joint centre lies inside its hand, so the ray to
 //!   it must cross the skin once to enter the finger or palm around it. It is
-//!   visible when it projects into the image and the ray crosses the surfaces
-//!   exactly once (anything else in between adds an entry and an exit).
-//!   Fingertip keypoints are surface vertices and follow the vertex rule.
+//!   visible when it projects into the image, the segment from the camera
+//!   centre to it crosses the surfaces exactly once (anything else in between
+//!   adds an entry and an exit), and that one crossing lies at most
+//!   [`JOINT_DEPTH_TOLERANCE`] before the joint along the ray. Entering the hand
+//!   once is not enough: a middle, ring or little MCP seen edge-on through the
+//!   palm is entered once, 3 to 10 cm before the joint, and is hidden behind the
+//!   palm in the image (issue 17). Fingertip keypoints are surface vertices and
+//!   follow the vertex rule.
+//!
+//! # Why 25 mm
+//!
+//! On the default hand the bone-head joints lie 5–13 mm under the skin (the
+//! nearest skin vertex in the rest pose: 4.6 mm from the little DIP, 6–12 mm
+//! from the MCPs, 8.1 mm from the wrist, 13.3 mm from the thumb CMC). 25 mm
+//! along the ray admits a 12 mm-deep knuckle seen up to about 60° from its
+//! skin's normal. Measured on the stereo rig (3 sequences, every 7th of 200
+//! frames) under the single-crossing rule alone: the wrist, the thumb's CMC and
+//! MCP and the index MCP were entered at most 29 mm before the joint (p99
+//! 21–28 mm, so 25 mm hides only the wrist seen across its widest side, 6 % of
+//! its views), the PIPs and DIPs a median 8–21 mm before it (their tails, up to
+//! 13 cm, are fingers pointing at the camera, seen through their own tips),
+//! while the middle, ring and little MCPs were entered a median 33, 47 and
+//! 56 mm before it, through the palm, with fewer than one view in ten through
+//! skin of their own finger or metacarpal.
 
 use nalgebra::{Isometry3, Point2, Point3};
 
@@ -38,6 +59,10 @@ use crate::rig::{project, Camera, CameraModel};
 
 /// How far (m) in front of a vertex a surface must be to hide it.
 pub const OCCLUSION_EPSILON: f32 = 1e-3;
+
+/// How far (m) before a joint keypoint, along the ray from the camera, the skin
+/// that the ray enters its hand through may lie for the joint to count as seen.
+pub const JOINT_DEPTH_TOLERANCE: f32 = 0.025;
 
 /// Tile edge of the broad-phase grid, in pixels. Hand triangles project to a
 /// few pixels at working distances; 4-pixel tiles keep about 40 triangles per
@@ -237,10 +262,11 @@ impl Grid {
         (r * self.cols + c) as u32
     }
 
-    /// Counts (up to `limit`) the crossings of the segment from the camera
-    /// centre to `target` (camera frame) that lie more than `epsilon` before
-    /// it, ignoring triangles `skip` names.
-    fn crossings(&self, pixel: &Point2<f64>, target: [f32; 3], epsilon: f32, limit: usize, skip: impl Fn(&Prepared) -> bool) -> usize {
+    /// The crossings of the segment from the camera centre to `target` (camera
+    /// frame) that lie more than `epsilon` before it, ignoring triangles `skip`
+    /// names: their ray parameters `t` (the target is at `t = 1`), in no
+    /// particular order, found lazily so a caller stops at the first it needs.
+    fn crossings<'g>(&'g self, pixel: &Point2<f64>, target: [f32; 3], epsilon: f32, skip: impl Fn(&Prepared) -> bool + 'g) -> impl Iterator<Item = f32> + 'g {
         let tile = self.tile_of(pixel) as usize;
         let cell = &self.items[self.start[tile] as usize..self.start[tile + 1] as usize];
         let length = dot(target, target).sqrt();
@@ -248,17 +274,8 @@ impl Grid {
         // Along a ray in front of the camera, depth grows with t: a triangle whose nearest
         // corner is at or beyond the depth of t_max cannot be crossed before it.
         let depth_max = if target[2] > 0.0 { t_max * target[2] } else { f32::INFINITY };
-        let mut count = 0;
-        let near = cell.iter().map(|&id| &self.triangles[id as usize]).take_while(|tri| tri.min_z < depth_max);
-        for tri in near.chain(&self.everywhere) {
-            if tri.hit(target).is_some_and(|t| t < t_max) && !skip(tri) {
-                count += 1;
-                if count >= limit {
-                    break;
-                }
-            }
-        }
-        count
+        let near = cell.iter().map(|&id| &self.triangles[id as usize]).take_while(move |tri| tri.min_z < depth_max);
+        near.chain(&self.everywhere).filter_map(move |tri| tri.hit(target).filter(|&t| t < t_max && !skip(tri)))
     }
 }
 
@@ -294,7 +311,7 @@ pub fn camera_view(camera: &Camera, camera_from_world: &Isometry3<f64>, hands: &
         let px = vertex_pixels[h][v].expect("imaged");
         let ring = hands[h].one_ring.of(v as u32);
         let own = |t: &Prepared| t.hand as usize == h && ring.contains(&t.index);
-        vertex_visible[h][v] = grid.crossings(&px, cam_vertices[h][v], OCCLUSION_EPSILON, 1, own) == 0;
+        vertex_visible[h][v] = grid.crossings(&px, cam_vertices[h][v], OCCLUSION_EPSILON, own).next().is_none();
     }
 
     let keypoint_pixels: [[Option<Point2<f64>>; 21]; 2] = std::array::from_fn(|h| std::array::from_fn(|j| project(camera, &to_cam(&keypoints.positions[h][j]))));
@@ -304,7 +321,12 @@ pub fn camera_view(camera: &Camera, camera_from_world: &Isometry3<f64>, hands: &
             None => {
                 let Some(px) = keypoint_pixels[h][j].filter(|px| k.contains(px)) else { return false };
                 let p = to_cam(&keypoints.positions[h][j]);
-                grid.crossings(&px, [p.x as f32, p.y as f32, p.z as f32], 0.0, 2, |_| false) == 1
+                let mut crossings = grid.crossings(&px, [p.x as f32, p.y as f32, p.z as f32], 0.0, |_| false);
+                match (crossings.next(), crossings.next()) {
+                    // Entered once, through skin near enough to the joint to show it.
+                    (Some(t), None) => (1.0 - f64::from(t)) * p.coords.norm() <= f64::from(JOINT_DEPTH_TOLERANCE),
+                    _ => false,
+                }
             }
         })
     });
