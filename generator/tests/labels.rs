@@ -1,14 +1,18 @@
-//! The label stage: determinism, joint limits, smoothness, no hand–hand
-//! interpenetration, hands in view, and the labels-only dataset.
+//! The label stage: determinism, joint limits, smoothness (through contacts too), no
+//! hand–hand interpenetration, pushes that move whole arms, hands in view, visibility,
+//! and the labels-only dataset.
 
 use std::sync::OnceLock;
 
 use handmesh::penetration::penetrations_into;
 use handmesh::{Solid, TriMesh};
+use nalgebra::Vector3;
 use synthgen::assets::{is_fingertip, HandAsset, HandSide};
+use synthgen::labels::contact::PUSH_RATE;
 use synthgen::labels::visibility::JOINT_DEPTH_TOLERANCE;
 use synthgen::labels::{FrameLabels, LabelConfig, LabelGenerator};
 use synthgen::motion::keyframes::{ease, KeyPoseLibrary};
+use synthgen::motion::{MotionContext, SequencePlan};
 use synthgen::poses::{default_key_poses, KeyPose};
 use synthgen::rig::{self, Rig};
 
@@ -117,6 +121,68 @@ fn hands_never_interpenetrate() {
     }
     eprintln!("{} frames, {checked} with overlapping boxes checked exactly, {pushed} pushed apart", all.len());
     assert!(pushed >= 30, "the hands should often touch and be pushed apart; only {pushed} of {} frames", all.len());
+}
+
+/// The largest distance (m) any vertex of either hand moved between two frames.
+fn largest_move(a: &[Vec<[f32; 3]>; 2], b: &[Vec<[f32; 3]>; 2]) -> f64 {
+    let distance = |p: &[f32; 3], q: &[f32; 3]| (0..3).map(|i| f64::from(p[i] - q[i]).powi(2)).sum::<f64>().sqrt();
+    (0..2).flat_map(|h| a[h].iter().zip(&b[h]).map(move |(p, q)| distance(p, q))).fold(0.0, f64::max)
+}
+
+#[test]
+fn hands_move_through_their_contacts_as_smoothly_as_without_them() {
+    // Seed 2's first sequence: the free hands interpenetrate in about half its frames, by up to
+    // 12 cm. Pushed apart frame by frame, its vertices jumped 133 mm between frames where the
+    // free motion moves them at most 67 mm.
+    let c = config(300);
+    let f = fixture();
+    let all = frames(2, &c, 0..1);
+    let context = MotionContext::new(&c.motion, &f.library, [&f.assets[0], &f.assets[1]]).unwrap();
+    let plan = SequencePlan::new(2, 0);
+    let free: Vec<[Vec<[f32; 3]>; 2]> = (0..300)
+        .map(|k| {
+            let states = plan.hands_at(&context, k, &Vector3::zeros());
+            std::array::from_fn(|h| f.assets[h].pose(&states[h].pose, &states[h].shape.to_shape(&f.assets[h])).vertices)
+        })
+        .collect();
+    let fastest = |frames: &[[Vec<[f32; 3]>; 2]]| frames.windows(2).map(|w| largest_move(&w[0], &w[1])).fold(0.0, f64::max);
+    let labelled: Vec<[Vec<[f32; 3]>; 2]> = all.iter().map(|l| l.vertices.clone()).collect();
+    let (free_speed, speed) = (fastest(&free), fastest(&labelled));
+    let pushed = all.iter().filter(|l| l.collision_push_m > 0.0).count();
+    let change = all.windows(2).map(|w| (w[1].collision_push_m - w[0].collision_push_m).abs()).fold(0.0, f64::max);
+    eprintln!("{pushed} of 300 frames pushed; largest vertex move {:.1} mm, without pushes {:.1} mm; push changes by up to {:.1} mm", 1000.0 * speed, 1000.0 * free_speed, 1000.0 * change);
+    assert!(pushed >= 100, "the hands should touch often in this sequence; {pushed} frames pushed");
+    assert!(speed <= free_speed + 0.01, "vertices move up to {:.1} mm between frames, {:.1} mm without pushes", 1000.0 * speed, 1000.0 * free_speed);
+    // The push is a sum of separations along fixed axes that change by at most PUSH_RATE each;
+    // here no more than two change at once.
+    assert!(change <= 2.0 * PUSH_RATE + 1e-9, "the push changes by {:.1} mm between frames", 1000.0 * change);
+}
+
+#[test]
+fn a_push_moves_each_arm_rigidly_and_both_by_opposite_amounts() {
+    // So the forearm keeps pointing at an elbow that the upper arm reaches from the (leaning)
+    // shoulder, as in the free motion.
+    let c = config(120);
+    let f = fixture();
+    let context = MotionContext::new(&c.motion, &f.library, [&f.assets[0], &f.assets[1]]).unwrap();
+    let plan = SequencePlan::new(2, 0);
+    let mut pushed = 0;
+    for labels in frames(2, &c, 0..1) {
+        let states = plan.hands_at(&context, labels.frame, &Vector3::zeros());
+        let moved: [Vector3<f64>; 2] = std::array::from_fn(|h| {
+            let (root, free) = (labels.hands[h].root, states[h].pose.root.to_homogeneous());
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert!((root[i][j] - free[(i, j)]).abs() < 1e-12, "frame {}: the push turned hand {h}", labels.frame);
+                }
+            }
+            Vector3::from_fn(|i, _| root[i][3] - free[(i, 3)])
+        });
+        assert!((moved[0] + moved[1]).norm() < 1e-12, "frame {}: pushes {:?} are not opposite", labels.frame, moved);
+        assert!((2.0 * moved[0].norm() - labels.collision_push_m).abs() < 1e-9, "frame {}", labels.frame);
+        pushed += usize::from(labels.collision_push_m > 0.0);
+    }
+    assert!(pushed > 10, "{pushed} frames pushed");
 }
 
 #[test]

@@ -1,5 +1,5 @@
 //! Hand–hand collision: detect interpenetration of the two posed meshes and
-//! resolve it by pushing the hands apart.
+//! measure how far apart they must be pushed.
 //!
 //! **Detection** follows [`handmesh::penetration`]: the hands interpenetrate
 //! when a vertex of one lies inside the other's solid, its mesh with the
@@ -17,16 +17,18 @@
 //! ray suffices instead of a vote of several. The tests check the result with
 //! `handmesh`'s own penetration test.
 //!
-//! **Resolution** moves both hands rigidly, each by half the separation, in
-//! opposite directions along the line between the centroids of their keypoints
-//! (the hands without their forearms), or along the vertical or the third axis
-//! perpendicular to both when that push is shorter (a forearm lying along the
-//! line between the hands would otherwise need a long push). The separation is the smallest found by
-//! doubling from [`MIN_STEP`] and then bisecting to [`RESOLUTION`]; the value
-//! returned is always one that was tested clear. The solids are built once,
-//! for the unmoved meshes, and the query points are shifted instead, so a
-//! search costs a few rounds of inside tests. Everything is a function of the
-//! two meshes alone, hence deterministic per frame.
+//! **Measurement** ([`separations`]) tells how far apart a frame's hands must
+//! move to stop interpenetrating: for each of six fixed directions
+//! ([`PUSH_AXES`]: sideways either way, up, down, back, forward; a forearm
+//! lying along the line between the hands makes some of them long), the
+//! smallest separation found by doubling from [`MIN_STEP`] and then bisecting
+//! to [`RESOLUTION`], moving each hand rigidly by half of it. The solids are
+//! built once, for the unmoved meshes, and the query points are shifted
+//! instead, so a search costs a few rounds of inside tests.
+//!
+//! Deciding the push frame by frame made the hands jump (the direction and
+//! length changed from one frame to the next by up to 6 cm); [`super::contact`]
+//! plans it over the whole sequence from these measurements instead.
 
 use nalgebra::Vector3;
 
@@ -82,7 +84,6 @@ pub struct CollisionHand<'a> {
     pub vertices: &'a [[f32; 3]],
     pub triangles: &'a [[u32; 3]],
     pub clusters: &'a BoneClusters,
-    pub keypoints: &'a [[f32; 3]; 21],
     /// The mesh's boundary loops (the forearm cut), capped for the inside test.
     pub boundary_loops: &'a [Vec<u32>],
 }
@@ -203,16 +204,7 @@ impl InsideGrid {
     }
 }
 
-/// How a collision was resolved.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Resolution {
-    /// Displacement (m, world) of hand 0; hand 1 moves by its negative.
-    pub shift: V3,
-    /// Whether the unmoved meshes interpenetrated.
-    pub collided: bool,
-}
-
-/// Why a collision could not be resolved.
+/// Why a frame's collision cannot be resolved.
 #[derive(Debug, thiserror::Error)]
 pub enum CollisionError {
     #[error("the hands still interpenetrate when pushed MAX_SEPARATION (1 m) apart along any of the tried axes; the posed meshes are broken")]
@@ -264,50 +256,67 @@ fn penetrates(hands: &[CollisionHand; 2], solids: &[InsideGrid; 2], shift: V3) -
     })
 }
 
-/// Finds the smallest push (to [`RESOLUTION`]) that separates the hands; zero when they do not touch.
-pub fn resolve(hands: &[CollisionHand; 2]) -> Result<Resolution, CollisionError> {
-    let none = Resolution { shift: V3::zeros(), collided: false };
+/// The directions the hands may be pushed apart in, for hand 0 (the left; hand 1 moves the
+/// opposite way): sideways (first apart, the usual way, then across), down, up, back and
+/// forward, in the world frame (x right, y down, z forward). Fixed directions, so that a
+/// push made of them over a sequence turns only when its parts change, smoothly.
+pub const PUSH_AXES: [V3; 6] = [
+    V3::new(-1.0, 0.0, 0.0),
+    V3::new(1.0, 0.0, 0.0),
+    V3::new(0.0, 1.0, 0.0),
+    V3::new(0.0, -1.0, 0.0),
+    V3::new(0.0, 0.0, -1.0),
+    V3::new(0.0, 0.0, 1.0),
+];
+
+/// The separation each of [`PUSH_AXES`] needs, if the hands interpenetrate: the smallest
+/// distance (to [`RESOLUTION`]) that clears them when each moves rigidly half of it along
+/// the axis (hand 0 along it, hand 1 against it), or infinity where [`MAX_SEPARATION`] does
+/// not. The solids are built once, for the unmoved meshes, and the query points are shifted
+/// instead, so each axis costs a few rounds of inside tests.
+pub fn separations(hands: &[CollisionHand; 2]) -> Option<[f64; 6]> {
     if candidates(hands, V3::zeros()).iter().all(Vec::is_empty) {
-        return Ok(none);
+        return None;
     }
     let solids = [InsideGrid::new(&hands[0]), InsideGrid::new(&hands[1])];
     if !penetrates(hands, &solids, V3::zeros()) {
-        return Ok(none);
+        return None;
     }
-    let centroid = |h: usize| hands[h].keypoints.iter().map(point).sum::<V3>() / 21.0;
-    // Unit direction from hand 1 to hand 0; each hand moves half the separation.
-    let line = (centroid(0) - centroid(1)).try_normalize(1e-9).unwrap_or_else(V3::x);
-    // The line between the hands first; a forearm lying along it can make that push long,
-    // so the vertical and the third axis are tried too and the shortest push wins.
-    let vertical = (V3::y() - line * line.y).try_normalize(1e-9).unwrap_or_else(V3::z);
-    let third = line.cross(&vertical);
-    let mut best: Option<(f64, V3)> = None;
-    for axis in [line, vertical, -vertical, third, -third] {
-        let limit = best.map_or(MAX_SEPARATION, |(d, _)| d);
-        if let Some(d) = separation(hands, &solids, axis, limit) {
-            if best.is_none_or(|(b, _)| d < b) {
-                best = Some((d, axis));
-            }
-        }
-    }
-    let (d, axis) = best.ok_or(CollisionError::Unresolvable)?;
-    Ok(Resolution { shift: axis * (0.5 * d), collided: true })
+    Some(PUSH_AXES.map(|axis| smallest_clear(0.0, |d| penetrates(hands, &solids, axis * (0.5 * d))).unwrap_or(f64::INFINITY)))
 }
 
-/// The smallest separation (to [`RESOLUTION`]) along `axis` that clears the hands, if one up to `limit` does.
-fn separation(hands: &[CollisionHand; 2], solids: &[InsideGrid; 2], axis: V3, limit: f64) -> Option<f64> {
-    let shift = |separation: f64| axis * (0.5 * separation);
-    let (mut lo, mut hi) = (0.0, MIN_STEP);
-    while penetrates(hands, solids, shift(hi)) {
-        lo = hi;
-        hi *= 2.0;
-        if lo >= limit {
+/// How much more separation along `direction` (a unit vector for hand 0) the hands need
+/// once hand 0 is moved by `shift` (and hand 1 by `−shift`): 0 where they are clear, else
+/// the smallest that clears them (to [`RESOLUTION`]); `None` beyond [`MAX_SEPARATION`].
+pub fn extra_separation(hands: &[CollisionHand; 2], shift: &V3, direction: &V3) -> Option<f64> {
+    let moved = |d: f64| shift + direction * (0.5 * d);
+    if candidates(hands, moved(0.0)).iter().all(Vec::is_empty) {
+        return Some(0.0);
+    }
+    let solids = [InsideGrid::new(&hands[0]), InsideGrid::new(&hands[1])];
+    if !penetrates(hands, &solids, moved(0.0)) {
+        return Some(0.0);
+    }
+    smallest_clear(0.0, |d| penetrates(hands, &solids, moved(d)))
+}
+
+/// The smallest separation above `from` (to [`RESOLUTION`]) at which `penetrates` is false,
+/// searched by doubling a step from [`MIN_STEP`] and then bisecting, given that it is true at
+/// `from`; `None` beyond [`MAX_SEPARATION`]. The value returned is always one that was tested clear.
+fn smallest_clear(from: f64, mut penetrates: impl FnMut(f64) -> bool) -> Option<f64> {
+    let (mut lo, mut step) = (from, MIN_STEP);
+    let mut hi = from + step;
+    while penetrates(hi) {
+        if hi >= MAX_SEPARATION {
             return None;
         }
+        lo = hi;
+        step *= 2.0;
+        hi = from + step;
     }
     while hi - lo > RESOLUTION {
         let mid = 0.5 * (lo + hi);
-        if penetrates(hands, solids, shift(mid)) {
+        if penetrates(mid) {
             lo = mid;
         } else {
             hi = mid;

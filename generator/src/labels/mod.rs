@@ -4,26 +4,31 @@
 //! assets, the key poses, the rig, the configs) and makes a frame as a pure
 //! function of `(seed, sequence, frame)`:
 //!
-//! 1. [`crate::motion`] gives each hand's pose and shape and the head pose;
-//! 2. both hands are skinned, and [`collision::resolve`] pushes them apart
-//!    if they interpenetrate;
+//! 1. [`crate::motion`] gives each hand's pose and shape and the head pose,
+//!    with the arms pushed apart by the sequence's contact plan
+//!    ([`contact::plan`], made once per sequence from the free motion of all
+//!    its frames with [`collision`]'s measurements, so that the hands never
+//!    interpenetrate and move smoothly through their contacts);
+//! 2. both hands are skinned;
 //! 3. for every camera, [`visibility::camera_view`] projects the vertices
 //!    and keypoints and ray-casts their visibility against both meshes;
 //! 4. the scene parameters of the sequence ([`crate::scene`]) are attached.
 //!
 //! [`LabelGenerator::frame`] computes one frame alone; [`LabelGenerator::sequence_frames`]
-//! iterates a sequence (sharing the per-sequence plan). Both give identical frames.
+//! iterates a sequence (sharing the per-sequence plans). Both give identical frames.
 //! `dataset_spec/SPEC.md` documents the JSON form of [`FrameLabels`].
 
 pub mod collision;
+pub mod contact;
 pub mod visibility;
 
 use nalgebra::{Isometry3, Matrix4, Point2, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::assets::skinning::{PosedHand, Shape};
 use crate::assets::{HandAsset, Keypoint};
 use crate::motion::keyframes::{KeyPoseBlend, KeyPoseLibrary};
-use crate::motion::{MotionConfig, MotionContext, MotionError, SequencePlan, ShapeParams};
+use crate::motion::{HandState, MotionConfig, MotionContext, MotionError, SequencePlan, ShapeParams};
 use crate::poses::JointAngles;
 use crate::rig::{CameraModel, Rig};
 use crate::scene::{SceneConfig, SceneError, SceneParams};
@@ -45,10 +50,12 @@ pub enum LabelError {
     Motion(#[from] MotionError),
     #[error(transparent)]
     Scene(#[from] SceneError),
-    #[error("frame {frame} of sequence {sequence}: {source}")]
-    Collision { sequence: u32, frame: u32, source: collision::CollisionError },
+    #[error("planning where the hands of sequence {sequence} touch")]
+    Collision { sequence: u32, source: collision::CollisionError },
     #[error("the hand assets must be [left, right]")]
     Sides,
+    #[error("frame {frame} is beyond the {length} frames of a sequence")]
+    Frame { frame: u32, length: u32 },
 }
 
 /// A 4×4 rigid transform, row-major, as JSON writes it.
@@ -193,7 +200,8 @@ pub struct FrameLabels {
     pub head: Isometry3<f64>,
     pub cameras: Vec<CameraLabels>,
     pub hands: [HandLabels; 2],
-    /// Distance (m) the hands were pushed apart to stop them interpenetrating (0: they did not touch).
+    /// Distance (m) the two arms are pushed apart at this frame by the sequence's contact plan,
+    /// which keeps the hands from interpenetrating (0 away from contacts).
     pub collision_push_m: f64,
     pub scene: SceneParams,
 }
@@ -258,45 +266,60 @@ impl<'a> LabelGenerator<'a> {
         })
     }
 
-    /// The labels of frame `frame` of `sequence`, computed alone.
+    /// The labels of frame `frame` of `sequence`, computed alone. Its hands' push is planned
+    /// over the whole sequence ([`contact`]), so this costs about as much as the collision
+    /// handling of every frame of the sequence; [`Self::sequence_frames`] plans it once.
     pub fn frame(&self, sequence: u32, frame: u32) -> Result<FrameLabels, LabelError> {
-        self.frame_of(&SequencePlan::new(self.seed, sequence), &SceneParams::sample(&self.config.scene, self.seed, sequence), frame)
+        let length = self.config.motion.sequence_length;
+        if frame >= length {
+            return Err(LabelError::Frame { frame, length });
+        }
+        let plan = SequencePlan::new(self.seed, sequence);
+        let pushes = self.pushes(&plan)?;
+        self.frame_of(&plan, &pushes, &SceneParams::sample(&self.config.scene, self.seed, sequence), frame)
     }
 
-    /// Every frame of `sequence`, in order.
+    /// Every frame of `sequence`, in order (after planning the sequence's pushes).
     pub fn sequence_frames(&self, sequence: u32) -> impl Iterator<Item = Result<FrameLabels, LabelError>> + '_ {
         let plan = SequencePlan::new(self.seed, sequence);
         let scene = SceneParams::sample(&self.config.scene, self.seed, sequence);
-        (0..self.config.motion.sequence_length).map(move |k| self.frame_of(&plan, &scene, k))
+        let (pushes, failure) = match self.pushes(&plan) {
+            Ok(pushes) => (pushes, None),
+            Err(e) => (Vec::new(), Some(e)),
+        };
+        let frames = if failure.is_some() { 0 } else { self.config.motion.sequence_length };
+        failure.map(Err).into_iter().chain((0..frames).map(move |k| self.frame_of(&plan, &pushes, &scene, k)))
     }
 
-    fn frame_of(&self, plan: &SequencePlan, scene: &SceneParams, frame: u32) -> Result<FrameLabels, LabelError> {
-        let states = plan.hands_at(&self.motion, frame);
-        let shapes = std::array::from_fn::<_, 2, _>(|h| states[h].shape.to_shape(self.hands[h].asset));
-        let mut posed = std::array::from_fn::<_, 2, _>(|h| self.hands[h].asset.pose(&states[h].pose, &shapes[h]));
+    /// Both hands of frame `frame` with the left arm pushed by `push` (the right by `−push`):
+    /// their motion states, shapes and posed meshes.
+    fn posed(&self, plan: &SequencePlan, frame: u32, push: &Vector3<f64>) -> ([HandState; 2], [Shape; 2], [PosedHand; 2]) {
+        let states = plan.hands_at(&self.motion, frame, push);
+        let shapes = std::array::from_fn(|h| states[h].shape.to_shape(self.hands[h].asset));
+        let posed = std::array::from_fn(|h| self.hands[h].asset.pose(&states[h].pose, &shapes[h]));
+        (states, shapes, posed)
+    }
 
-        let collision_hands: [CollisionHand; 2] = std::array::from_fn(|h| CollisionHand {
+    fn collision_hands<'p>(&'p self, posed: &'p [PosedHand; 2]) -> [CollisionHand<'p>; 2] {
+        std::array::from_fn(|h| CollisionHand {
             vertices: &posed[h].vertices,
             triangles: &self.hands[h].asset.mesh.triangles,
             clusters: &self.hands[h].clusters,
-            keypoints: &posed[h].keypoints,
             boundary_loops: &self.hands[h].boundary_loops,
-        });
-        let push = collision::resolve(&collision_hands).map_err(|source| LabelError::Collision { sequence: plan.sequence, frame, source })?;
-        let mut roots = [states[0].pose.root, states[1].pose.root];
-        if push.collided {
-            for (h, sign) in [(0, 1.0), (1, -1.0)] {
-                let d: Vector3<f64> = push.shift * sign;
-                let df = [d.x as f32, d.y as f32, d.z as f32];
-                let hand = &mut posed[h];
-                for p in hand.vertices.iter_mut().chain(hand.keypoints.iter_mut()) {
-                    for i in 0..3 {
-                        p[i] += df[i];
-                    }
-                }
-                roots[h].translation.vector += d;
-            }
-        }
+        })
+    }
+
+    /// The push of the left arm at every frame of the sequence ([`contact::plan`]).
+    fn pushes(&self, plan: &SequencePlan) -> Result<Vec<Vector3<f64>>, LabelError> {
+        let free = |k: usize| self.posed(plan, u32::try_from(k).expect("frame indices are u32"), &Vector3::zeros()).2;
+        let measure = |k: usize| collision::separations(&self.collision_hands(&free(k)));
+        let extra = |k: usize, shift: &Vector3<f64>, direction: &Vector3<f64>| collision::extra_separation(&self.collision_hands(&free(k)), shift, direction);
+        contact::plan(self.config.motion.sequence_length as usize, measure, extra).map_err(|source| LabelError::Collision { sequence: plan.sequence, source })
+    }
+
+    fn frame_of(&self, plan: &SequencePlan, pushes: &[Vector3<f64>], scene: &SceneParams, frame: u32) -> Result<FrameLabels, LabelError> {
+        let push = pushes[frame as usize];
+        let (states, shapes, posed) = self.posed(plan, frame, &push);
 
         let head = plan.head_at(&self.config.motion, f64::from(frame));
         let geometry: [HandGeometry; 2] = std::array::from_fn(|h| HandGeometry {
@@ -356,7 +379,7 @@ impl<'a> LabelGenerator<'a> {
             HandLabels {
                 rotations: state.pose.rotations.iter().map(|q| [q.w, q.i, q.j, q.k]).collect(),
                 joint_angles: self.motion.key_poses.joint_angles(&right.rotations),
-                root: rows(&roots[h]),
+                root: rows(&state.pose.root),
                 shape: state.shape,
                 shape_target_weights: shapes[h].target_weights.clone(),
                 key_poses: state.blend.clone(),
@@ -372,7 +395,7 @@ impl<'a> LabelGenerator<'a> {
             head,
             cameras,
             hands,
-            collision_push_m: 2.0 * push.shift.norm(),
+            collision_push_m: 2.0 * push.norm(),
             scene: scene.clone(),
         })
     }

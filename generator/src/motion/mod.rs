@@ -18,6 +18,9 @@
 //!   kinematics from a shoulder below and beside the head, swung down and out;
 //!   the forearm points from the wrist to it, so it enters the view as a
 //!   person's does.
+//! * **Contact**: the push that keeps the two hands apart moves each arm
+//!   rigidly; it is an input of [`SequencePlan::hands_at`], planned over the
+//!   whole sequence by [`crate::labels::contact`].
 //! * **Head**: small smooth rotations and translations of the headset.
 //!
 //! # Frames
@@ -132,7 +135,7 @@ impl MotionConfig {
     }
 }
 
-/// A hand's state at one frame, before collision handling.
+/// A hand's state at one frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HandState {
     /// Local rotations and root (model → world) for the asset's side.
@@ -222,8 +225,15 @@ impl SequencePlan {
         Isometry3::from_parts(translation, rotation)
     }
 
-    /// Both hands at frame `frame` (index 0 left, 1 right), before collision handling.
-    pub fn hands_at(&self, ctx: &MotionContext, frame: u32) -> [HandState; 2] {
+    /// Both hands at frame `frame` (index 0 left, 1 right), the left arm moved by
+    /// `push` (m, world) and the right one by `−push`: the collision push planned by
+    /// [`crate::labels::contact`], zero for the free motion.
+    ///
+    /// The push moves a whole arm rigidly, shoulder included (the torso leaning or
+    /// shrugging a few centimetres), so the forearm keeps pointing at an elbow that
+    /// the upper arm still reaches from the shoulder, and the hands' geometry moves
+    /// exactly as the collision measurement assumed.
+    pub fn hands_at(&self, ctx: &MotionContext, frame: u32, push: &Vector3<f64>) -> [HandState; 2] {
         let t = f64::from(frame);
         let pull = self.interaction_at(t);
         std::array::from_fn(|h| {
@@ -232,10 +242,12 @@ impl SequencePlan {
             let rotations = ctx.key_poses.right_hand_rotations(&blend);
             let root = ctx.arms[h].root(&self.arms[h], t, pull);
             let right = Pose { rotations, root };
-            let pose = match side {
+            let mut pose = match side {
                 HandSide::Right => right,
                 HandSide::Left => right.mirrored(),
             };
+            let push = if side == HandSide::Left { *push } else { -push };
+            pose.root.append_translation_mut(&Translation3::from(push));
             HandState { pose, shape: self.shapes[h], blend }
         })
     }
