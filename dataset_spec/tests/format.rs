@@ -12,7 +12,7 @@ use common::{key, Layout, TINY};
 use dataset_spec::verify::{check_sample, verify_shard};
 use dataset_spec::{
     build_index, remove_temporaries, shard_path, write_split, Counts, DatasetManifest, ErrorKind, Member, RgbFormat, Sample, ShardIndex,
-    ShardReader, ShardWriter, Templates, INDEX_FILE, JOINTS_PER_HAND, VERTS_PER_HAND,
+    ShardReader, ShardWriter, Templates, INDEX_FILE, JOINTS_PER_HAND, SPEC_VERSION, VERTS_PER_HAND,
 };
 
 fn md5_of(path: &Path) -> String {
@@ -434,7 +434,8 @@ fn manifest_and_templates_are_checked_on_read() {
     wrong.counts.sequences = 3;
     assert!(matches!(wrong.write(dir.path()).unwrap_err().kind, ErrorKind::BadManifest { .. }));
     let text = std::fs::read_to_string(dir.path().join("dataset.json")).unwrap();
-    std::fs::write(dir.path().join("dataset.json"), text.replace("\"spec_version\": 1", "\"spec_version\": 2")).unwrap();
+    let (current, next) = (SPEC_VERSION, SPEC_VERSION + 1);
+    std::fs::write(dir.path().join("dataset.json"), text.replace(&format!("\"spec_version\": {current}"), &format!("\"spec_version\": {next}"))).unwrap();
     let err = DatasetManifest::read(dir.path()).unwrap_err();
-    assert!(err.to_string().contains("dataset.json: dataset spec version is 2"), "{err}");
+    assert!(err.to_string().contains(&format!("dataset.json: dataset spec version is {next}")), "{err}");
 }
