@@ -214,26 +214,16 @@ mod tests {
 
     #[test]
     fn the_axis_changes_only_where_that_saves_much_and_never_flips_in_a_hurry() {
-        // Frames 20–29 are cheapest sideways up, frames 30–39 slightly cheaper sideways:
+        // Frames 20–29 are cheapest up (axis 3), frames 30–39 slightly cheaper sideways (axis 0):
         // one axis throughout. Frames 60–99 need 20 cm sideways but 2 cm forward: worth a change.
         let mut needs = vec![None; 140];
-        for k in 20..30 {
-            needs[k] = Some([0.05, 0.5, 0.5, 0.03, 0.5, 0.5]);
-        }
-        for k in 30..40 {
-            needs[k] = Some([0.03, 0.5, 0.5, 0.04, 0.5, 0.5]);
-        }
-        for k in 60..100 {
-            needs[k] = Some([0.2, 0.5, 0.5, 0.5, 0.5, 0.02]);
-        }
+        needs[20..30].fill(Some([0.05, 0.5, 0.5, 0.03, 0.5, 0.5]));
+        needs[30..40].fill(Some([0.03, 0.5, 0.5, 0.04, 0.5, 0.5]));
+        needs[60..100].fill(Some([0.2, 0.5, 0.5, 0.5, 0.5, 0.02]));
         // Frames 110–114 are cheapest down, 118–122 up: too close to swap sides (the push of
         // 3 cm down cannot die down and rise 3 cm up in 4 frames), so they share an axis.
-        for k in 110..115 {
-            needs[k] = Some([0.5, 0.5, 0.03, 0.5, 0.08, 0.5]);
-        }
-        for k in 118..123 {
-            needs[k] = Some([0.5, 0.5, 0.5, 0.03, 0.08, 0.5]);
-        }
+        needs[110..115].fill(Some([0.5, 0.5, 0.03, 0.5, 0.08, 0.5]));
+        needs[118..123].fill(Some([0.5, 0.5, 0.5, 0.03, 0.08, 0.5]));
         let axes = assign_axes(&needs).unwrap();
         assert!(axes[20..40].iter().all(|&a| a == Some(3)), "{:?}", &axes[20..40]);
         assert!(axes[60..100].iter().all(|&a| a == Some(5)), "{:?}", &axes[60..100]);
