@@ -132,3 +132,40 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
     let stderr = synthgen_fails(&["model", "eval", "--device", "cuda", "--data"], &[&data, Path::new("--run"), &run]);
     assert!(stderr.contains("--features cuda"), "{stderr}");
 }
+
+/// The network learns: a tiny configuration trained on six rendered frames of six sequences
+/// (so that the hands lie in six different places) memorises them, its MPVE on them a small
+/// fraction of the mean mesh's. Before the rig-frame targets, the offsets from the mean mesh
+/// and the decoder initialised as up-sampling, the network could not beat the mean mesh.
+#[test]
+fn a_tiny_network_memorises_a_handful_of_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, run) = (dir.path().join("data"), dir.path().join("run"));
+    synthgen(&["render", "--frames", "6", "--sequence-length", "1", "--scale", "0.1", "--samples", "1", "--no-denoise", "--seed", "3", "--out"], &[&data]);
+    synthgen(&["index"], &[&data]);
+    let steps = 150;
+    let mut config: toml::Value = toml::from_str(&synthgen(&["model", "config", "--preset", "cpu-small"], &[])).unwrap();
+    let table = config.as_table_mut().unwrap();
+    table.insert("batch_size".into(), 6.into());
+    table.insert("learning_rate".into(), 1e-3.into());
+    let schedule = table["schedule"].as_table_mut().unwrap();
+    schedule.insert("warmup_steps".into(), 20.into());
+    schedule.insert("decay_steps".into(), steps.into());
+    schedule.insert("final_fraction".into(), 0.01.into());
+    let model = table["model"].as_table_mut().unwrap();
+    model["fusion"].as_table_mut().unwrap().insert("channels".into(), 64.into());
+    for (block, (out, hidden)) in model["encoder"]["blocks"].as_array_mut().unwrap().iter_mut().zip([(32, 64), (16, 32), (3, 16)]) {
+        let block = block.as_table_mut().unwrap();
+        block.insert("out".into(), out.into());
+        block.insert("hidden".into(), hidden.into());
+        block.insert("heads".into(), 2.into());
+    }
+    let file = dir.path().join("tiny.toml");
+    std::fs::write(&file, toml::to_string(&config).unwrap()).unwrap();
+    synthgen(&["model", "train", "--steps", &steps.to_string(), "--checkpoint-every", "1000", "--data"], &[&data, Path::new("--out"), &run, Path::new("--config"), &file]);
+
+    let report: serde_json::Value = serde_json::from_str(&synthgen(&["model", "eval", "--data"], &[&data, Path::new("--run"), &run])).unwrap();
+    let (network, mean_mesh) = (report["mpve_mm"].as_f64().unwrap(), report["mean_mesh"]["mpve_mm"].as_f64().unwrap());
+    assert!(mean_mesh > 40.0, "six sequences put the hands far apart: {report}");
+    assert!(network <= 0.25 * mean_mesh, "MPVE {network:.1} mm against the mean mesh's {mean_mesh:.1} mm: {report}");
+}

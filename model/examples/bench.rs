@@ -24,9 +24,10 @@ fn main() {
         model: ModelConfig::SpectralGraphormer(GraphormerConfig {
             backbone: ResNetDepth::ResNet18,
             template,
-            fusion: FusionConfig { channels: 64, separate_mask_branch: true },
+            fusion: FusionConfig { channels: 64, ..FusionConfig::default() },
             encoder: EncoderConfig::with_widths(&[64, 32, 16], &[2, 2, 2], &[32, 16, 3], 2),
             shared_decoder: false,
+            regions_per_hand: false,
         }),
         ..Default::default()
     };

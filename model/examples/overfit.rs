@@ -9,7 +9,8 @@
 use std::path::PathBuf;
 
 use burn::prelude::*;
-use rand::{Rng, SeedableRng};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use synthgen_model::data::{batch, Example, ShardList};
@@ -79,9 +80,16 @@ fn main() {
             started.elapsed().as_secs_f64()
         );
     };
-    report(&trainer, &StepMetrics { step: 0, loss: f32::NAN, vertices: f32::NAN, reprojection: f32::NAN, edge: f32::NAN, seconds: 0.0 });
+    report(&trainer, &StepMetrics { step: 0, loss: f32::NAN, vertices: f32::NAN, reprojection: f32::NAN, edge: f32::NAN, seconds: 0.0, learning_rate: 0.0 });
+    // Epochs of the examples in a new order each, as the training loader reads them.
+    let mut order: Vec<usize> = Vec::new();
     while trainer.step < args.steps {
-        let picked: Vec<Example> = (0..batch_size).map(|_| examples[rng.random_range(0..examples.len())].clone()).collect();
+        if order.len() < batch_size {
+            let mut epoch: Vec<usize> = (0..examples.len()).collect();
+            epoch.shuffle(&mut rng);
+            order.extend(epoch);
+        }
+        let picked: Vec<Example> = order.drain(..batch_size.min(examples.len())).map(|i| examples[i].clone()).collect();
         let metrics = trainer.step(&batch(&picked, &device));
         if trainer.step % args.eval_every == 0 {
             report(&trainer, &metrics);

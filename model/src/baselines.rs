@@ -3,7 +3,6 @@
 
 use burn::nn::{Linear, LinearConfig, Relu};
 use burn::prelude::*;
-use faer::Side;
 use serde::{Deserialize, Serialize};
 
 use crate::backbone::{ResNet, ResNetDepth};
@@ -85,7 +84,7 @@ impl Metro {
     /// random as in METRO.
     pub fn new(config: &MetroConfig, templates: &TemplateSet, mean: &MeanMesh, device: &Device) -> Result<Self, ModelError> {
         check_templates(&config.template, templates)?;
-        let tokens = TokenTemplate::new(templates, device);
+        let tokens = TokenTemplate::new(templates, false, device);
         let total = templates.hands.iter().map(|h| h.vertex_count()).sum::<usize>();
         let sizes = config.upsample_sizes.clone().unwrap_or_else(|| {
             // 804 → 1624 → 4023 → 8046 for the 4023-vertex templates.
@@ -136,53 +135,118 @@ impl Metro {
     }
 }
 
-/// A linear shape space of both hands: `mesh = mean + Σ_i c_i · component_i`, with components
-/// scaled by their standard deviation so that the coefficients have unit variance.
+/// A linear shape space of the right hand: `mesh = mean + Σ_i c_i · component_i`, with
+/// components scaled by their standard deviation so that the coefficients have unit variance.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PcaModel {
-    /// `[2V·3]`, flattened vertices of both hands.
+    /// `[V·3]`, flattened vertices.
     pub mean: Vec<f32>,
-    /// `[k, 2V·3]`, row-major.
+    /// `[k, V·3]`, row-major.
     pub components: Vec<f32>,
     pub count: usize,
 }
 
-impl PcaModel {
-    /// Fits `count` components to `meshes` (each the flattened `[2V·3]` vertices of both
-    /// hands), through the eigen-decomposition of the S × S Gram matrix (S meshes ≪ 2V·3).
-    pub fn fit(meshes: &[Vec<f32>], count: usize) -> Result<Self, ModelError> {
-        let s = meshes.len();
-        if s <= count {
-            return Err(ModelError::PcaSamples { samples: s, components: count });
+/// Incremental PCA (Ross et al. 2008, as scikit-learn's `IncrementalPCA`): meshes arrive one
+/// by one and every `batch` of them is folded into the current basis by a thin SVD of
+/// `[diag(σ)·Vᵀ; batch − batch mean; mean correction]`. Memory is O((k + batch) · D) whatever the
+/// number of meshes: neither the meshes nor an S × S Gram matrix (500 GB at 250k samples) are
+/// ever held. Exact when the meshes span at most `count` dimensions.
+#[derive(Clone, Debug)]
+pub struct PcaAccumulator {
+    count: usize,
+    batch_rows: usize,
+    pending: Vec<Vec<f32>>,
+    seen: usize,
+    mean: Vec<f64>,
+    /// `σ_i · v_iᵀ`, `[≤ count, D]`.
+    scaled_basis: Option<faer::Mat<f64>>,
+}
+
+impl PcaAccumulator {
+    /// An accumulator for `count` components.
+    pub fn new(count: usize) -> Self {
+        Self { count, batch_rows: (2 * count).max(256), pending: Vec::new(), seen: 0, mean: Vec::new(), scaled_basis: None }
+    }
+
+    /// Adds one flattened mesh.
+    pub fn add(&mut self, mesh: Vec<f32>) -> Result<(), ModelError> {
+        let expected = self.pending.first().map(Vec::len).unwrap_or(self.mean.len());
+        if expected != 0 && mesh.len() != expected {
+            return Err(ModelError::PcaShape { index: self.seen + self.pending.len(), len: mesh.len(), expected });
         }
-        let d = meshes[0].len();
-        if let Some(bad) = meshes.iter().position(|m| m.len() != d) {
-            return Err(ModelError::PcaShape { index: bad, len: meshes[bad].len(), expected: d });
+        self.pending.push(mesh);
+        if self.pending.len() == self.batch_rows {
+            self.fold()?;
         }
-        let mut mean = vec![0.0f64; d];
-        for m in meshes {
-            for (a, &x) in mean.iter_mut().zip(m) {
-                *a += x as f64 / s as f64;
+        Ok(())
+    }
+
+    fn fold(&mut self) -> Result<(), ModelError> {
+        let rows = std::mem::take(&mut self.pending);
+        let (n, d) = (rows.len(), rows.first().map_or(0, Vec::len));
+        if n == 0 {
+            return Ok(());
+        }
+        let batch_mean: Vec<f64> = (0..d).map(|j| rows.iter().map(|r| f64::from(r[j])).sum::<f64>() / n as f64).collect();
+        let previous = self.scaled_basis.take();
+        let kept = previous.as_ref().map_or(0, |b| b.nrows());
+        let correction = usize::from(self.seen > 0);
+        let stacked = faer::Mat::<f64>::from_fn(kept + n + correction, d, |i, j| {
+            if i < kept {
+                previous.as_ref().map_or(0.0, |b| b[(i, j)])
+            } else if i < kept + n {
+                f64::from(rows[i - kept][j]) - batch_mean[j]
+            } else {
+                // The shift between the old and the batch mean, weighted as in Ross et al.
+                let weight = (self.seen as f64 * n as f64 / (self.seen + n) as f64).sqrt();
+                weight * (self.mean[j] - batch_mean[j])
             }
+        });
+        let svd = stacked.thin_svd().map_err(|e| ModelError::Pca(format!("{e:?}")))?;
+        let (sigma, v) = (svd.S().column_vector(), svd.V());
+        let mut order: Vec<usize> = (0..sigma.nrows()).collect();
+        order.sort_by(|&a, &b| sigma[b].total_cmp(&sigma[a]));
+        order.truncate(self.count);
+        self.scaled_basis = Some(faer::Mat::from_fn(order.len(), d, |r, j| sigma[order[r]] * v[(j, order[r])]));
+        let total = self.seen + n;
+        self.mean = if self.seen == 0 {
+            batch_mean
+        } else {
+            self.mean.iter().zip(&batch_mean).map(|(m, b)| (m * self.seen as f64 + b * n as f64) / total as f64).collect()
+        };
+        self.seen = total;
+        Ok(())
+    }
+
+    /// The shape space of every mesh added.
+    pub fn finish(mut self) -> Result<PcaModel, ModelError> {
+        let samples = self.seen + self.pending.len();
+        if samples <= self.count {
+            return Err(ModelError::PcaSamples { samples, components: self.count });
         }
-        let centred = faer::Mat::<f64>::from_fn(s, d, |i, j| meshes[i][j] as f64 - mean[j]);
-        let gram = &centred * centred.transpose();
-        let eig = gram
-            .self_adjoint_eigen(Side::Lower)
-            .map_err(|e| ModelError::Pca(format!("{e:?}")))?;
-        let (u, lambda) = (eig.U(), eig.S().column_vector());
-        let mut components = Vec::with_capacity(count * d);
-        for r in 0..count {
-            let e = s - 1 - r; // eigenvalues ascend
-            let l = lambda[e].max(0.0);
-            // Principal direction Xᵀu/√λ, scaled by the standard deviation √(λ/(S−1)).
-            let scale = if l > 0.0 { 1.0 / ((s - 1) as f64).sqrt() } else { 0.0 };
+        self.fold()?;
+        let basis = self.scaled_basis.expect("folded at least one batch");
+        // σ_i² / (S − 1) is component i's variance: rows become √variance · v_i.
+        let scale = 1.0 / ((samples - 1) as f64).sqrt();
+        let d = self.mean.len();
+        let mut components = vec![0.0f32; self.count * d];
+        for r in 0..basis.nrows() {
             for j in 0..d {
-                let dir: f64 = (0..s).map(|i| centred[(i, j)] * u[(i, e)]).sum();
-                components.push((dir * scale) as f32);
+                components[r * d + j] = (basis[(r, j)] * scale) as f32;
             }
         }
-        Ok(Self { mean: mean.into_iter().map(|x| x as f32).collect(), components, count })
+        Ok(PcaModel { mean: self.mean.into_iter().map(|x| x as f32).collect(), components, count: self.count })
+    }
+}
+
+impl PcaModel {
+    /// Fits `count` components to `meshes` (each flattened), through [`PcaAccumulator`].
+    pub fn fit(meshes: &[Vec<f32>], count: usize) -> Result<Self, ModelError> {
+        let mut pca = PcaAccumulator::new(count);
+        for mesh in meshes {
+            pca.add(mesh.clone())?;
+        }
+        pca.finish()
     }
 
     /// A shape space of `count` zero components around `mean`: what a parametric model is
@@ -196,7 +260,7 @@ impl PcaModel {
     /// Meshes from coefficients.
     ///
     /// # Shapes
-    /// `mean`: `[2V·3]`, `components`: `[k, 2V·3]`, `coefficients`: `[B, k]` → `[B, 2V, 3]`
+    /// `mean`: `[V·3]`, `components`: `[k, V·3]`, `coefficients`: `[B, k]` → `[B, V, 3]`
     fn decode(mean: &Tensor<1>, components: &Tensor<2>, coefficients: Tensor<2>) -> Tensor<3> {
         let b = coefficients.dims()[0];
         let d = mean.dims()[0];
@@ -227,7 +291,10 @@ impl Default for ParametricConfig {
     }
 }
 
-/// ResNet, max-pooled global feature, MLP to PCA coefficients, fixed PCA decoder.
+/// ResNet, max-pooled global feature, MLP to PCA coefficients, fixed PCA decoder of the
+/// right hand. Its output keeps the two-hand layout of the other networks: the left hand is
+/// the training split's mean left hand, a constant that no loss or metric scores
+/// ([`crate::model::Hands::Right`]).
 #[derive(Module, Debug)]
 pub struct Parametric {
     pub(crate) backbone: ResNet,
@@ -235,12 +302,16 @@ pub struct Parametric {
     relu: Relu,
     mean: Tensor<1>,
     components: Tensor<2>,
+    /// `[1, V_left, 3]`
+    left: Tensor<3>,
 }
 
 impl Parametric {
-    pub fn new(config: &ParametricConfig, templates: &TemplateSet, pca: &PcaModel, device: &Device) -> Result<Self, ModelError> {
+    pub fn new(config: &ParametricConfig, templates: &TemplateSet, pca: &PcaModel, mean: &MeanMesh, device: &Device) -> Result<Self, ModelError> {
         check_templates(&config.template, templates)?;
-        let d = templates.hands.iter().map(|h| h.vertex_count() * 3).sum::<usize>();
+        let d = templates.hands[1].vertex_count() * 3;
+        let split = templates.hands[0].vertex_count();
+        let left = base_mesh(mean, templates, device)?.slice([0..1, 0..split, 0..3]);
         if pca.mean.len() != d || pca.count != config.components {
             return Err(ModelError::PcaShape { index: 0, len: pca.mean.len(), expected: d });
         }
@@ -258,6 +329,7 @@ impl Parametric {
             relu: Relu::new(),
             mean: Tensor::from_data(TensorData::new(pca.mean.clone(), [d]), device),
             components: Tensor::from_data(TensorData::new(pca.components.clone(), [pca.count, d]), device),
+            left,
         })
     }
 
@@ -280,7 +352,8 @@ impl Parametric {
                 x = self.relu.forward(x);
             }
         }
-        PcaModel::decode(&self.mean, &self.components, x)
+        let b = x.dims()[0];
+        Tensor::cat(vec![self.left.clone().repeat_dim(0, b), PcaModel::decode(&self.mean, &self.components, x)], 1)
     }
 }
 
@@ -298,11 +371,25 @@ mod tests {
                 (0..d).map(|j| 0.1 * j as f32 + a * (j % 2) as f32 + b * (j / 6) as f32).collect()
             })
             .collect();
-        let pca = PcaModel::fit(&meshes, 2).unwrap();
+        // In one batch, and folded in batches of three (the incremental path).
+        for batch_rows in [256, 3] {
+            let mut accumulator = PcaAccumulator::new(2);
+            accumulator.batch_rows = batch_rows;
+            meshes.iter().for_each(|m| accumulator.add(m.clone()).unwrap());
+            assert_reconstructs(&accumulator.finish().unwrap(), &meshes);
+        }
+        assert!(PcaModel::fit(&meshes[..2], 2).is_err());
+        let mut accumulator = PcaAccumulator::new(2);
+        accumulator.add(meshes[0].clone()).unwrap();
+        assert!(matches!(accumulator.add(vec![0.0; d + 3]), Err(ModelError::PcaShape { index: 1, len: 15, expected: 12 })));
+    }
+
+    fn assert_reconstructs(pca: &PcaModel, meshes: &[Vec<f32>]) {
+        let d = pca.mean.len();
         let device = Device::default();
         let mean = Tensor::<1>::from_data(TensorData::new(pca.mean.clone(), [d]), &device);
         let comps = Tensor::<2>::from_data(TensorData::new(pca.components.clone(), [2, d]), &device);
-        for m in &meshes {
+        for m in meshes {
             // Project: coefficients = comps⁺ (m − mean) via least squares on 2 columns.
             let x = Tensor::<2>::from_data(TensorData::new(m.clone(), [1, d]), &device) - mean.clone().unsqueeze_dim(0);
             let gram = comps.clone().matmul(comps.clone().transpose()).into_data().try_into_vec::<f32>().unwrap();
@@ -315,6 +402,5 @@ mod tests {
                 assert!((r - t).abs() < 1e-3, "{r} vs {t}");
             }
         }
-        assert!(PcaModel::fit(&meshes[..2], 2).is_err());
     }
 }

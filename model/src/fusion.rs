@@ -17,11 +17,23 @@ pub struct FusionConfig {
     /// 2–9 twice "performed in parallel" (literal reading, default); `false` computes the mask
     /// from f' itself and halves the block's parameters.
     pub separate_mask_branch: bool,
+    /// Appends each region's attention-weighted image position (u, v in [−1, 1]) to its
+    /// feature, `C + 2` channels in all. Mᵀ f' alone is a weighted average over the image,
+    /// blind to where the mask lies, and where a hand lies in the image is most of where it
+    /// is relative to the headset.
+    pub image_position: bool,
 }
 
 impl Default for FusionConfig {
     fn default() -> Self {
-        Self { channels: 256, separate_mask_branch: true }
+        Self { channels: 256, separate_mask_branch: true, image_position: true }
+    }
+}
+
+impl FusionConfig {
+    /// Channels of each region feature.
+    pub fn region_channels(&self) -> usize {
+        self.channels + if self.image_position { 2 } else { 0 }
     }
 }
 
@@ -80,6 +92,7 @@ pub struct SoftAttentionFusion {
     features: Branch,
     mask_branch: Option<Branch>,
     mask: Conv2d,
+    image_position: bool,
 }
 
 impl SoftAttentionFusion {
@@ -89,6 +102,7 @@ impl SoftAttentionFusion {
             features: Branch::new(in_channels, c, device),
             mask_branch: config.separate_mask_branch.then(|| Branch::new(in_channels, c, device)),
             mask: Conv2dConfig::new([c, clusters], [1, 1]).init(device),
+            image_position: config.image_position,
         }
     }
 
@@ -96,10 +110,11 @@ impl SoftAttentionFusion {
     ///
     /// # Shapes
     /// - `volumetric`: `[B·N, C_backbone, h, w]` (views of a sample consecutive)
-    /// - returns region features `[B, K, C]` and masks `[B, N, K, H'·W']`
+    /// - returns region features `[B, K, C]` (`C + 2` with the image position) and masks
+    ///   `[B, N, K, H'·W']`
     pub fn forward(&self, volumetric: Tensor<4>, views: usize) -> (Tensor<3>, Tensor<4>) {
         let f = self.features.forward(volumetric.clone());
-        let [bn, c, h, w] = f.dims();
+        let [bn, _, h, w] = f.dims();
         let m_in = match &self.mask_branch {
             Some(branch) => branch.forward(volumetric),
             None => f.clone(),
@@ -107,12 +122,27 @@ impl SoftAttentionFusion {
         let logits = self.mask.forward(m_in); // [B·N, K, H', W']
         let k = logits.dims()[1];
         let mask = softmax(logits.reshape([bn, k, h * w]), 2); // spatial softmax per region
+        let f = if self.image_position { Tensor::cat(vec![f, pixel_positions(bn, h, w, &mask.device())], 1) } else { f };
+        let c = f.dims()[1];
         let f = f.reshape([bn, c, h * w]).swap_dims(1, 2); // [B·N, H'W', C]
         let per_view = mask.clone().matmul(f); // Mᵀ f' : [B·N, K, C]
         let b = bn / views;
         let regions = per_view.reshape([b, views, k, c]).max_dim(1).reshape([b, k, c]);
         (regions, mask.reshape([b, views, k, h * w]))
     }
+}
+
+/// The centre of every cell of an `h × w` map, u along the width and v along the height,
+/// both in [−1, 1].
+///
+/// # Shapes
+/// returns `[batch, 2, h, w]`
+fn pixel_positions(batch: usize, h: usize, w: usize, device: &Device) -> Tensor<4> {
+    let centre = |i: usize, n: usize| (2 * i + 1) as f32 / n as f32 - 1.0;
+    let u = (0..h).flat_map(|_| (0..w).map(|x| centre(x, w)));
+    let v = (0..h).flat_map(|y| (0..w).map(move |_| centre(y, h)));
+    let grid: Vec<f32> = u.chain(v).collect();
+    Tensor::<4>::from_data(TensorData::new(grid, [1, 2, h, w]), device).repeat_dim(0, batch)
 }
 
 #[cfg(test)]
@@ -125,11 +155,17 @@ mod tests {
         let fusion = SoftAttentionFusion::new(&FusionConfig::default(), 2048, 7, &device);
         // Two branches of (3×3 2048→256 + BN, 3×3 256→256 + BN) and a 1×1 256→7.
         assert_eq!(crate::summary::parameter_count(&fusion), 10_621_703);
-        let small = SoftAttentionFusion::new(&FusionConfig { channels: 8, separate_mask_branch: false }, 16, 3, &device);
+        let small = SoftAttentionFusion::new(&FusionConfig { channels: 8, separate_mask_branch: false, image_position: true }, 16, 3, &device);
         let (regions, mask) = small.forward(Tensor::random([4, 16, 7, 7], burn::tensor::Distribution::Default, &device), 2);
-        assert_eq!(regions.dims(), [2, 3, 8]);
+        assert_eq!(regions.dims(), [2, 3, 8 + 2], "C features and the image position");
         assert_eq!(mask.dims(), [2, 2, 3, 22 * 22]);
-        let sums = mask.sum_dim(3).into_data().try_into_vec::<f32>().unwrap();
+        let sums = mask.clone().sum_dim(3).into_data().try_into_vec::<f32>().unwrap();
         assert!(sums.iter().all(|s| (s - 1.0).abs() < 1e-4), "spatial softmax sums to one");
+        // The position channels are the masks' centres of mass (the max over the two views).
+        let grid = pixel_positions(1, 22, 22, &device).reshape([2, 22 * 22]).transpose(); // [H'W', 2]
+        let centres = mask.matmul(grid.unsqueeze_dim::<3>(0).unsqueeze_dim(0).repeat_dim(0, 2).repeat_dim(1, 2)); // [B, N, K, 2]
+        let expected = centres.max_dim(1).reshape([2, 3, 2]).into_data().try_into_vec::<f32>().unwrap();
+        let got = regions.slice([0..2, 0..3, 8..10]).into_data().try_into_vec::<f32>().unwrap();
+        assert!(got.iter().zip(&expected).all(|(g, e)| (g - e).abs() < 1e-5 && g.abs() < 1.0), "{got:?} vs {expected:?}");
     }
 }

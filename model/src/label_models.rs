@@ -4,12 +4,15 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::baselines::PcaModel;
+use crate::baselines::{PcaAccumulator, PcaModel};
 use crate::data::{rig_points, DataError, ShardList};
 use crate::joints::{HandLabels, JointRegressor};
 use crate::model::ModelConfig;
 use crate::template::TemplateSet;
 use crate::ModelError;
+
+/// The parametric baseline's PCA reads every 4th training sample (the paper fits it on 25 %).
+pub const PCA_SAMPLE_EVERY: usize = 4;
 
 /// Vertices of both hands (left first), rig frame, metres.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -54,13 +57,14 @@ pub enum LabelModelError {
 impl LabelModels {
     /// Streams the rig-frame labels of every sample of `list` once: the mean mesh over all of
     /// them, the joint regressor from the first `joint_samples`, and for the parametric
-    /// baseline its PCA from the first quarter.
+    /// baseline its right-hand PCA from every [`PCA_SAMPLE_EVERY`]th sample (a quarter, spread
+    /// evenly over the sequences, whose samples the list holds in order), by
+    /// [`PcaAccumulator`] so that no sample is held after it has been read.
     pub fn fit(list: &ShardList, model: &ModelConfig, joint_samples: usize) -> Result<Self, LabelModelError> {
-        let pca_samples = match model {
-            ModelConfig::Parametric(_) => list.samples.div_ceil(4) as usize,
-            _ => 0,
+        let mut pca = match model {
+            ModelConfig::Parametric(c) => Some(PcaAccumulator::new(c.components)),
+            _ => None,
         };
-        let keep = joint_samples.max(pca_samples).max(1);
         let mut sum: Vec<[f64; 3]> = Vec::new();
         let mut count = 0usize;
         let mut kept: Vec<[Vec<[f32; 3]>; 2]> = Vec::new();
@@ -73,8 +77,11 @@ impl LabelModels {
             for (s, p) in sum.iter_mut().zip(points.vertices.iter().flatten()) {
                 (0..3).for_each(|k| s[k] += f64::from(p[k]));
             }
+            if let Some(pca) = pca.as_mut().filter(|_| count % PCA_SAMPLE_EVERY == 0) {
+                pca.add(points.vertices[1].iter().flatten().copied().collect())?;
+            }
             count += 1;
-            if kept.len() < keep {
+            if kept.len() < joint_samples.max(1) {
                 kept.push(points.vertices);
                 kept_joints.push(points.joints);
             }
@@ -83,17 +90,9 @@ impl LabelModels {
             return Err(LabelModelError::Empty);
         }
         let mean_mesh = MeanMesh { vertices: sum.iter().map(|s| s.map(|c| (c / count as f64) as f32)).collect() };
-        let hand = |h: usize| {
-            kept.iter().zip(&kept_joints).take(joint_samples.max(1)).map(|(v, j)| HandLabels { vertices: &v[h], joints: &j[h] }).collect::<Vec<_>>()
-        };
+        let hand = |h: usize| kept.iter().zip(&kept_joints).map(|(v, j)| HandLabels { vertices: &v[h], joints: &j[h] }).collect::<Vec<_>>();
         let joints = JointRegressor::fit([&hand(0), &hand(1)])?;
-        let pca = match model {
-            ModelConfig::Parametric(c) => {
-                let meshes: Vec<Vec<f32>> = kept.iter().take(pca_samples).map(|v| v.iter().flatten().flatten().copied().collect()).collect();
-                Some(PcaModel::fit(&meshes, c.components)?)
-            }
-            _ => None,
-        };
+        let pca = pca.map(PcaAccumulator::finish).transpose()?;
         Ok(Self { mean_mesh, joints: Some(joints), pca })
     }
 }

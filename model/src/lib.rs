@@ -55,11 +55,11 @@ pub enum ModelError {
     MeanMesh { len: usize, expected: usize },
     #[error("the parametric baseline needs a PCA model fitted on training meshes")]
     MissingPca,
-    #[error("PCA of {samples} meshes cannot give {components} components: expected more meshes than components")]
+    #[error("PCA of {samples} meshes cannot give {components} components: expected more meshes than components (the PCA reads every 4th training sample)")]
     PcaSamples { samples: usize, components: usize },
-    #[error("PCA mesh {index} has {len} values: expected {expected} (both hands' vertices × 3)")]
+    #[error("PCA mesh {index} has {len} values: expected {expected} (the right hand's vertices × 3)")]
     PcaShape { index: usize, len: usize, expected: usize },
-    #[error("PCA eigen-decomposition failed: {0}")]
+    #[error("PCA's SVD failed: {0}")]
     Pca(String),
     #[error("a joint regressor needs at least one labelled mesh per hand")]
     JointSamples,
@@ -74,7 +74,7 @@ pub enum ModelError {
     #[error("refinement: {0}")]
     Refine(#[from] handmesh::penetration::CollisionError),
     #[error(
-        "{}: written by run format {found}, this synthgen reads format {expected} (targets and predictions in the rig frame of each frame, offsets from the training mean mesh); train a new run with `synthgen model train --out NEW_DIR`",
+        "{}: written by run format {found}, this synthgen reads format {expected} (targets and predictions in the rig frame of each frame, offsets from the training mean mesh, a right-hand PCA for the parametric baseline); train a new run with `synthgen model train --out NEW_DIR`",
         dir.display()
     )]
     RunFormat { dir: PathBuf, found: u32, expected: u32 },

@@ -4,6 +4,7 @@
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::model::Hands;
 use crate::template::TemplateSet;
 
 /// Pinhole cameras of every view of every sample, as plain tensors (OpenCV convention,
@@ -90,31 +91,38 @@ impl Default for LossWeights {
     }
 }
 
-/// The mesh edges of both hands, as index tensors into the concatenated vertices.
+/// What the losses score: the vertex range of the predicted hands in the concatenated
+/// vertices, and those hands' mesh edges as index tensors into them.
 #[derive(Clone, Debug)]
 pub struct EdgeIndex {
-    /// Per hand: first and second endpoint, `[E_h]` each.
+    /// Per scored hand: first and second endpoint, `[E_h]` each.
     hands: Vec<(Tensor<1, Int>, Tensor<1, Int>)>,
+    vertices: std::ops::Range<usize>,
 }
 
 impl EdgeIndex {
-    pub fn new(templates: &TemplateSet, device: &Device) -> Self {
-        let mut offset = 0;
-        let hands = templates
-            .hands
-            .iter()
-            .map(|h| {
+    pub fn new(templates: &TemplateSet, scored: Hands, device: &Device) -> Self {
+        let offsets: Vec<usize> = templates.hands.iter().scan(0, |next, h| Some(std::mem::replace(next, *next + h.vertex_count()))).collect();
+        let hands = scored
+            .indices()
+            .map(|hand| {
                 let idx = |k: usize| {
-                    let v: Vec<i64> = h.edges.iter().map(|e| (e[k] as usize + offset) as i64).collect();
+                    let v: Vec<i64> = templates.hands[hand].edges.iter().map(|e| (e[k] as usize + offsets[hand]) as i64).collect();
                     let n = v.len();
                     Tensor::<1, Int>::from_data(TensorData::new(v, [n]), device)
                 };
-                let pair = (idx(0), idx(1));
-                offset += h.vertex_count();
-                pair
+                (idx(0), idx(1))
             })
             .collect();
-        Self { hands }
+        let last = scored.indices().end - 1;
+        let vertices = offsets[scored.indices().start]..offsets[last] + templates.hands[last].vertex_count();
+        Self { hands, vertices }
+    }
+
+    /// The scored vertices of `[B, V_left + V_right, 3]`.
+    fn scored(&self, vertices: Tensor<3>) -> Tensor<3> {
+        let b = vertices.dims()[0];
+        vertices.slice([0..b, self.vertices.clone(), 0..3])
     }
 }
 
@@ -151,13 +159,14 @@ pub struct Losses {
 /// # Shapes
 /// `predicted`: `[B, V_left + V_right, 3]`
 pub fn losses(predicted: Tensor<3>, batch: &Batch, edges: &EdgeIndex, weights: &LossWeights) -> Losses {
-    let vertices = (predicted.clone() - batch.vertices.clone()).abs().mean().reshape([1]);
+    let edge = edge_loss(predicted.clone(), edges);
+    let (predicted, target) = (edges.scored(predicted), edges.scored(batch.vertices.clone()));
+    let vertices = (predicted.clone() - target.clone()).abs().mean().reshape([1]);
     let focal = batch.cameras.focal();
-    let reprojection = ((batch.cameras.project(predicted.clone()) - batch.cameras.project(batch.vertices.clone())) / focal)
+    let reprojection = ((batch.cameras.project(predicted) - batch.cameras.project(target)) / focal)
         .abs()
         .mean()
         .reshape([1]);
-    let edge = edge_loss(predicted, edges);
     let total = vertices.clone().mul_scalar(weights.vertices)
         + reprojection.clone().mul_scalar(weights.reprojection)
         + edge.clone().mul_scalar(weights.edge);
@@ -190,7 +199,7 @@ mod tests {
         let mesh = crate::template::testmesh::grid(3, 2);
         let cfg = crate::template::TemplateConfig { clusters: 2, subsample_stride: 1, level_sizes: vec![3], ..Default::default() };
         let set = TemplateSet::compute([&mesh, &mesh], &cfg).unwrap();
-        let edges = EdgeIndex::new(&set, &Device::default());
+        let edges = EdgeIndex::new(&set, Hands::Both, &Device::default());
         // Grid edges are 1 cm and its diagonals √2 cm: the expected value from the edge list.
         let pos: Vec<f32> = mesh.positions.iter().chain(&mesh.positions).flatten().copied().collect();
         let l2: Vec<f64> = set.hands[0]

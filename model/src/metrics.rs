@@ -9,6 +9,8 @@ use handmesh::CollisionMetrics;
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::model::Hands;
+
 /// The points of every sample of a `[B, P, 3]` tensor, on the host.
 pub fn host_points(t: Tensor<3>) -> Vec<Vec<[f32; 3]>> {
     let [b, p, _] = t.dims();
@@ -50,6 +52,8 @@ pub fn procrustes_align(source: &[Vector3<f64>], target: &[Vector3<f64>]) -> Vec
 /// Sums of per-sample errors (metres) over batches.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct MetricSums {
+    /// The hands the averages are over.
+    hands: Hands,
     samples: usize,
     mpve: [f64; 2],
     pa_mpvpe: [f64; 2],
@@ -60,13 +64,15 @@ pub struct MetricSums {
 /// Mesh errors of one predictor over an evaluation, in millimetres.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MeshMetrics {
-    /// Mean per-vertex error over both hands.
+    /// Mean per-vertex error over the scored hands ([`EvalReport::hands`]).
     pub mpve_mm: f64,
-    pub mpve_left_mm: f64,
+    /// Absent when the left hand is not scored.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub mpve_left_mm: Option<f64>,
     pub mpve_right_mm: f64,
     /// MPVE after aligning each hand by a similarity transform.
     pub pa_mpvpe_mm: f64,
-    /// Mean per-joint error, when joints were given.
+    /// Mean per-joint error of the scored hands, when joints were given.
     pub mpjpe_mm: Option<f64>,
 }
 
@@ -79,6 +85,9 @@ pub const FRAME: &str = "rig";
 pub struct EvalReport {
     /// [`FRAME`].
     pub frame: String,
+    /// The hands every metric is over: both, or the right hand alone (the parametric
+    /// baseline).
+    pub hands: Hands,
     pub samples: usize,
     #[serde(flatten)]
     pub network: MeshMetrics,
@@ -106,6 +115,11 @@ pub struct RefinedReport {
 }
 
 impl MetricSums {
+    /// Empty sums over `hands`.
+    pub fn new(hands: Hands) -> Self {
+        Self { hands, ..Self::default() }
+    }
+
     /// Adds one sample's vertices of both hands, the left hand's `split` first.
     pub fn add_vertices(&mut self, predicted: &[[f32; 3]], target: &[[f32; 3]], split: usize) {
         let (p, g) = (vectors(predicted), vectors(target));
@@ -117,9 +131,11 @@ impl MetricSums {
         self.samples += 1;
     }
 
-    /// Adds one sample's joints (21 per hand, both hands).
+    /// Adds one sample's joints (both hands, the left hand's first; the scored ones count).
     pub fn add_joints(&mut self, predicted: &[[f32; 3]], target: &[[f32; 3]]) {
-        self.mpjpe += mean_distance(&vectors(predicted), &vectors(target));
+        let per_hand = predicted.len() / 2;
+        let scored = self.hands.indices().start * per_hand..predicted.len();
+        self.mpjpe += mean_distance(&vectors(&predicted[scored.clone()]), &vectors(&target[scored]));
         self.joint_samples += 1;
     }
 
@@ -133,11 +149,13 @@ impl MetricSums {
     pub fn metrics(&self) -> MeshMetrics {
         let s = self.samples.max(1) as f64;
         let mm = |x: f64| x / s * 1000.0;
+        let scored = self.hands.indices();
+        let over_scored = |sums: &[f64; 2]| mm(sums[scored.clone()].iter().sum::<f64>() / scored.len() as f64);
         MeshMetrics {
-            mpve_mm: mm((self.mpve[0] + self.mpve[1]) / 2.0),
-            mpve_left_mm: mm(self.mpve[0]),
+            mpve_mm: over_scored(&self.mpve),
+            mpve_left_mm: (self.hands == Hands::Both).then(|| mm(self.mpve[0])),
             mpve_right_mm: mm(self.mpve[1]),
-            pa_mpvpe_mm: mm((self.pa_mpvpe[0] + self.pa_mpvpe[1]) / 2.0),
+            pa_mpvpe_mm: over_scored(&self.pa_mpvpe),
             mpjpe_mm: (self.joint_samples > 0).then(|| self.mpjpe / self.joint_samples as f64 * 1000.0),
         }
     }
@@ -214,11 +232,20 @@ mod tests {
         let mut sums = MetricSums::default();
         sums.add_vertices(&pred, &gt, 2);
         let r = sums.metrics();
-        assert!((r.mpve_left_mm - 3.5).abs() < 1e-4, "{r:?}");
+        assert!(r.mpve_left_mm.is_some_and(|l| (l - 3.5).abs() < 1e-4), "{r:?}");
         assert!((r.mpve_right_mm - 2.5).abs() < 1e-4);
         assert!((r.mpve_mm - 3.0).abs() < 1e-4);
         assert_eq!(sums.samples(), 1);
         assert_eq!(r.mpjpe_mm, None);
+
+        // The right hand alone: its MPVE is the total, the left hand is not reported, and only
+        // the right hand's joints count.
+        let mut right = MetricSums::new(Hands::Right);
+        right.add_vertices(&pred, &gt, 2);
+        right.add_joints(&pred, &gt);
+        let r = right.metrics();
+        assert!((r.mpve_mm - 2.5).abs() < 1e-4 && r.mpve_left_mm.is_none(), "{r:?}");
+        assert!((r.mpjpe_mm.unwrap() - 2.5).abs() < 1e-4, "{r:?}");
     }
 
     #[test]

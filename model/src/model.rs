@@ -24,6 +24,8 @@ pub struct GraphormerConfig {
     pub encoder: EncoderConfig,
     /// One decoder for both hands instead of one per hand (needs identical hand topologies).
     pub shared_decoder: bool,
+    /// K region features for each hand (2K attention masks) instead of K shared by both.
+    pub regions_per_hand: bool,
 }
 
 impl Default for GraphormerConfig {
@@ -34,6 +36,7 @@ impl Default for GraphormerConfig {
             fusion: FusionConfig::default(),
             encoder: EncoderConfig::default(),
             shared_decoder: false,
+            regions_per_hand: false,
         }
     }
 }
@@ -66,7 +69,36 @@ impl Default for ModelConfig {
     }
 }
 
+/// The hands a network predicts, and so the ones its losses and metrics score.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Hands {
+    #[default]
+    Both,
+    /// The right hand alone (the paper's parametric baseline, "trained and tested on right
+    /// hand only").
+    Right,
+}
+
+impl Hands {
+    /// Indices of the scored hands (0 left, 1 right).
+    pub fn indices(self) -> std::ops::Range<usize> {
+        match self {
+            Hands::Both => 0..2,
+            Hands::Right => 1..2,
+        }
+    }
+}
+
 impl ModelConfig {
+    /// The hands this network predicts.
+    pub fn hands(&self) -> Hands {
+        match self {
+            ModelConfig::Parametric(_) => Hands::Right,
+            _ => Hands::Both,
+        }
+    }
+
     /// The image backbone.
     pub fn backbone(&self) -> ResNetDepth {
         match self {
@@ -98,19 +130,23 @@ pub struct TokenTemplate {
 }
 
 impl TokenTemplate {
-    pub fn new(templates: &TemplateSet, device: &Device) -> Self {
+    /// Tokens of both hands' coarse templates; with `per_hand`, the right hand's clusters are
+    /// the region features K..2K, the left hand's 0..K.
+    pub fn new(templates: &TemplateSet, per_hand: bool, device: &Device) -> Self {
         let k = templates.config.clusters;
+        let regions = if per_hand { 2 * k } else { k };
         let mut onehot = Vec::new();
         let mut positions = Vec::new();
-        for hand in &templates.hands {
+        for (h, hand) in templates.hands.iter().enumerate() {
+            let first = if per_hand { h * k } else { 0 };
             for c in hand.coarse_clusters() {
-                onehot.extend((0..k).map(|j| if j as u32 == c { 1.0f32 } else { 0.0 }));
+                onehot.extend((0..regions).map(|j| if j == first + c as usize { 1.0f32 } else { 0.0 }));
             }
             positions.extend(hand.coarse_positions().into_iter().flatten());
         }
         let v = positions.len() / 3;
         Self {
-            clusters: Tensor::from_data(TensorData::new(onehot, [v, k]), device),
+            clusters: Tensor::from_data(TensorData::new(onehot, [v, regions]), device),
             positions: Tensor::from_data(TensorData::new(positions, [v, 3]), device),
             split: templates.hands[0].coarse_indices.len(),
         }
@@ -180,7 +216,8 @@ impl SpectralGraphormer {
     /// starts at zero and the decoder as interpolation along the template hierarchy.
     pub fn new(config: &GraphormerConfig, templates: &TemplateSet, mean: &MeanMesh, device: &Device) -> Result<Self, ModelError> {
         check_templates(&config.template, templates)?;
-        let tokens = TokenTemplate::new(templates, device);
+        let tokens = TokenTemplate::new(templates, config.regions_per_hand, device);
+        let regions = config.template.clusters * if config.regions_per_hand { 2 } else { 1 };
         let filter = &config.template.filter;
         let decoders = if config.shared_decoder {
             if templates.hands[0].levels != templates.hands[1].levels
@@ -195,8 +232,8 @@ impl SpectralGraphormer {
         };
         Ok(Self {
             backbone: ResNet::new(config.backbone, device),
-            fusion: SoftAttentionFusion::new(&config.fusion, config.backbone.out_channels(), config.template.clusters, device),
-            encoder: Encoder::new(&config.encoder, config.fusion.channels + 3, tokens.len(), device)?.with_zero_output(),
+            fusion: SoftAttentionFusion::new(&config.fusion, config.backbone.out_channels(), regions, device),
+            encoder: Encoder::new(&config.encoder, config.fusion.region_channels() + 3, tokens.len(), device)?.with_zero_output(),
             decoders,
             tokens,
             base: base_mesh(mean, templates, device)?,
@@ -256,7 +293,8 @@ impl HandNet {
             }
             ModelConfig::Metro(c) => HandNet::Metro(Metro::new(c, templates, &labels.mean_mesh, device)?),
             ModelConfig::Parametric(c) => {
-                HandNet::Parametric(Parametric::new(c, templates, labels.pca.as_ref().ok_or(ModelError::MissingPca)?, device)?)
+                let pca = labels.pca.as_ref().ok_or(ModelError::MissingPca)?;
+                HandNet::Parametric(Parametric::new(c, templates, pca, &labels.mean_mesh, device)?)
             }
         })
     }

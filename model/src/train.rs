@@ -28,8 +28,10 @@ use crate::ModelError;
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
     pub model: ModelConfig,
-    /// Adam's learning rate (the paper's 1e-4 on synthetic data).
+    /// Adam's peak learning rate (the paper's 1e-4 on synthetic data).
     pub learning_rate: f64,
+    /// How the rate changes over the steps.
+    pub schedule: Schedule,
     pub loss: LossWeights,
     /// Samples per batch, for the data loader.
     pub batch_size: usize,
@@ -44,11 +46,40 @@ impl Default for TrainConfig {
         Self {
             model: ModelConfig::default(),
             learning_rate: 1e-4,
+            schedule: Schedule::default(),
             loss: LossWeights::default(),
             batch_size: 16,
             image_size: 224,
             freeze: Freeze::Nothing,
         }
+    }
+}
+
+/// The learning rate over a run: a linear warm-up from zero, then constant or a cosine decay.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Schedule {
+    /// Steps of linear warm-up, the peak reached at the last (post-LN transformers are unstable
+    /// at the full rate from the first step).
+    pub warmup_steps: u64,
+    /// Step at which a cosine decay reaches `final_fraction` of the peak, and stays; 0 keeps
+    /// the rate constant after the warm-up.
+    pub decay_steps: u64,
+    pub final_fraction: f64,
+}
+
+impl Schedule {
+    /// The rate of (1-based) step `step` for peak rate `peak`.
+    pub fn rate(&self, peak: f64, step: u64) -> f64 {
+        if step < self.warmup_steps {
+            return peak * step as f64 / self.warmup_steps as f64;
+        }
+        if self.decay_steps <= self.warmup_steps {
+            return peak;
+        }
+        let t = ((step - self.warmup_steps) as f64 / (self.decay_steps - self.warmup_steps) as f64).min(1.0);
+        let floor = peak * self.final_fraction;
+        floor + (peak - floor) * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
     }
 }
 
@@ -76,6 +107,12 @@ impl TrainConfig {
         Self { model: ModelConfig::SpectralGraphormer(graphormer), batch_size: 4, image_size: 64, ..Self::default() }
     }
 
+    /// The paper's setting: ResNet-50 at 224 × 224, four transformer layers per block with
+    /// dropout 0.1, Adam at 1e-4, batch 16 (a GPU's).
+    pub fn paper() -> Self {
+        Self::default()
+    }
+
     /// Rejects settings no run can use, naming the field.
     pub fn check(&self) -> Result<(), ModelError> {
         let invalid = |field: &'static str, value: String, expected: &'static str| Err(ModelError::Config { field, value, expected });
@@ -88,6 +125,9 @@ impl TrainConfig {
         }
         if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
             return invalid("learning_rate", self.learning_rate.to_string(), "a positive number");
+        }
+        if !(0.0..=1.0).contains(&self.schedule.final_fraction) {
+            return invalid("schedule.final_fraction", self.schedule.final_fraction.to_string(), "between 0 and 1");
         }
         Ok(())
     }
@@ -105,6 +145,9 @@ pub struct StepMetrics {
     /// loader overlaps), so that a run's log gives its training throughput.
     #[serde(default)]
     pub seconds: f32,
+    /// The learning rate the step was taken with.
+    #[serde(default)]
+    pub learning_rate: f64,
 }
 
 /// Files of a run directory.
@@ -125,10 +168,11 @@ impl RunFiles {
     pub const LOSS_CURVE: &'static str = "loss.png";
 }
 
-/// The layout and conventions of a run directory, recorded in `state.json`. Format 2: targets,
-/// metrics and predictions in the rig frame of each frame, outputs offsets from
-/// `mean_mesh.json`. Format 1 (no field): the sequence's world frame.
-pub const RUN_FORMAT: u32 = 2;
+/// The layout and conventions of a run directory, recorded in `state.json`. Format 3: the
+/// parametric baseline's PCA is of the right hand alone. Format 2: targets, metrics and
+/// predictions in the rig frame of each frame, outputs offsets from `mean_mesh.json`.
+/// Format 1 (no field): the sequence's world frame.
+pub const RUN_FORMAT: u32 = 3;
 
 #[derive(Serialize, Deserialize)]
 struct TrainState {
@@ -189,7 +233,7 @@ impl Trainer {
         Ok(Self {
             model,
             optimizer: AdamConfig::new().init(),
-            edges: EdgeIndex::new(&templates, &device),
+            edges: EdgeIndex::new(&templates, config.model.hands(), &device),
             config,
             templates,
             labels,
@@ -208,9 +252,10 @@ impl Trainer {
         let value = |t: &Tensor<1>| t.clone().into_scalar::<f32>();
         let [loss, vertices, reprojection, edge] = [&l.total, &l.vertices, &l.reprojection, &l.edge].map(value);
         let grads = GradientsParams::from_grads(l.total.backward(), &self.model);
-        self.model = self.optimizer.step(self.config.learning_rate, self.model.clone(), grads);
+        let rate = self.config.schedule.rate(self.config.learning_rate, self.step + 1);
+        self.model = self.optimizer.step(rate, self.model.clone(), grads);
         self.step += 1;
-        StepMetrics { step: self.step, loss, vertices, reprojection, edge, seconds: start.elapsed().as_secs_f32() }
+        StepMetrics { step: self.step, loss, vertices, reprojection, edge, seconds: start.elapsed().as_secs_f32(), learning_rate: rate }
     }
 
     /// Writes a checkpoint into `dir`: unless this trainer was resumed from or saved to `dir`
@@ -363,7 +408,8 @@ pub fn evaluate(
         let right = both.split_off(split);
         [both, right]
     };
-    let (mut sums, mut refined_sums, mut mean_sums) = (MetricSums::default(), MetricSums::default(), MetricSums::default());
+    let hands = run.config.model.hands();
+    let (mut sums, mut refined_sums, mut mean_sums) = (MetricSums::new(hands), MetricSums::new(hands), MetricSums::new(hands));
     let (mut before, mut after) = (PlausibilitySums::default(), PlausibilitySums::default());
     let (mut resolved, mut skipped, mut refine_seconds) = (0, 0, 0.0);
     let add = |sums: &mut MetricSums, hands: &[Vec<[f32; 3]>; 2], example: &Example| {
@@ -404,7 +450,7 @@ pub fn evaluate(
         progress(done);
     }
     let mut report =
-        EvalReport { frame: FRAME.into(), samples: sums.samples(), network: sums.metrics(), mean_mesh: mean_sums.metrics(), refined: None };
+        EvalReport { frame: FRAME.into(), hands, samples: sums.samples(), network: sums.metrics(), mean_mesh: mean_sums.metrics(), refined: None };
     if refine_config.is_some() {
         report.refined = Some(RefinedReport {
             metrics: refined_sums.metrics(),
@@ -478,5 +524,21 @@ impl MetricsLog {
     pub fn append<T: Serialize>(&mut self, record: &T) -> Result<(), ModelError> {
         let line = serde_json::to_string(record).expect("serialisable");
         writeln!(self.file, "{line}").map_err(io_err(&self.path))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_schedule_warms_up_linearly_then_decays_by_a_cosine_to_its_floor() {
+        let schedule = Schedule { warmup_steps: 10, decay_steps: 110, final_fraction: 0.1 };
+        let rate = |step| schedule.rate(1.0, step);
+        assert!((rate(1) - 0.1).abs() < 1e-12 && (rate(5) - 0.5).abs() < 1e-12);
+        assert!((rate(10) - 1.0).abs() < 1e-12, "the peak at the end of the warm-up");
+        assert!((rate(60) - 0.55).abs() < 1e-12, "half way down the cosine: (1 + 0.1) / 2");
+        assert!((rate(110) - 0.1).abs() < 1e-12 && (rate(10_000) - 0.1).abs() < 1e-12);
+        assert_eq!(Schedule::default().rate(3e-4, 1), 3e-4, "constant by default");
     }
 }

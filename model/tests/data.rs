@@ -4,7 +4,10 @@
 use burn::prelude::*;
 use dataset_spec::{build_index, Counts, Member, RgbFormat, Sample, SampleKey, ShardWriter, VERTS_PER_HAND};
 use nalgebra::{Matrix4, Point3, Rotation3, Vector3};
+use synthgen_model::baselines::ParametricConfig;
 use synthgen_model::data::{batch, Example, Loader, LoaderConfig, ShardList};
+use synthgen_model::label_models::LabelModels;
+use synthgen_model::model::ModelConfig;
 
 const W: u32 = 64;
 const H: u32 = 48;
@@ -21,6 +24,7 @@ fn sample_with_head(sequence: u32, frame: u32, distortion: &str, head: Matrix4<f
     let mut rig = [vec![[0.0f32, 0.0, 0.4]; VERTS_PER_HAND], vec![[0.0f32, 0.0, 0.4]; VERTS_PER_HAND]];
     rig[1][7] = [0.05, -0.02, 0.4];
     rig[0][0] = [sequence as f32, frame as f32, 0.4]; // names the sample in a batch
+    rig[1][0] = [0.1 * sequence as f32, 0.01 * frame as f32, 0.4];
     let world = rig.map(|hand| {
         hand.iter()
             .map(|p| {
@@ -153,4 +157,23 @@ fn the_loader_shuffles_across_sequences_reproducibly_and_visits_every_sample_onc
     // Without a buffer: index order.
     let ordered = Loader::new(list, LoaderConfig { shuffle_buffer: 0, ..config }).unwrap();
     assert_eq!(epoch_order(&ordered, 3).concat(), (0..6).flat_map(|s| (0..5).map(move |f| (s, f))).collect::<Vec<_>>());
+}
+
+#[test]
+fn the_parametric_pca_is_of_the_right_hand_on_every_fourth_sample() {
+    // Three sequences of four frames: samples 0, 4 and 8 are the first frames of the three
+    // sequences (a quarter spread over them), where the first quarter would be sequence 0 alone.
+    let dir = dataset_of("pinhole", 3, 4);
+    let list = ShardList::open(dir.path(), None).unwrap();
+    let model = ModelConfig::Parametric(ParametricConfig { components: 1, ..ParametricConfig::default() });
+    let pca = LabelModels::fit(&list, &model, 4).unwrap().pca.expect("a parametric run fits a PCA");
+    assert_eq!(pca.mean.len(), 3 * VERTS_PER_HAND, "the right hand alone");
+    assert!((pca.mean[0] - 0.1).abs() < 1e-6 && pca.mean[1].abs() < 1e-6, "{:?}", &pca.mean[..3]);
+    // Its one component is the spread of that vertex over the sequences: x at 0, 0.1, 0.2 m.
+    let spread = (pca.components[0].powi(2) + pca.components[1].powi(2)).sqrt();
+    assert!((spread - 0.1).abs() < 1e-5, "standard deviation {spread}");
+    // Too few samples for the components asked for is an error naming both.
+    let many = ModelConfig::Parametric(ParametricConfig { components: 3, ..ParametricConfig::default() });
+    let error = LabelModels::fit(&list, &many, 4).unwrap_err().to_string();
+    assert!(error.contains("PCA of 3 meshes") && error.contains("3 components"), "{error}");
 }

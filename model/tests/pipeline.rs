@@ -31,9 +31,10 @@ fn graphormer(filter: SpectralFilter) -> GraphormerConfig {
     GraphormerConfig {
         backbone: ResNetDepth::ResNet18,
         template: template_config(filter),
-        fusion: FusionConfig { channels: 16, separate_mask_branch: true },
+        fusion: FusionConfig { channels: 16, ..FusionConfig::default() },
         encoder: tiny_encoder(),
         shared_decoder: false,
+        regions_per_hand: false,
     }
 }
 
@@ -72,7 +73,7 @@ fn labels(set: &TemplateSet, pca: Option<PcaModel>) -> LabelModels {
 fn pca(set: &TemplateSet, count: usize) -> PcaModel {
     let meshes: Vec<Vec<f32>> = (0..count + 2)
         .map(|i| {
-            set.hands.iter().flat_map(|h| h.positions.iter()).flat_map(|p| [p[0], p[1] * (1.0 + 0.05 * i as f32), p[2] + 0.4 + 0.01 * i as f32]).collect()
+            set.hands[1].positions.iter().flat_map(|p| [p[0], p[1] * (1.0 + 0.05 * i as f32), p[2] + 0.4 + 0.01 * i as f32]).collect()
         })
         .collect();
     PcaModel::fit(&meshes, count).unwrap()
@@ -103,6 +104,17 @@ fn every_architecture_maps_views_to_both_hands_vertices() {
         let net = HandNet::new(config, &set, &with_pca, &device).unwrap();
         assert_eq!(net.forward(b.images.clone()).dims(), [2, 288, 3], "{config:?}");
     }
+    // K region features per hand: 2K attention masks.
+    let per_hand = GraphormerConfig { regions_per_hand: true, ..graphormer(SpectralFilter::default()) };
+    let net = HandNet::new(&ModelConfig::SpectralGraphormer(per_hand), &set, &labels(&set, None), &device).unwrap();
+    assert_eq!(net.forward(b.images.clone()).dims(), [2, 288, 3]);
+    // The untrained network predicts its base mesh exactly (offsets start at zero).
+    let HandNet::SpectralGraphormer(graphormer_net) = &net else { unreachable!() };
+    let coarse = graphormer_net.coarse(b.images.clone()).abs().max().into_scalar::<f32>();
+    assert_eq!(coarse, 0.0);
+    let base: Vec<f32> = MeanMesh::of_templates(&set).flat();
+    let out = net.forward(b.images.clone()).slice([0..1, 0..288, 0..3]).into_data().try_into_vec::<f32>().unwrap();
+    assert!(out.iter().zip(&base).all(|(a, b)| (a - b).abs() < 1e-6), "the untrained output is the mean mesh");
     // The fixed filters and the FC-only decoder build and run as well.
     for filter in [SpectralFilter::Gaussian { sigma: 0.5 }, SpectralFilter::Laplacian { tolerance: 1e-3 }, SpectralFilter::None] {
         let set = templates(filter.clone());

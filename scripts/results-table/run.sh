@@ -8,9 +8,9 @@
 #
 #   scripts/results-table/run.sh OUT [STEPS]
 #
-# OUT gets the dataset (OUT/data), one run per model (OUT/runs/M, with eval_test.json) and
-# the mean-mesh reference (OUT/mean_mesh.json). Needs a release build of synthgen
-# (cargo build --release) and a Python with numpy for the reference ($PYTHON).
+# OUT gets the dataset (OUT/data) and one run per model (OUT/runs/M, with eval_test.json,
+# whose "mean_mesh" is the trivial reference: the training split's mean mesh scored by the
+# same code). Needs a release build of synthgen (cargo build --release).
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 out=$1
@@ -27,4 +27,3 @@ for model in ours ours-no-filter parametric metro-max; do
     --checkpoint-every 50 --seed 0 --out "$out/runs/$model"
   "$synthgen" model eval --data "$data" --split test --run "$out/runs/$model" --out "$out/runs/$model/eval_test.json"
 done
-"${PYTHON:-python3}" "$here/mean_mesh.py" "$data" > "$out/mean_mesh.json"

@@ -53,7 +53,8 @@ enum ModelCommand {
     /// split, as JSON; with `--refine`, also after refinement, with penetration and
     /// intersection volume before and after.
     Eval(EvalArgs),
-    /// Meshes of both hands from one image per camera, as an OBJ with objects `left` and `right`.
+    /// Meshes of the predicted hands from one image per camera, as an OBJ with objects `left` and
+    /// `right` (the parametric baseline predicts `right` alone).
     Infer(InferArgs),
     /// Download torchvision's ImageNet weights of a backbone into the user cache (verified
     /// against the SHA-256 prefix in their file name), for `train --pretrained imagenet`.
@@ -127,8 +128,12 @@ struct ConfigArgs {
     /// A training configuration in TOML, as `synthgen model config` prints: the network with
     /// all its settings, loss weights, learning rate, batch and image size. Replaces the
     /// network and batch flags.
-    #[arg(long, conflicts_with_all = ["architecture", "backbone", "pca_components", "batch_size", "image_size", "learning_rate", "freeze"])]
+    #[arg(long, conflicts_with_all = ["preset", "architecture", "backbone", "pca_components", "batch_size", "image_size", "learning_rate", "freeze"])]
     config: Option<PathBuf>,
+    /// A named configuration: `cpu-small` (trains on two CPU cores in minutes to hours) or
+    /// `paper` (the paper's ResNet-50 at 224 px, for a GPU). Replaces the network and batch flags.
+    #[arg(long, value_enum, conflicts_with_all = ["architecture", "backbone", "pca_components", "batch_size", "image_size", "learning_rate", "freeze"])]
+    preset: Option<Preset>,
     #[command(flatten)]
     network: NetworkArgs,
     #[arg(long, default_value_t = 16)]
@@ -146,6 +151,12 @@ struct ConfigArgs {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Preset {
+    CpuSmall,
+    Paper,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum FreezeArg {
     Nothing,
     Backbone,
@@ -154,13 +165,20 @@ enum FreezeArg {
 
 impl ConfigArgs {
     fn resolve(&self) -> Result<TrainConfig> {
-        let (config, source) = match &self.config {
-            Some(path) => {
+        let (config, source) = match (&self.config, self.preset) {
+            (_, Some(preset)) => {
+                let config = match preset {
+                    Preset::CpuSmall => TrainConfig::cpu_small(),
+                    Preset::Paper => TrainConfig::paper(),
+                };
+                (config, "the preset".to_owned())
+            }
+            (Some(path), None) => {
                 let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
                 let config: TrainConfig = toml::from_str(&text).with_context(|| format!("{}: not a training configuration", path.display()))?;
                 (config, path.display().to_string())
             }
-            None => {
+            (None, None) => {
                 let config = TrainConfig {
                     model: self.network.config(),
                     learning_rate: self.learning_rate,
@@ -369,7 +387,9 @@ pub fn run(args: ModelArgs) -> Result<()> {
             let templates = templates(&data, config.template())?;
             let mean_mesh = MeanMesh::of_templates(&templates);
             let pca = match &config {
-                ModelConfig::Parametric(c) => Some(PcaModel::zeros(mean_mesh.flat(), c.components)),
+                ModelConfig::Parametric(c) => {
+                    Some(PcaModel::zeros(templates.hands[1].positions.iter().flatten().copied().collect(), c.components))
+                }
                 _ => None,
             };
             let net = HandNet::new(&config, &templates, &LabelModels { mean_mesh, joints: None, pca }, &Device::default())?;
@@ -516,9 +536,13 @@ fn infer(device: &Device, args: InferArgs) -> Result<()> {
             ),
         }
     }
-    let [left, right] = &run.templates.meshes(hands);
-    write_meshes(&args.out, &[("left", left), ("right", right)], "predicted by synthgen model infer")?;
-    println!("wrote {} (left and right hands, {} + {} vertices)", args.out.display(), left.positions.len(), right.positions.len());
+    let meshes = run.templates.meshes(hands);
+    // The parametric baseline predicts the right hand alone: its left hand is a constant.
+    let predicted: Vec<(&str, &TriMesh)> =
+        run.config.model.hands().indices().map(|h| (["left", "right"][h], &meshes[h])).collect();
+    write_meshes(&args.out, &predicted, "predicted by synthgen model infer")?;
+    let described: Vec<String> = predicted.iter().map(|(name, mesh)| format!("{name}: {} vertices", mesh.positions.len())).collect();
+    println!("wrote {} ({})", args.out.display(), described.join(", "));
     Ok(())
 }
 
