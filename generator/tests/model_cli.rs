@@ -49,6 +49,13 @@ fn a_printed_configuration_reads_back_and_bad_fields_are_named() {
         synthgen(&["model", "config", "--config"], &[&table.join(format!("{model}.toml"))]);
     }
 
+    // GroupNorm trains from scratch: ImageNet weights (batch norm) are refused before any data is read.
+    let group = dir.path().join("group.toml");
+    let ours = synthgen(&["model", "config", "--preset", "cpu-small"], &[]);
+    std::fs::write(&group, ours.replace("norm = \"batch\"", "norm = \"group\"")).unwrap();
+    let stderr = synthgen_fails(&["model", "train", "--data", "unused", "--out", "unused", "--pretrained", "imagenet", "--config"], &[&group]);
+    assert!(stderr.contains("batch norm") && stderr.contains("norm = \"group\""), "{stderr}");
+
     // The file replaces the flags: giving both is refused.
     let stderr = synthgen_fails(&["model", "config", "--batch-size", "4", "--config"], &[&file]);
     assert!(stderr.contains("--batch-size") && stderr.contains("--config"), "{stderr}");

@@ -28,6 +28,7 @@ fn main() {
             encoder: EncoderConfig::with_widths(&[64, 32, 16], &[2, 2, 2], &[32, 16, 3], 2),
             shared_decoder: false,
             regions_per_hand: false,
+            norm: synthgen_model::norm::NormKind::Batch,
         }),
         ..Default::default()
     };

@@ -8,9 +8,11 @@
 
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
-use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d, Relu};
+use burn::nn::{PaddingConfig2d, Relu};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
+
+use crate::norm::{Norm, NormKind};
 
 /// Which ResNet.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -52,28 +54,28 @@ fn conv(cin: usize, cout: usize, k: usize, stride: usize, device: &Device) -> Co
 #[derive(Module, Debug)]
 pub struct Downsample {
     conv: Conv2d,
-    bn: BatchNorm,
+    bn: Norm,
 }
 
 /// A residual block: basic (two 3×3) or bottleneck (1×1, 3×3, 1×1 with expansion 4).
 #[derive(Module, Debug)]
 pub struct Block {
     conv1: Conv2d,
-    bn1: BatchNorm,
+    bn1: Norm,
     conv2: Conv2d,
-    bn2: BatchNorm,
+    bn2: Norm,
     conv3: Option<Conv2d>,
-    bn3: Option<BatchNorm>,
+    bn3: Option<Norm>,
     downsample: Option<Downsample>,
     relu: Relu,
 }
 
 impl Block {
-    fn new(cin: usize, width: usize, stride: usize, bottleneck: bool, device: &Device) -> Self {
+    fn new(cin: usize, width: usize, stride: usize, bottleneck: bool, norm: NormKind, device: &Device) -> Self {
         let cout = if bottleneck { width * 4 } else { width };
         let downsample = (stride != 1 || cin != cout).then(|| Downsample {
             conv: Conv2dConfig::new([cin, cout], [1, 1]).with_stride([stride, stride]).with_bias(false).init(device),
-            bn: BatchNormConfig::new(cout).init(device),
+            bn: Norm::new(norm, cout, device),
         });
         let (conv1, conv2, conv3) = if bottleneck {
             (conv(cin, width, 1, 1, device), conv(width, width, 3, stride, device), Some(conv(width, cout, 1, 1, device)))
@@ -82,10 +84,10 @@ impl Block {
         };
         Self {
             conv1,
-            bn1: BatchNormConfig::new(width).init(device),
+            bn1: Norm::new(norm, width, device),
             conv2,
-            bn2: BatchNormConfig::new(width).init(device),
-            bn3: conv3.as_ref().map(|_| BatchNormConfig::new(cout).init(device)),
+            bn2: Norm::new(norm, width, device),
+            bn3: conv3.as_ref().map(|_| Norm::new(norm, cout, device)),
             conv3,
             downsample,
             relu: Relu::new(),
@@ -112,7 +114,7 @@ impl Block {
 #[derive(Module, Debug)]
 pub struct ResNet {
     conv1: Conv2d,
-    bn1: BatchNorm,
+    bn1: Norm,
     relu: Relu,
     maxpool: MaxPool2d,
     layer1: Vec<Block>,
@@ -122,14 +124,14 @@ pub struct ResNet {
 }
 
 impl ResNet {
-    pub fn new(depth: ResNetDepth, device: &Device) -> Self {
+    pub fn new(depth: ResNetDepth, norm: NormKind, device: &Device) -> Self {
         let bottleneck = depth.bottleneck();
         let expansion = if bottleneck { 4 } else { 1 };
         let mut cin = 64;
         let mut stage = |width: usize, count: usize, stride: usize| -> Vec<Block> {
             (0..count)
                 .map(|i| {
-                    let b = Block::new(cin, width, if i == 0 { stride } else { 1 }, bottleneck, device);
+                    let b = Block::new(cin, width, if i == 0 { stride } else { 1 }, bottleneck, norm, device);
                     cin = width * expansion;
                     b
                 })
@@ -139,7 +141,7 @@ impl ResNet {
         let (layer1, layer2, layer3, layer4) = (stage(64, n1, 1), stage(128, n2, 2), stage(256, n3, 2), stage(512, n4, 2));
         Self {
             conv1: conv(3, 64, 7, 2, device),
-            bn1: BatchNormConfig::new(64).init(device),
+            bn1: Norm::new(norm, 64, device),
             relu: Relu::new(),
             maxpool: MaxPool2dConfig::new([3, 3])
                 .with_strides([2, 2])
@@ -172,15 +174,15 @@ mod tests {
     fn resnet50_trunk_has_torchvision_parameter_count() {
         let device = Device::flex();
         // torchvision resnet50 without fc: 25,557,032 − (2048·1000 + 1000).
-        assert_eq!(parameter_count(&ResNet::new(ResNetDepth::ResNet50, &device)), 23_508_032);
+        assert_eq!(parameter_count(&ResNet::new(ResNetDepth::ResNet50, NormKind::Batch, &device)), 23_508_032);
         // torchvision resnet18 without fc: 11,689,512 − 513,000.
-        assert_eq!(parameter_count(&ResNet::new(ResNetDepth::ResNet18, &device)), 11_176_512);
+        assert_eq!(parameter_count(&ResNet::new(ResNetDepth::ResNet18, NormKind::Batch, &device)), 11_176_512);
     }
 
     #[test]
     fn feature_map_is_a_32nd_of_the_input() {
         let device = Device::flex();
-        let net = ResNet::new(ResNetDepth::ResNet18, &device);
+        let net = ResNet::new(ResNetDepth::ResNet18, NormKind::Batch, &device);
         let out = net.forward(Tensor::zeros([2, 3, 64, 64], &device));
         assert_eq!(out.dims(), [2, 512, 2, 2]);
     }

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::backbone::{ResNet, ResNetDepth};
 use crate::decoder::VertexLinear;
 use crate::label_models::MeanMesh;
+use crate::norm::NormKind;
 use crate::model::{base_mesh, check_templates, fold_views, TokenTemplate};
 use crate::summary::parameter_count;
 use crate::template::{TemplateConfig, TemplateSet};
@@ -99,7 +100,7 @@ impl Metro {
         let channels = config.backbone.out_channels();
         let last = config.encoder.blocks.last().map_or(channels + 3, |b| b.out);
         Ok(Self {
-            backbone: ResNet::new(config.backbone, device),
+            backbone: ResNet::new(config.backbone, NormKind::Batch, device),
             encoder: Encoder::new(&config.encoder, channels + 3, tokens.len(), device)?,
             to_xyz: zeroed(&LinearConfig::new(last, 3).init(device)),
             upsample,
@@ -324,7 +325,7 @@ impl Parametric {
             *last = zeroed(last);
         }
         Ok(Self {
-            backbone: ResNet::new(config.backbone, device),
+            backbone: ResNet::new(config.backbone, NormKind::Batch, device),
             mlp,
             relu: Relu::new(),
             mean: Tensor::from_data(TensorData::new(pca.mean.clone(), [d]), device),

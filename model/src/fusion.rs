@@ -2,10 +2,12 @@
 
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::interpolate::{Interpolate2d, Interpolate2dConfig, InterpolateMode};
-use burn::nn::{BatchNorm, BatchNormConfig, Relu};
+use burn::nn::Relu;
 use burn::prelude::*;
 use burn::tensor::activation::softmax;
 use serde::{Deserialize, Serialize};
+
+use crate::norm::{Norm, NormKind};
 
 /// Settings of the fusion block.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -43,12 +45,12 @@ impl FusionConfig {
 pub struct UpBlock {
     up: Interpolate2d,
     conv: Conv2d,
-    bn: BatchNorm,
+    bn: Norm,
     relu: Relu,
 }
 
 impl UpBlock {
-    fn new(cin: usize, cout: usize, device: &Device) -> Self {
+    fn new(cin: usize, cout: usize, norm: NormKind, device: &Device) -> Self {
         Self {
             up: Interpolate2dConfig::new()
                 .with_scale_factor(Some([2.0, 2.0]))
@@ -56,7 +58,7 @@ impl UpBlock {
                 .with_align_corners(false)
                 .init(),
             conv: Conv2dConfig::new([cin, cout], [3, 3]).init(device),
-            bn: BatchNormConfig::new(cout).init(device),
+            bn: Norm::new(norm, cout, device),
             relu: Relu::new(),
         }
     }
@@ -76,8 +78,8 @@ pub struct Branch {
 }
 
 impl Branch {
-    fn new(cin: usize, c: usize, device: &Device) -> Self {
-        Self { first: UpBlock::new(cin, c, device), second: UpBlock::new(c, c, device) }
+    fn new(cin: usize, c: usize, norm: NormKind, device: &Device) -> Self {
+        Self { first: UpBlock::new(cin, c, norm, device), second: UpBlock::new(c, c, norm, device) }
     }
 
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
@@ -96,11 +98,11 @@ pub struct SoftAttentionFusion {
 }
 
 impl SoftAttentionFusion {
-    pub fn new(config: &FusionConfig, in_channels: usize, clusters: usize, device: &Device) -> Self {
+    pub fn new(config: &FusionConfig, in_channels: usize, clusters: usize, norm: NormKind, device: &Device) -> Self {
         let c = config.channels;
         Self {
-            features: Branch::new(in_channels, c, device),
-            mask_branch: config.separate_mask_branch.then(|| Branch::new(in_channels, c, device)),
+            features: Branch::new(in_channels, c, norm, device),
+            mask_branch: config.separate_mask_branch.then(|| Branch::new(in_channels, c, norm, device)),
             mask: Conv2dConfig::new([c, clusters], [1, 1]).init(device),
             image_position: config.image_position,
         }
@@ -152,10 +154,10 @@ mod tests {
     #[test]
     fn shapes_and_literal_parameter_count() {
         let device = Device::default();
-        let fusion = SoftAttentionFusion::new(&FusionConfig::default(), 2048, 7, &device);
+        let fusion = SoftAttentionFusion::new(&FusionConfig::default(), 2048, 7, NormKind::Batch, &device);
         // Two branches of (3×3 2048→256 + BN, 3×3 256→256 + BN) and a 1×1 256→7.
         assert_eq!(crate::summary::parameter_count(&fusion), 10_621_703);
-        let small = SoftAttentionFusion::new(&FusionConfig { channels: 8, separate_mask_branch: false, image_position: true }, 16, 3, &device);
+        let small = SoftAttentionFusion::new(&FusionConfig { channels: 8, separate_mask_branch: false, image_position: true }, 16, 3, NormKind::Group, &device);
         let (regions, mask) = small.forward(Tensor::random([4, 16, 7, 7], burn::tensor::Distribution::Default, &device), 2);
         assert_eq!(regions.dims(), [2, 3, 8 + 2], "C features and the image position");
         assert_eq!(mask.dims(), [2, 2, 3, 22 * 22]);

@@ -30,6 +30,7 @@ pub mod label_models;
 pub mod loss;
 pub mod metrics;
 pub mod model;
+pub mod norm;
 pub mod pretrained;
 pub mod summary;
 pub mod template;

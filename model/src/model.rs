@@ -8,6 +8,7 @@ use crate::baselines::{Metro, MetroConfig, Parametric, ParametricConfig};
 use crate::decoder::SpectralDecoder;
 use crate::fusion::{FusionConfig, SoftAttentionFusion};
 use crate::label_models::{LabelModels, MeanMesh};
+use crate::norm::NormKind;
 use crate::template::{TemplateConfig, TemplateSet};
 use crate::transformer::{Encoder, EncoderConfig};
 use crate::train::Freeze;
@@ -26,6 +27,8 @@ pub struct GraphormerConfig {
     pub shared_decoder: bool,
     /// K region features for each hand (2K attention masks) instead of K shared by both.
     pub regions_per_hand: bool,
+    /// The normalisation of the backbone and the fusion.
+    pub norm: NormKind,
 }
 
 impl Default for GraphormerConfig {
@@ -37,6 +40,7 @@ impl Default for GraphormerConfig {
             encoder: EncoderConfig::default(),
             shared_decoder: false,
             regions_per_hand: false,
+            norm: NormKind::Batch,
         }
     }
 }
@@ -231,8 +235,8 @@ impl SpectralGraphormer {
             templates.hands.iter().map(|h| SpectralDecoder::new(h, filter, 3, device)).collect()
         };
         Ok(Self {
-            backbone: ResNet::new(config.backbone, device),
-            fusion: SoftAttentionFusion::new(&config.fusion, config.backbone.out_channels(), regions, device),
+            backbone: ResNet::new(config.backbone, config.norm, device),
+            fusion: SoftAttentionFusion::new(&config.fusion, config.backbone.out_channels(), regions, config.norm, device),
             encoder: Encoder::new(&config.encoder, config.fusion.region_channels() + 3, tokens.len(), device)?.with_zero_output(),
             decoders,
             tokens,

@@ -64,8 +64,13 @@ pub enum PretrainedError {
     Mismatch { path: PathBuf, count: usize, problems: Vec<String> },
 }
 
-/// Renames from torchvision's keys to the backbone's.
-const REMAP: [(&str, &str); 2] = [(r"\.downsample\.0\.", ".downsample.conv."), (r"\.downsample\.1\.", ".downsample.bn.")];
+/// Renames from torchvision's keys to the backbone's, in order: the shortcut's layers, then
+/// every batch norm into its [`crate::norm::Norm::Batch`] variant.
+const REMAP: [(&str, &str); 3] = [
+    (r"\.downsample\.0\.", ".downsample.conv."),
+    (r"\.downsample\.1\.", ".downsample.bn."),
+    (r"(bn\d?)\.(weight|bias|running_mean|running_var)$", "${1}.Batch.${2}"),
+];
 
 /// Problems listed in an error at most (a wrong network mismatches everywhere).
 const LISTED: usize = 8;
@@ -115,6 +120,7 @@ mod tests {
     fn torchvision_file(net: &ResNet, path: &Path) {
         let mut store = SafetensorsStore::from_file(path)
             .with_to_adapter(BurnToPyTorchAdapter)
+            .with_key_remapping(r"\.Batch\.", ".")
             .with_key_remapping(r"\.downsample\.conv\.", ".downsample.0.")
             .with_key_remapping(r"\.downsample\.bn\.", ".downsample.1.");
         net.save_into(&mut store).unwrap();
@@ -133,7 +139,7 @@ mod tests {
         let device = Device::default();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("resnet18.safetensors");
-        let source = ResNet::new(ResNetDepth::ResNet18, &device);
+        let source = ResNet::new(ResNetDepth::ResNet18, crate::norm::NormKind::Batch, &device);
         torchvision_file(&source, &path);
         let names = keys(&path);
         for key in ["conv1.weight", "bn1.weight", "bn1.running_var", "layer1.1.conv2.weight", "layer2.0.downsample.0.weight", "layer4.0.downsample.1.bias"] {
@@ -141,14 +147,14 @@ mod tests {
         }
         assert!(!names.iter().any(|k| k.contains("gamma") || k.contains("downsample.conv")), "{names:?}");
 
-        let mut target = ResNet::new(ResNetDepth::ResNet18, &device);
+        let mut target = ResNet::new(ResNetDepth::ResNet18, crate::norm::NormKind::Batch, &device);
         let applied = load_torchvision(&mut target, &path).unwrap();
         assert_eq!(applied, names.len());
         let x = Tensor::<4>::random([1, 3, 64, 64], burn::tensor::Distribution::Default, &device);
         let (a, b) = (source.forward(x.clone()).into_data(), target.forward(x).into_data());
         assert_eq!(a.try_to_vec::<f32>().unwrap(), b.try_to_vec::<f32>().unwrap());
 
-        let mut wrong = ResNet::new(ResNetDepth::ResNet50, &device);
+        let mut wrong = ResNet::new(ResNetDepth::ResNet50, crate::norm::NormKind::Batch, &device);
         let err = load_torchvision(&mut wrong, &path).unwrap_err().to_string();
         assert!(err.contains("resnet18.safetensors") && err.contains("does not match the backbone"), "{err}");
         assert!(err.contains("layer1.0.conv3.weight") || err.contains("Shape mismatch"), "{err}");

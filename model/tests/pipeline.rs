@@ -35,6 +35,7 @@ fn graphormer(filter: SpectralFilter) -> GraphormerConfig {
         encoder: tiny_encoder(),
         shared_decoder: false,
         regions_per_hand: false,
+        norm: synthgen_model::norm::NormKind::Group,
     }
 }
 

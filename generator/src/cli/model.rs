@@ -16,6 +16,7 @@ use synthgen_model::device::ComputeDevice;
 use synthgen_model::data::{batch, network_view, Loader, LoaderConfig, ShardList};
 use synthgen_model::label_models::{LabelModels, MeanMesh};
 use synthgen_model::model::{GraphormerConfig, HandNet, ModelConfig};
+use synthgen_model::norm::NormKind;
 use synthgen_model::pretrained::{load_torchvision, TorchvisionWeights, TORCHVISION_BASE_URL};
 use synthgen_model::summary::Summary;
 use synthgen_model::template::{SpectralFilter, TemplateConfig, TemplateSet};
@@ -409,6 +410,9 @@ pub fn run(args: ModelArgs) -> Result<()> {
 
 fn train(device: &Device, args: TrainArgs) -> Result<()> {
     let config = args.config.resolve()?;
+    if let (Some(_), ModelConfig::SpectralGraphormer(GraphormerConfig { norm: NormKind::Group, .. })) = (&args.pretrained, &config.model) {
+        bail!("--pretrained: ImageNet weights are trained with batch norm; `model.norm = \"group\"` trains from scratch (use `norm = \"batch\"` with pretrained weights)");
+    }
     // Before any data is read: a missing or damaged weights file is the first thing to fix.
     let pretrained = args.pretrained.as_deref().map(|p| pretrained_file(p, config.model.backbone())).transpose()?;
     let list = ShardList::open(&args.data, args.split.as_deref())?;
