@@ -192,14 +192,14 @@ impl PcaAccumulator {
         let previous = self.scaled_basis.take();
         let kept = previous.as_ref().map_or(0, |b| b.nrows());
         let correction = usize::from(self.seen > 0);
+        // The shift between the old and the batch mean enters weighted as in Ross et al.
+        let weight = (self.seen as f64 * n as f64 / (self.seen + n) as f64).sqrt();
         let stacked = faer::Mat::<f64>::from_fn(kept + n + correction, d, |i, j| {
             if i < kept {
                 previous.as_ref().map_or(0.0, |b| b[(i, j)])
             } else if i < kept + n {
                 f64::from(rows[i - kept][j]) - batch_mean[j]
             } else {
-                // The shift between the old and the batch mean, weighted as in Ross et al.
-                let weight = (self.seen as f64 * n as f64 / (self.seen + n) as f64).sqrt();
                 weight * (self.mean[j] - batch_mean[j])
             }
         });

@@ -56,7 +56,10 @@ pub enum ModelError {
     MeanMesh { len: usize, expected: usize },
     #[error("the parametric baseline needs a PCA model fitted on training meshes")]
     MissingPca,
-    #[error("PCA of {samples} meshes cannot give {components} components: expected more meshes than components (the PCA reads every 4th training sample)")]
+    #[error(
+        "PCA of {samples} meshes cannot give {components} components: expected more meshes than components (the PCA reads every {}th training sample)",
+        crate::label_models::PCA_SAMPLE_EVERY
+    )]
     PcaSamples { samples: usize, components: usize },
     #[error("PCA mesh {index} has {len} values: expected {expected} (the right hand's vertices × 3)")]
     PcaShape { index: usize, len: usize, expected: usize },

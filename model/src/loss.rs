@@ -94,16 +94,16 @@ impl Default for LossWeights {
 /// What the losses score: the vertex range of the predicted hands in the concatenated
 /// vertices, and those hands' mesh edges as index tensors into them.
 #[derive(Clone, Debug)]
-pub struct EdgeIndex {
+pub struct ScoredMesh {
     /// Per scored hand: first and second endpoint, `[E_h]` each.
-    hands: Vec<(Tensor<1, Int>, Tensor<1, Int>)>,
+    edges: Vec<(Tensor<1, Int>, Tensor<1, Int>)>,
     vertices: std::ops::Range<usize>,
 }
 
-impl EdgeIndex {
+impl ScoredMesh {
     pub fn new(templates: &TemplateSet, scored: Hands, device: &Device) -> Self {
         let offsets: Vec<usize> = templates.hands.iter().scan(0, |next, h| Some(std::mem::replace(next, *next + h.vertex_count()))).collect();
-        let hands = scored
+        let edges = scored
             .indices()
             .map(|hand| {
                 let idx = |k: usize| {
@@ -116,23 +116,23 @@ impl EdgeIndex {
             .collect();
         let last = scored.indices().end - 1;
         let vertices = offsets[scored.indices().start]..offsets[last] + templates.hands[last].vertex_count();
-        Self { hands, vertices }
+        Self { edges, vertices }
     }
 
     /// The scored vertices of `[B, V_left + V_right, 3]`.
-    fn scored(&self, vertices: Tensor<3>) -> Tensor<3> {
+    fn vertices_of(&self, vertices: Tensor<3>) -> Tensor<3> {
         let b = vertices.dims()[0];
         vertices.slice([0..b, self.vertices.clone(), 0..3])
     }
 }
 
-/// L_edge = mean over edges of |l² − mean(l²)|, per hand and sample, averaged.
+/// L_edge = mean over edges of |l² − mean(l²)|, per scored hand and sample, averaged.
 ///
 /// # Shapes
 /// `vertices`: `[B, V_left + V_right, 3]` → `[1]`
-pub fn edge_loss(vertices: Tensor<3>, edges: &EdgeIndex) -> Tensor<1> {
-    let terms: Vec<Tensor<1>> = edges
-        .hands
+pub fn edge_loss(vertices: Tensor<3>, scored: &ScoredMesh) -> Tensor<1> {
+    let terms: Vec<Tensor<1>> = scored
+        .edges
         .iter()
         .map(|(a, b)| {
             let d = vertices.clone().select(1, a.clone()) - vertices.clone().select(1, b.clone()); // [B, E, 3]
@@ -158,9 +158,9 @@ pub struct Losses {
 ///
 /// # Shapes
 /// `predicted`: `[B, V_left + V_right, 3]`
-pub fn losses(predicted: Tensor<3>, batch: &Batch, edges: &EdgeIndex, weights: &LossWeights) -> Losses {
-    let edge = edge_loss(predicted.clone(), edges);
-    let (predicted, target) = (edges.scored(predicted), edges.scored(batch.vertices.clone()));
+pub fn losses(predicted: Tensor<3>, batch: &Batch, scored: &ScoredMesh, weights: &LossWeights) -> Losses {
+    let edge = edge_loss(predicted.clone(), scored);
+    let (predicted, target) = (scored.vertices_of(predicted), scored.vertices_of(batch.vertices.clone()));
     let vertices = (predicted.clone() - target.clone()).abs().mean().reshape([1]);
     let focal = batch.cameras.focal();
     let reprojection = ((batch.cameras.project(predicted) - batch.cameras.project(target)) / focal)
@@ -199,7 +199,7 @@ mod tests {
         let mesh = crate::template::testmesh::grid(3, 2);
         let cfg = crate::template::TemplateConfig { clusters: 2, subsample_stride: 1, level_sizes: vec![3], ..Default::default() };
         let set = TemplateSet::compute([&mesh, &mesh], &cfg).unwrap();
-        let edges = EdgeIndex::new(&set, Hands::Both, &Device::default());
+        let edges = ScoredMesh::new(&set, Hands::Both, &Device::default());
         // Grid edges are 1 cm and its diagonals √2 cm: the expected value from the edge list.
         let pos: Vec<f32> = mesh.positions.iter().chain(&mesh.positions).flatten().copied().collect();
         let l2: Vec<f64> = set.hands[0]

@@ -156,6 +156,11 @@ impl TokenTemplate {
         }
     }
 
+    /// Region features the tokens draw on (K, or 2K with one set per hand).
+    pub fn regions(&self) -> usize {
+        self.clusters.dims()[1]
+    }
+
     /// Number of tokens V'.
     pub fn len(&self) -> usize {
         self.positions.dims()[0]
@@ -221,7 +226,6 @@ impl SpectralGraphormer {
     pub fn new(config: &GraphormerConfig, templates: &TemplateSet, mean: &MeanMesh, device: &Device) -> Result<Self, ModelError> {
         check_templates(&config.template, templates)?;
         let tokens = TokenTemplate::new(templates, config.regions_per_hand, device);
-        let regions = config.template.clusters * if config.regions_per_hand { 2 } else { 1 };
         let filter = &config.template.filter;
         let decoders = if config.shared_decoder {
             if templates.hands[0].levels != templates.hands[1].levels
@@ -236,7 +240,7 @@ impl SpectralGraphormer {
         };
         Ok(Self {
             backbone: ResNet::new(config.backbone, config.norm, device),
-            fusion: SoftAttentionFusion::new(&config.fusion, config.backbone.out_channels(), regions, config.norm, device),
+            fusion: SoftAttentionFusion::new(&config.fusion, config.backbone.out_channels(), tokens.regions(), config.norm, device),
             encoder: Encoder::new(&config.encoder, config.fusion.region_channels() + 3, tokens.len(), device)?.with_zero_output(),
             decoders,
             tokens,

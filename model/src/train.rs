@@ -16,7 +16,7 @@ use rayon::prelude::*;
 
 use crate::data::{batch, Example};
 use crate::label_models::LabelModels;
-use crate::loss::{losses, Batch, EdgeIndex, LossWeights};
+use crate::loss::{losses, Batch, LossWeights, ScoredMesh};
 use crate::metrics::{host_points, EvalReport, MetricSums, PlausibilitySums, RefinedReport, FRAME};
 use crate::backbone::ResNetDepth;
 use crate::model::{GraphormerConfig, HandNet, ModelConfig};
@@ -212,7 +212,7 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, ModelError>
 pub struct Trainer {
     pub model: HandNet,
     optimizer: ModuleOptimizer,
-    edges: EdgeIndex,
+    scored: ScoredMesh,
     pub config: TrainConfig,
     pub templates: TemplateSet,
     pub labels: LabelModels,
@@ -233,7 +233,7 @@ impl Trainer {
         Ok(Self {
             model,
             optimizer: AdamConfig::new().init(),
-            edges: EdgeIndex::new(&templates, config.model.hands(), &device),
+            scored: ScoredMesh::new(&templates, config.model.hands(), &device),
             config,
             templates,
             labels,
@@ -248,7 +248,7 @@ impl Trainer {
         let start = std::time::Instant::now();
         let batch = batch.to_device(&self.device);
         let predicted = self.model.forward(batch.images.clone());
-        let l = losses(predicted, &batch, &self.edges, &self.config.loss);
+        let l = losses(predicted, &batch, &self.scored, &self.config.loss);
         let value = |t: &Tensor<1>| t.clone().into_scalar::<f32>();
         let [loss, vertices, reprojection, edge] = [&l.total, &l.vertices, &l.reprojection, &l.edge].map(value);
         let grads = GradientsParams::from_grads(l.total.backward(), &self.model);
