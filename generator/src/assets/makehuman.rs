@@ -137,8 +137,8 @@ impl MakeHumanSource {
 
 type ObjData = (Vec<Vector3<f64>>, Vec<[f64; 2]>, BTreeMap<String, Vec<Vec<(u32, u32)>>>);
 
-/// A reader for MakeHuman's OBJ. Written by hand because the weights and
-/// targets index the file's global vertex list, which `tobj` renumbers per group.
+/// A reader for MakeHuman's OBJ, by group: its weights and targets index the file's
+/// global vertex list, and the hand is cut out of the body by group, in f64.
 fn parse_obj(text: &str) -> Result<ObjData, String> {
     let mut positions = Vec::new();
     let mut uvs = Vec::new();

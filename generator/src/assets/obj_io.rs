@@ -40,36 +40,57 @@ fn frame_along(head: Vector3<f64>, tail: Vector3<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::from_matrix(&Matrix3::from_columns(&[x, y, z]))
 }
 
+/// An OBJ's geometry as the file lists it: positions in `v` order (what skin weights and
+/// dense labels index; tobj, for one, renumbers them by first use), polygons
+/// fan-triangulated, and each triangle corner's texture coordinate ([0, 0] where none).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObjGeometry {
+    pub positions: Vec<[f32; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+    pub corner_uvs: Vec<[[f32; 2]; 3]>,
+}
+
+/// Reads every polygon of an OBJ file (all objects and groups together).
+pub fn read_obj(path: &Path) -> Result<ObjGeometry, AssetError> {
+    let invalid = |problem: String| AssetError::Invalid { path: path.to_path_buf(), problem };
+    let file = std::fs::File::open(path).map_err(|source| AssetError::Io { path: path.to_path_buf(), source })?;
+    let raw = obj::raw::parse_obj(std::io::BufReader::new(file)).map_err(|e| invalid(format!("not a readable OBJ: {e}")))?;
+    let uv = |t: usize| raw.tex_coords.get(t).map_or([0.0, 0.0], |&(u, v, _)| [u, v]);
+    let mut geometry = ObjGeometry {
+        positions: raw.positions.iter().map(|&(x, y, z, _)| [x, y, z]).collect(),
+        triangles: Vec::new(),
+        corner_uvs: Vec::new(),
+    };
+    for polygon in &raw.polygons {
+        let corners: Vec<(usize, [f32; 2])> = match polygon {
+            obj::raw::object::Polygon::P(c) => c.iter().map(|&p| (p, [0.0, 0.0])).collect(),
+            obj::raw::object::Polygon::PT(c) => c.iter().map(|&(p, t)| (p, uv(t))).collect(),
+            obj::raw::object::Polygon::PN(c) => c.iter().map(|&(p, _)| (p, [0.0, 0.0])).collect(),
+            obj::raw::object::Polygon::PTN(c) => c.iter().map(|&(p, t, _)| (p, uv(t))).collect(),
+        };
+        for k in 1..corners.len().saturating_sub(1) {
+            let [a, b, c] = [corners[0], corners[k], corners[k + 1]];
+            geometry.triangles.push([a.0, b.0, c.0].map(|v| v as u32));
+            geometry.corner_uvs.push([a.1, b.1, c.1]);
+        }
+    }
+    if let Some(i) = geometry.positions.iter().position(|p| p.iter().any(|x| !x.is_finite())) {
+        return Err(invalid(format!("vertex {i} has a non-finite position {:?}", geometry.positions[i])));
+    }
+    if geometry.triangles.is_empty() {
+        return Err(invalid("the mesh is empty (no faces)".into()));
+    }
+    Ok(geometry)
+}
+
 pub fn read_obj_with_skin(path: &Path) -> Result<HandAsset, AssetError> {
     let invalid = |p: &Path, problem: String| AssetError::Invalid { path: p.to_path_buf(), problem };
     let skin_path = path.with_extension("skin.json");
-    let (models, _) = tobj::load_obj(path, &tobj::LoadOptions { triangulate: true, single_index: false, ..Default::default() })
-        .map_err(|e| invalid(path, format!("not a readable OBJ: {e}")))?;
+    let ObjGeometry { positions, triangles: tris, corner_uvs } = read_obj(path)?;
     let skin_text = std::fs::read_to_string(&skin_path)
         .map_err(|e| invalid(&skin_path, format!("an OBJ hand needs its skin file beside it ({e})")))?;
     let skin: SkinFile = serde_json::from_str(&skin_text).map_err(|e| invalid(&skin_path, e.to_string()))?;
 
-    // tobj keeps the file's position order per model; concatenate the models.
-    let mut positions: Vec<[f32; 3]> = Vec::new();
-    let mut tris: Vec<[u32; 3]> = Vec::new();
-    let mut corner_uvs: Vec<[[f32; 2]; 3]> = Vec::new();
-    for m in &models {
-        let base = positions.len() as u32;
-        positions.extend(m.mesh.positions.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
-        for (k, tri) in m.mesh.indices.chunks_exact(3).enumerate() {
-            tris.push([tri[0] + base, tri[1] + base, tri[2] + base]);
-            let uv = |c: usize| {
-                m.mesh.texcoord_indices.get(3 * k + c).map_or([0.0, 0.0], |&t| [m.mesh.texcoords[2 * t as usize], m.mesh.texcoords[2 * t as usize + 1]])
-            };
-            corner_uvs.push([uv(0), uv(1), uv(2)]);
-        }
-    }
-    if positions.is_empty() || tris.is_empty() {
-        return Err(invalid(path, "the mesh is empty".into()));
-    }
-    if let Some(i) = positions.iter().position(|p| p.iter().any(|x| !x.is_finite())) {
-        return Err(invalid(path, format!("vertex {i} has a non-finite position {:?}", positions[i])));
-    }
     let names: BTreeMap<&str, usize> = skin.bones.iter().enumerate().map(|(i, b)| (b.name.as_str(), i)).collect();
     let mut bones = Vec::new();
     for b in &skin.bones {

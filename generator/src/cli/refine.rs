@@ -1,14 +1,14 @@
 //! `synthgen refine`: remove self- and hand–hand penetration from OBJ meshes.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::{bail, ensure, Context, Result};
+use anyhow::{ensure, Result};
 use clap::{Args, ValueEnum};
 
 use handmesh::arap::ArapWeights;
 use handmesh::{refine, weld_by_position, RefineConfig, TriMesh};
-use synthgen::assets::obj_io::write_mesh;
+use synthgen::assets::obj_io::{read_obj, write_mesh};
 
 /// Refine meshes at inference: push penetrating vertices out of the surface
 /// they are inside (the mesh itself, or any other input mesh) while an
@@ -16,9 +16,11 @@ use synthgen::assets::obj_io::write_mesh;
 /// penetration depth and intersection volume before and after.
 ///
 /// Meshes are read as OBJ in metres; vertices that share a position (UV
-/// seams) are welded, and the refined mesh is written welded, positions and
-/// triangles only. A mesh open at the forearm cut is closed by a cap over
-/// each boundary loop for the inside tests.
+/// seams) are welded while refining, and each refined mesh is written with
+/// its input's vertices in the input's order and its input's triangles
+/// (positions and triangles only), so vertex i stays the template's vertex i.
+/// A mesh open at the forearm cut is closed by a cap over each boundary loop
+/// for the inside tests.
 #[derive(Debug, Args)]
 pub struct RefineArgs {
     /// Input OBJ files, comma-separated (one per hand, e.g. `left.obj,right.obj`).
@@ -71,14 +73,16 @@ pub fn run(args: RefineArgs) -> Result<()> {
         self_collisions: !args.no_self,
         ..RefineConfig::default()
     };
-    let mut meshes =
-        args.inputs.iter().map(|p| read_obj(p, args.weld_tolerance)).collect::<Result<Vec<_>>>()?;
+    let inputs = args.inputs.iter().map(|p| read_obj(p)).collect::<Result<Vec<_>, _>>()?;
+    let (mut meshes, welded_of): (Vec<TriMesh>, Vec<Vec<u32>>) =
+        inputs.iter().map(|input| weld_by_position(&input.positions, &input.triangles, args.weld_tolerance)).unzip();
     let report = refine(&mut meshes, &config).map_err(|e| {
         let path = args.inputs[e.mesh()].display().to_string();
         anyhow::Error::new(e).context(format!("refining {path}"))
     })?;
-    for (mesh, path) in meshes.iter().zip(&args.outputs) {
-        write_mesh(path, mesh, "refined by synthgen refine")?;
+    for ((input, (mesh, welded_of)), path) in inputs.iter().zip(meshes.iter().zip(&welded_of)).zip(&args.outputs) {
+        let positions = welded_of.iter().map(|&w| mesh.positions[w as usize]).collect();
+        write_mesh(path, &TriMesh::new(positions, input.triangles.clone()), "refined by synthgen refine")?;
     }
 
     let mut out = std::io::stdout().lock();
@@ -87,7 +91,7 @@ pub fn run(args: RefineArgs) -> Result<()> {
         writeln!(out)?;
     } else {
         for (i, path) in args.inputs.iter().enumerate() {
-            writeln!(out, "mesh {i}: {} ({} vertices)", path.display(), meshes[i].positions.len())?;
+            writeln!(out, "mesh {i}: {} ({} vertices)", path.display(), inputs[i].positions.len())?;
         }
         write!(out, "before:\n{}after:\n{}", report.before, report.after)?;
         writeln!(
@@ -98,21 +102,4 @@ pub fn run(args: RefineArgs) -> Result<()> {
         )?;
     }
     Ok(())
-}
-
-/// All triangles of all objects in an OBJ file, welded by position.
-fn read_obj(path: &Path, tolerance: f32) -> Result<TriMesh> {
-    let options = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
-    let (models, _materials) = tobj::load_obj(path, &options).with_context(|| format!("reading OBJ {}", path.display()))?;
-    let mut positions = Vec::new();
-    let mut triangles = Vec::new();
-    for model in &models {
-        let base = positions.len() as u32;
-        positions.extend(model.mesh.positions.chunks_exact(3).map(|p| [p[0], p[1], p[2]]));
-        triangles.extend(model.mesh.indices.chunks_exact(3).map(|t| [t[0] + base, t[1] + base, t[2] + base]));
-    }
-    if triangles.is_empty() {
-        bail!("OBJ {} has no faces", path.display());
-    }
-    Ok(weld_by_position(&positions, &triangles, tolerance).0)
 }
