@@ -48,6 +48,9 @@ fn a_printed_configuration_reads_back_and_bad_fields_are_named() {
     for model in ["ours", "ours-no-filter", "parametric", "metro-max"] {
         synthgen(&["model", "config", "--config"], &[&table.join(format!("{model}.toml"))]);
     }
+    // Its "ours" is the cpu-small preset, so the table measures what the preset trains.
+    let ours = synthgen(&["model", "config", "--config"], &[&table.join("ours.toml")]);
+    assert_eq!(ours, synthgen(&["model", "config", "--preset", "cpu-small"], &[]));
 
     // GroupNorm trains from scratch: ImageNet weights (batch norm) are refused before any data is read.
     let group = dir.path().join("group.toml");
@@ -151,22 +154,12 @@ fn a_tiny_network_memorises_a_handful_of_frames() {
     synthgen(&["render", "--frames", "6", "--sequence-length", "1", "--scale", "0.1", "--samples", "1", "--no-denoise", "--seed", "3", "--out"], &[&data]);
     synthgen(&["index"], &[&data]);
     let steps = 150;
+    // The preset is the tiny configuration and the recipe that memorises; the batch here holds
+    // every frame (batch-norm statistics the same at every step) and the decay ends with the run.
     let mut config: toml::Value = toml::from_str(&synthgen(&["model", "config", "--preset", "cpu-small"], &[])).unwrap();
     let table = config.as_table_mut().unwrap();
     table.insert("batch_size".into(), 6.into());
-    table.insert("learning_rate".into(), 1e-3.into());
-    let schedule = table["schedule"].as_table_mut().unwrap();
-    schedule.insert("warmup_steps".into(), 20.into());
-    schedule.insert("decay_steps".into(), steps.into());
-    schedule.insert("final_fraction".into(), 0.01.into());
-    let model = table["model"].as_table_mut().unwrap();
-    model["fusion"].as_table_mut().unwrap().insert("channels".into(), 64.into());
-    for (block, (out, hidden)) in model["encoder"]["blocks"].as_array_mut().unwrap().iter_mut().zip([(32, 64), (16, 32), (3, 16)]) {
-        let block = block.as_table_mut().unwrap();
-        block.insert("out".into(), out.into());
-        block.insert("hidden".into(), hidden.into());
-        block.insert("heads".into(), 2.into());
-    }
+    table["schedule"].as_table_mut().unwrap().insert("decay_steps".into(), steps.into());
     let file = dir.path().join("tiny.toml");
     std::fs::write(&file, toml::to_string(&config).unwrap()).unwrap();
     synthgen(&["model", "train", "--steps", &steps.to_string(), "--checkpoint-every", "1000", "--data"], &[&data, Path::new("--out"), &run, Path::new("--config"), &file]);

@@ -21,6 +21,7 @@ use crate::metrics::{host_points, EvalReport, MetricSums, PlausibilitySums, Refi
 use crate::backbone::ResNetDepth;
 use crate::model::{GraphormerConfig, HandNet, ModelConfig};
 use crate::template::TemplateSet;
+use crate::transformer::EncoderConfig;
 use crate::ModelError;
 
 /// Settings of a training run; saved as `config.json` in the run directory before training.
@@ -98,13 +99,22 @@ pub enum Freeze {
 }
 
 impl TrainConfig {
-    /// A network that trains on two CPU cores in minutes: ResNet-18 at 64 × 64, one
-    /// transformer layer per block, no dropout, batch 4.
+    /// A network that trains on two CPU cores: ResNet-18 at 64 × 64, a 64-channel fusion, one
+    /// transformer layer of 2 heads per block (hidden 64 → 32 → 16), no dropout, batch 8, and
+    /// the rate that memorises (model/README.md): a 1e-3 peak after 20 warm-up steps, cosine
+    /// decay to 1 % at step 500, the results table's budget.
     pub fn cpu_small() -> Self {
         let mut graphormer = GraphormerConfig { backbone: ResNetDepth::ResNet18, ..GraphormerConfig::default() };
-        graphormer.encoder.dropout = 0.0;
-        graphormer.encoder.blocks.iter_mut().for_each(|b| b.layers = 1);
-        Self { model: ModelConfig::SpectralGraphormer(graphormer), batch_size: 4, image_size: 64, ..Self::default() }
+        graphormer.fusion.channels = 64;
+        graphormer.encoder = EncoderConfig { dropout: 0.0, ..EncoderConfig::with_widths(&[64, 32, 16], &[2, 2, 2], &[32, 16, 3], 1) };
+        Self {
+            model: ModelConfig::SpectralGraphormer(graphormer),
+            learning_rate: 1e-3,
+            schedule: Schedule { warmup_steps: 20, decay_steps: 500, final_fraction: 0.01 },
+            batch_size: 8,
+            image_size: 64,
+            ..Self::default()
+        }
     }
 
     /// The paper's setting: ResNet-50 at 224 × 224, four transformer layers per block with
