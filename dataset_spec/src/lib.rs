@@ -37,7 +37,7 @@ pub use index::{
 };
 pub use key::{parse_shard_file_name, shard_file_name, SampleKey, SHARDS_DIR};
 pub use manifest::{
-    Counts, DatasetManifest, GeneratorInfo, TemplateFiles, Templates, MANIFEST_FILE, SPEC_VERSION,
+    Counts, DatasetManifest, GeneratorInfo, RendererInfo, TemplateFiles, Templates, MANIFEST_FILE, SPEC_VERSION,
     TEMPLATE_FACES_FILE, TEMPLATE_VERTS_FILE,
 };
 pub use member::{Member, RgbFormat};

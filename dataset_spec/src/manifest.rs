@@ -35,6 +35,21 @@ pub struct GeneratorInfo {
     pub git_revision: Option<String>,
 }
 
+/// The Blender that made the pixels. Cycles' output changes between Blender releases, so a
+/// dataset records the build, and a render resumes only with the same one.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RendererInfo {
+    /// `bpy.app.version_string`, e.g. `"4.5.17 LTS"`.
+    pub blender_version: String,
+    /// `bpy.app.build_hash`, the commit of the build, e.g. `"2f5ec98689b8"`.
+    pub blender_build_hash: String,
+    /// The OpenImageDenoise that denoised the RGB images, e.g. `"OpenImageDenoise 2.3.3"`
+    /// (the version read from the library the build ships; `"OpenImageDenoise"` alone where
+    /// it cannot be found); `None` when denoising is off.
+    pub denoiser: Option<String>,
+}
+
 /// How many frames and sequences the dataset has. One sequence is one shard; every
 /// sequence has `frames_per_sequence` frames except the last, which may be shorter.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -154,6 +169,10 @@ pub struct DatasetManifest {
     /// The camera rig (cameras, intrinsics, extrinsics to the headset), as the generator
     /// serialises it.
     pub rig: serde_json::Value,
+    /// The renderer; `None` for a labels-only dataset (and in datasets written before it was
+    /// recorded). The Cycles device and whether it denoised are in `config.render`.
+    #[serde(default)]
+    pub renderer: Option<RendererInfo>,
     /// The members every sample has, sorted by name.
     pub members: Vec<Member>,
     /// The two template meshes.

@@ -7,7 +7,8 @@
 //! labels hold), [`render`] (Blender workers that make the pixels), [`dataset`]
 //! (plans, resume, index, verify, split), and [`pipeline`], which runs labels,
 //! pixels and shards together for `synthgen render`. The `synthgen` binary is a
-//! thin CLI over these modules.
+//! thin CLI over these modules. [`random`] is where every random decision, Cycles' noise
+//! seeds included, derives from the master seed.
 
 pub mod assets;
 pub mod dataset;
@@ -17,6 +18,7 @@ pub mod motion;
 pub mod pipeline;
 pub mod poses;
 pub mod preview;
+pub mod random;
 pub mod render;
 pub mod rig;
 pub mod scene;

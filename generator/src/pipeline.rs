@@ -14,12 +14,14 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, Context, Result};
 use dataset_spec::{DepthMap, Member, RgbFormat, Sample, SampleKey, ShardWriter};
 use indicatif::ProgressBar;
+use rand::RngCore;
 
 use crate::dataset::DatasetPlan;
 use crate::labels::{FrameLabels, LabelGenerator};
 use crate::render::look::{skin_params, world_params};
 use crate::render::{CameraFrame, FrameRequest, ImageFormat, OutputPaths, PoolEvent, RenderPool};
 use crate::rig::blender::blender_camera;
+use crate::random::{stream, Tag};
 use crate::rig::Rig;
 
 /// The dataset sample of a frame's labels alone (verts, joints, json).
@@ -50,6 +52,8 @@ pub struct PixelStage<'a> {
     pub image_format: ImageFormat,
     /// A scratch directory; every frame's files are removed once they are in its sample.
     pub staging: PathBuf,
+    /// The dataset's master seed, which Cycles' noise seeds derive from.
+    pub seed: u64,
 }
 
 impl PixelStage<'_> {
@@ -75,7 +79,7 @@ impl PixelStage<'_> {
                 let file = |suffix: &str| self.staging.join(format!("f{frame_id}-cam{c}-{suffix}"));
                 Ok(CameraFrame {
                     blender: blender_camera(camera, &world_from_camera)?,
-                    seed: cycles_seed(labels, c),
+                    seed: cycles_seed(self.seed, labels.sequence, labels.frame, c),
                     outputs: OutputPaths {
                         rgb: file(&format!("rgb.{}", self.image_format.extension())),
                         depth: file("depth.exr"),
@@ -127,10 +131,11 @@ impl PixelStage<'_> {
 }
 
 /// The Cycles seed of camera `camera` in a frame: distinct per frame and camera, a function
-/// of the frame's identity only (so a resumed run renders the same noise).
-fn cycles_seed(labels: &FrameLabels, camera: usize) -> u32 {
-    let mixed = (u64::from(labels.sequence) << 32 | u64::from(labels.frame)).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ camera as u64;
-    (mixed.wrapping_mul(0xBF58_476D_1CE4_E5B9) >> 33) as u32 & 0x7FFF_FFFF
+/// of the master seed and the frame's identity only (so a resumed run renders the same
+/// noise, and two datasets of different seeds different noise). Cycles' seed is a
+/// non-negative `int`.
+fn cycles_seed(seed: u64, sequence: u32, frame: u32, camera: usize) -> u32 {
+    stream(seed, Tag::Render, &[u64::from(sequence), u64::from(frame), camera as u64]).next_u32() & 0x7FFF_FFFF
 }
 
 /// A single-channel float32 EXR (the worker's depth) as a depth map.
@@ -270,4 +275,19 @@ pub fn write_shards(
     rendered?;
     anyhow::ensure!(sink.open.is_none(), "internal: the last shard was left incomplete");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cycles_seeds_differ_per_master_seed_frame_and_camera() {
+        let base = cycles_seed(1, 3, 5, 0);
+        assert_eq!(base, cycles_seed(1, 3, 5, 0));
+        for other in [cycles_seed(2, 3, 5, 0), cycles_seed(1, 4, 5, 0), cycles_seed(1, 3, 6, 0), cycles_seed(1, 3, 5, 1)] {
+            assert_ne!(base, other);
+        }
+        assert!((0..64).all(|s| i32::try_from(cycles_seed(s, 0, 0, 0)).is_ok()), "Cycles' seed is a non-negative int");
+    }
 }

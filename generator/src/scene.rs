@@ -9,7 +9,7 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::motion::random::{stream, Tag};
+use crate::random::{stream, Tag};
 
 /// What the scene sampler draws from; part of the dataset's recorded config.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -45,6 +45,12 @@ fn rendered_shards_line_up_with_their_labels_and_resume_byte_for_byte() {
     render(&out, STEREO);
     let leftovers: Vec<_> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name()).filter(|n| n.to_string_lossy().starts_with(".render")).collect();
     assert!(leftovers.is_empty(), "scratch directories left behind: {leftovers:?}");
+    // The dataset names the Blender that made its pixels, and its settings as given.
+    let renderer = DatasetManifest::read(&out).unwrap().renderer.expect("a rendered dataset records its renderer");
+    assert!(renderer.blender_version.starts_with("4.5.") && !renderer.blender_build_hash.is_empty(), "{renderer:?}");
+    assert_eq!(renderer.denoiser, None, "--no-denoise");
+    let manifest = std::fs::read_to_string(out.join("dataset.json")).unwrap();
+    assert!(manifest.contains("\"adaptive_threshold\": 0.02,") && manifest.contains("0.005,"), "{manifest}");
 
     let (mut keypoints, mut vertices, mut near_mask, mut on_mask, mut depth_ok) = (0, 0, 0, 0, 0);
     for sequence in 0..2 {
@@ -126,6 +132,30 @@ fn rendered_shards_line_up_with_their_labels_and_resume_byte_for_byte() {
     std::fs::remove_file(shard(&out, 1)).unwrap();
     render(&out, STEREO);
     assert!(std::fs::read(shard(&out, 1)).unwrap() == before, "the re-rendered shard differs");
+}
+
+/// Cycles settings outside their ranges are refused by name before Blender starts or
+/// anything is written (`--samples 0` used to render).
+#[test]
+fn render_settings_out_of_range_are_refused_before_anything_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("data");
+    for (flag, expected) in [
+        ("--samples=0", "--samples 0: expected 1 to 16777216"),
+        ("--samples=16777217", "--samples 16777217"),
+        ("--adaptive-threshold=-0.1", "--adaptive-threshold -0.1: expected a noise threshold above 0"),
+        ("--adaptive-threshold=NaN", "--adaptive-threshold NaN"),
+        ("--workers=0", "--workers"),
+        ("--threads=0", "--threads"),
+        ("--frames-per-worker=0", "--frames-per-worker"),
+        ("--reply-timeout=0", "--reply-timeout"),
+        ("--jpeg-quality=0", "--jpeg-quality"),
+    ] {
+        let output = Command::new(env!("CARGO_BIN_EXE_synthgen")).args(["render", "--frames", "2", flag, "--out"]).arg(&out).output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success() && stderr.contains(expected), "{flag}: {stderr}");
+        assert!(!out.exists(), "{flag} wrote {}", out.display());
+    }
 }
 
 /// Which hand (mask value) the ray through each pixel centre meets first, by ray casting

@@ -129,6 +129,7 @@ pub fn write_dataset(root: &Path, counts: Counts, layout: Layout) -> (DatasetMan
         seed: 7,
         config: serde_json::json!({"frames": counts.frames, "note": "synthetic samples of dataset_spec/tests/common"}),
         rig: serde_json::json!({"cameras": layout.cameras, "width": layout.width, "height": layout.height}),
+        renderer: None,
         members: layout.members(),
         templates: templates().write(root).unwrap(),
         counts,

@@ -70,7 +70,7 @@ struct CyclesArgs {
     samples: u32,
     /// Adaptive sampling noise threshold; 0 renders every pixel with all samples.
     #[arg(long, default_value_t = 0.02)]
-    adaptive_threshold: f32,
+    adaptive_threshold: f64,
     /// Turn off OpenImageDenoise.
     #[arg(long)]
     no_denoise: bool,
@@ -84,17 +84,17 @@ struct CyclesArgs {
     #[arg(long, default_value_t = 90, value_parser = clap::value_parser!(u8).range(1..=100))]
     jpeg_quality: u8,
     /// Worker processes at once; default one per four threads.
-    #[arg(long)]
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     workers: Option<usize>,
     /// CPU threads of all workers together; default all of this machine's.
-    #[arg(long)]
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     threads: Option<usize>,
     /// Replace each worker after this many frames (bounds Blender's memory growth).
-    #[arg(long, default_value_t = 500)]
+    #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u32).range(1..))]
     frames_per_worker: u32,
     /// Seconds without a reply (starting, or rendering one frame of every camera) after
     /// which a worker is taken to hang, killed, and its frame retried.
-    #[arg(long, default_value_t = DEFAULT_REPLY_TIMEOUT.as_secs())]
+    #[arg(long, default_value_t = DEFAULT_REPLY_TIMEOUT.as_secs(), value_parser = clap::value_parser!(u64).range(1..))]
     reply_timeout: u64,
 }
 
@@ -109,7 +109,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     config.scene.hdris = hdris.ids();
     let plates = synthgen::render::hdri::plates(&args.plate_dirs)?;
     config.scene.plates = plates.keys().cloned().collect();
-    let render = args.cycles.settings();
+    let render = args.cycles.settings()?;
 
     let assets = [HandAsset::default_hand(HandSide::Left)?, HandAsset::default_hand(HandSide::Right)?];
     let library = KeyPoseLibrary::new(&default_key_poses())?;
@@ -120,11 +120,22 @@ pub fn run(args: RenderArgs) -> Result<()> {
         true => vec![Member::Joints, Member::Labels, Member::Verts],
         false => Member::full_set(cameras, rgb_format(render.image_format)),
     };
+    // The Blender comes first: the dataset records it, and a resumed dataset must match it.
+    let blender = match args.labels_only {
+        true => None,
+        false => {
+            let provisioner = Provisioner::new(args.cycles.blender.clone())?;
+            let blender = provisioner.provide(&mut |line| eprintln!("{line}"))?;
+            let info = blender.probe()?;
+            Some((provisioner, blender, info))
+        }
+    };
     let description = DatasetDescription {
         generator: DatasetDescription::this_generator(),
         seed: args.seed,
         config: serde_json::json!({ "labels": config, "render": (!args.labels_only).then_some(&render) }),
         rig: serde_json::to_value(&rig)?,
+        renderer: blender.as_ref().map(|(_, _, info)| info.renderer(&render)),
         members: members.clone(),
         plan,
         templates: Templates {
@@ -145,15 +156,11 @@ pub fn run(args: RenderArgs) -> Result<()> {
             .progress_chars("=> "),
     );
     bar.set_message(format!("{assignment}, {} shards done", work.done.len()));
-    if args.labels_only || work.todo.is_empty() {
+    let Some((provisioner, blender, info)) = blender.filter(|_| !work.todo.is_empty()) else {
         write_shards(&args.out, &plan, &work.todo, &generator, &members, None, &bar)?;
         bar.finish();
         return Ok(());
-    }
-
-    let provisioner = Provisioner::new(args.cycles.blender.clone())?;
-    let blender = bar.suspend(|| provisioner.provide(&mut |line| eprintln!("{line}")))?;
-    let info = blender.probe()?;
+    };
     let hdri_paths = hdris.resolve(&info)?;
     let setup = SceneSetup {
         render,
@@ -164,10 +171,10 @@ pub fn run(args: RenderArgs) -> Result<()> {
     pool_config.total_threads = args.cycles.threads.unwrap_or(pool_config.total_threads);
     pool_config.workers = args.cycles.workers.unwrap_or(pool_config.total_threads.div_ceil(4));
     pool_config.frames_per_worker = args.cycles.frames_per_worker;
-    pool_config.reply_timeout = std::time::Duration::from_secs(args.cycles.reply_timeout.max(1));
+    pool_config.reply_timeout = std::time::Duration::from_secs(args.cycles.reply_timeout);
     let pool = RenderPool::new(blender, provisioner.worker_script()?, setup, pool_config);
     let staging = scratch_dir(&args.out, &format!(".render-task{}of{}-", assignment.index(), assignment.count()))?;
-    let pixels = PixelStage { pool: &pool, rig: &rig, hdris: &hdri_paths, plates: &plates, image_format: args.cycles.image_format, staging: staging.path().to_path_buf() };
+    let pixels = PixelStage { pool: &pool, rig: &rig, hdris: &hdri_paths, plates: &plates, image_format: args.cycles.image_format, staging: staging.path().to_path_buf(), seed: args.seed };
     bar.suspend(|| eprintln!("rendering with Blender {} ({} workers × {} threads)", info.version, pool.config().workers, pool.config().threads_per_worker()));
     write_shards(&args.out, &plan, &work.todo, &generator, &members, Some(&pixels), &bar)?;
     bar.finish();
@@ -175,16 +182,20 @@ pub fn run(args: RenderArgs) -> Result<()> {
 }
 
 impl CyclesArgs {
-    fn settings(&self) -> RenderSettings {
-        RenderSettings {
+    /// The Cycles settings of these flags, checked before anything is written.
+    fn settings(&self) -> Result<RenderSettings> {
+        let settings = RenderSettings {
             samples: self.samples,
-            adaptive_threshold: (self.adaptive_threshold > 0.0).then_some(self.adaptive_threshold),
+            adaptive_threshold: (self.adaptive_threshold != 0.0).then_some(self.adaptive_threshold),
             denoise: !self.no_denoise,
             device: self.device,
             image_format: self.image_format,
             jpeg_quality: self.jpeg_quality,
             ..RenderSettings::default()
-        }
+        };
+        // Every checked field the flags set is named like its flag.
+        settings.check().map_err(|e| anyhow::anyhow!("--{} {}: expected {}", e.setting.replace('_', "-"), e.value, e.expected))?;
+        Ok(settings)
     }
 }
 

@@ -22,9 +22,9 @@ pub enum DatasetError {
     #[error(
         "{} holds a dataset of a different configuration; nothing was changed. Differing fields: {}. \
          Use another --out directory, or delete that one to start over",
-        root.display(), fields.join(", ")
+        root.display(), fields.iter().map(FieldDifference::to_string).collect::<Vec<_>>().join(", ")
     )]
-    ConfigMismatch { root: PathBuf, fields: Vec<String> },
+    ConfigMismatch { root: PathBuf, fields: Vec<FieldDifference> },
     /// A file or directory could not be read or written.
     #[error("{}: {what}", path.display())]
     Io { path: PathBuf, what: &'static str, #[source] source: std::io::Error },
@@ -42,5 +42,24 @@ pub enum DatasetError {
 impl DatasetError {
     pub(crate) fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
         DatasetError::Io { path: path.into(), what, source }
+    }
+}
+
+/// A field in which a dataset's `dataset.json` differs from what a run would write.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct FieldDifference {
+    /// Dotted path: `seed`, `config.scene.hdri_strength`, `renderer.blender_version`.
+    pub field: String,
+    /// The dataset's value and this run's, as compact JSON, when the two are short scalars
+    /// worth printing (not for the templates, arrays or objects).
+    pub values: Option<(String, String)>,
+}
+
+impl std::fmt::Display for FieldDifference {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match &self.values {
+            Some((dataset, run)) => write!(f, "{} (the dataset's {dataset}, this run's {run})", self.field),
+            None => f.write_str(&self.field),
+        }
     }
 }

@@ -24,7 +24,7 @@ pub mod verify;
 mod work;
 
 pub use args::DatasetArgs;
-pub use error::DatasetError;
+pub use error::{DatasetError, FieldDifference};
 pub use output::{open_output, plan_work, DatasetDescription, OutputState, ResumeCheck, WorkPlan};
 pub use plan::{parse_frames, DatasetPlan, TaskAssignment, TaskSource};
 pub use split::{split_shards, Split, TestSize};

@@ -17,10 +17,11 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use dataset_spec::{
-    remove_temporaries, shard_path, DatasetManifest, GeneratorInfo, Member, ShardIndex, ShardReader, Templates,
+    remove_temporaries, shard_path, DatasetManifest, GeneratorInfo, Member, RendererInfo, ShardIndex, ShardReader, Templates,
     INDEX_FILE, MANIFEST_FILE, SPEC_VERSION, TEMPLATE_FACES_FILE, TEMPLATE_VERTS_FILE,
 };
 
+use super::error::FieldDifference;
 use super::{DatasetError, DatasetPlan, TaskAssignment};
 
 /// Everything `dataset.json` records, before the templates are written: what a render
@@ -35,6 +36,8 @@ pub struct DatasetDescription {
     pub config: serde_json::Value,
     /// The camera rig, serialised.
     pub rig: serde_json::Value,
+    /// The Blender that renders the pixels; `None` for labels only.
+    pub renderer: Option<RendererInfo>,
     /// The members every sample has.
     pub members: Vec<Member>,
     /// Frames and sequences.
@@ -87,6 +90,7 @@ pub fn open_output(root: &Path, description: &DatasetDescription) -> Result<Outp
         seed: description.seed,
         config: description.config.clone(),
         rig: description.rig.clone(),
+        renderer: description.renderer.clone(),
         members: sorted_members(&description.members),
         templates: files,
         counts: description.plan.counts(),
@@ -138,7 +142,7 @@ fn check_existing(root: &Path, description: &DatasetDescription) -> Result<(), D
         // checks their MD5s against the manifest.
         let templates = Templates::read(root, &existing.templates)?;
         if templates != description.templates {
-            fields.push("templates".to_owned());
+            fields.push(FieldDifference { field: "templates".to_owned(), values: None });
         }
     }
     if fields.is_empty() {
@@ -149,44 +153,50 @@ fn check_existing(root: &Path, description: &DatasetDescription) -> Result<(), D
 }
 
 /// The fields in which `existing` differs from what `description` would write, as dotted
-/// paths (`seed`, `config.scene.hdri_strength`, `counts.frames`, …). The templates are
-/// compared separately (by content), since their MD5s are only known once written.
-pub fn manifest_differences(existing: &DatasetManifest, description: &DatasetDescription) -> Vec<String> {
+/// paths (`seed`, `config.scene.hdri_strength`, `counts.frames`, …) with both values. The
+/// templates are compared separately (by content), since their MD5s are only known once
+/// written.
+pub fn manifest_differences(existing: &DatasetManifest, description: &DatasetDescription) -> Vec<FieldDifference> {
+    use serde_json::{json, to_value, Value};
+    let counts = |frames: u64, per_sequence: u32| json!({ "frames": frames, "frames_per_sequence": per_sequence });
+    let members = |members: &[Member]| Value::String(members.iter().map(Member::name).collect::<Vec<_>>().join(" "));
+    let existing_parts = [
+        ("spec_version", json!(existing.spec_version)),
+        ("generator", to_value(&existing.generator).expect("plain data")),
+        ("seed", json!(existing.seed)),
+        ("members", members(&existing.members)),
+        ("counts", counts(existing.counts.frames, existing.counts.frames_per_sequence)),
+        ("config", existing.config.clone()),
+        ("rig", existing.rig.clone()),
+        ("renderer", to_value(&existing.renderer).expect("plain data")),
+    ];
+    let described_parts = [
+        json!(SPEC_VERSION),
+        to_value(&description.generator).expect("plain data"),
+        json!(description.seed),
+        members(&sorted_members(&description.members)),
+        counts(description.plan.frames(), description.plan.frames_per_sequence()),
+        description.config.clone(),
+        description.rig.clone(),
+        to_value(&description.renderer).expect("plain data"),
+    ];
     let mut fields = Vec::new();
-    if existing.spec_version != SPEC_VERSION {
-        fields.push("spec_version".to_owned());
+    for ((path, a), b) in existing_parts.iter().zip(&described_parts) {
+        json_differences(path, a, b, &mut fields);
     }
-    let generator = &description.generator;
-    for (name, same) in [
-        ("generator.name", existing.generator.name == generator.name),
-        ("generator.version", existing.generator.version == generator.version),
-        ("generator.git_revision", existing.generator.git_revision == generator.git_revision),
-        ("seed", existing.seed == description.seed),
-        ("members", existing.members == sorted_members(&description.members)),
-        ("counts.frames", existing.counts.frames == description.plan.frames()),
-        ("counts.frames_per_sequence", existing.counts.frames_per_sequence == description.plan.frames_per_sequence()),
-    ] {
-        if !same {
-            fields.push(name.to_owned());
-        }
-    }
-    json_differences("config", &existing.config, &description.config, &mut fields);
-    json_differences("rig", &existing.rig, &description.rig, &mut fields);
     fields
 }
 
-/// Appends the dotted paths at which `a` and `b` differ (`config.camera[1].width`).
-fn json_differences(path: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
+/// Appends the dotted paths at which `a` and `b` differ (`config.camera[1].width`), with
+/// both values where they are scalars.
+fn json_differences(path: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<FieldDifference>) {
     use serde_json::Value;
     match (a, b) {
         (Value::Object(a), Value::Object(b)) => {
             let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
             for key in keys {
-                let sub = format!("{path}.{key}");
-                match (a.get(key), b.get(key)) {
-                    (Some(x), Some(y)) => json_differences(&sub, x, y, out),
-                    _ => out.push(sub),
-                }
+                let null = Value::Null;
+                json_differences(&format!("{path}.{key}"), a.get(key).unwrap_or(&null), b.get(key).unwrap_or(&null), out);
             }
         }
         (Value::Array(x), Value::Array(y)) if x.len() == y.len() => {
@@ -194,7 +204,11 @@ fn json_differences(path: &str, a: &serde_json::Value, b: &serde_json::Value, ou
                 json_differences(&format!("{path}[{i}]"), x, y, out);
             }
         }
-        _ if a != b => out.push(path.to_owned()),
+        _ if a != b => {
+            let short = |v: &Value| (!v.is_array() && !v.is_object()).then(|| v.to_string()).filter(|s| s.len() <= 80);
+            let values = short(a).zip(short(b));
+            out.push(FieldDifference { field: path.to_owned(), values });
+        }
         _ => {}
     }
 }

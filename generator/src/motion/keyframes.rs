@@ -20,7 +20,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::random::{stream, Tag};
+use crate::random::{stream, Tag};
 use crate::poses::{JointAngles, KeyPose, KeyPoseSet, JOINT_LIMITS};
 
 /// Which key poses a hand is between and how far along (labels record this).

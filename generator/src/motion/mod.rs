@@ -31,7 +31,6 @@
 
 pub mod arm;
 pub mod keyframes;
-pub mod random;
 pub mod wave;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -40,9 +39,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::assets::skinning::{Pose, Shape};
 use crate::assets::{HandAsset, HandSide};
+use crate::random::{stream, Tag};
 use arm::{ArmModel, ArmPlan};
 use keyframes::{KeyPoseLibrary, KeyPoseBlend};
-use random::{stream, Tag};
 use wave::Wave;
 
 /// The knobs of motion generation; part of the dataset's recorded config.

@@ -59,7 +59,7 @@ impl Wave {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::motion::random::{stream, Tag};
+    use crate::random::{stream, Tag};
 
     #[test]
     fn waves_stay_in_range_and_below_their_speed_bound() {

@@ -67,7 +67,7 @@ pub struct RenderSettings {
     /// Maximum samples per pixel.
     pub samples: u32,
     /// Adaptive sampling noise threshold; `None` renders every pixel with `samples`.
-    pub adaptive_threshold: Option<f32>,
+    pub adaptive_threshold: Option<f64>,
     /// Samples before adaptive sampling may stop a pixel (0: Cycles' automatic choice).
     pub adaptive_min_samples: u32,
     /// Denoise with OpenImageDenoise.
@@ -78,16 +78,64 @@ pub struct RenderSettings {
     /// Pixel filter width in pixels (Blackman-Harris), for the RGB image's anti-aliasing.
     /// The mask and depth are not filtered: in tests they match rays through pixel centres
     /// exactly at the default 1.5 as well as at Cycles' minimum 0.01.
-    pub filter_width: f32,
+    pub filter_width: f64,
     /// Maximum light bounces.
     pub max_bounces: u32,
     /// Camera clip start and end, metres; the start must lie below the nearest hand.
-    pub clip: [f32; 2],
+    pub clip: [f64; 2],
     /// OpenColorIO view transform of the RGB image ("AgX", "Filmic", "Standard").
     pub view_transform: String,
     pub image_format: ImageFormat,
     /// JPEG quality, 1–100 (ignored for PNG).
     pub jpeg_quality: u8,
+}
+
+/// A render setting outside the range Cycles renders (or would silently clamp to).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("render setting {setting} = {value}: expected {expected}")]
+pub struct InvalidSetting {
+    /// The field of [`RenderSettings`] (the CLI flag of the same name).
+    pub setting: &'static str,
+    pub value: String,
+    pub expected: &'static str,
+}
+
+impl RenderSettings {
+    /// Cycles' largest sample count (`cycles.samples`' hard maximum, 2²⁴).
+    pub const MAX_SAMPLES: u32 = 1 << 24;
+
+    /// Rejects settings Cycles cannot use, naming the first such field. The ranges are
+    /// Cycles' own (`filter_width` 0.01–10, `max_bounces` ≤ 1024), so nothing is clamped
+    /// behind the caller's back.
+    pub fn check(&self) -> Result<(), InvalidSetting> {
+        let invalid = |setting, value: String, expected| Err(InvalidSetting { setting, value, expected });
+        if !(1..=Self::MAX_SAMPLES).contains(&self.samples) {
+            return invalid("samples", self.samples.to_string(), "1 to 16777216 samples per pixel");
+        }
+        if let Some(t) = self.adaptive_threshold.filter(|t| !(t.is_finite() && *t > 0.0 && *t <= 1.0)) {
+            return invalid("adaptive_threshold", t.to_string(), "a noise threshold above 0 and at most 1 (or none)");
+        }
+        if self.adaptive_min_samples > self.samples {
+            return invalid("adaptive_min_samples", self.adaptive_min_samples.to_string(), "at most samples (0: Cycles' choice)");
+        }
+        if self.threads == 0 {
+            return invalid("threads", "0".into(), "at least 1");
+        }
+        if !(0.01..=10.0).contains(&self.filter_width) {
+            return invalid("filter_width", self.filter_width.to_string(), "0.01 to 10 pixels");
+        }
+        if self.max_bounces > 1024 {
+            return invalid("max_bounces", self.max_bounces.to_string(), "at most 1024");
+        }
+        let [start, end] = self.clip;
+        if !(start.is_finite() && end.is_finite() && 0.0 < start && start < end) {
+            return invalid("clip", format!("{:?}", self.clip), "0 < start < end, in metres");
+        }
+        if !(1..=100).contains(&self.jpeg_quality) {
+            return invalid("jpeg_quality", self.jpeg_quality.to_string(), "1 to 100");
+        }
+        Ok(())
+    }
 }
 
 impl Default for RenderSettings {

@@ -19,6 +19,10 @@ use std::io;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
+use dataset_spec::RendererInfo;
+
+use super::protocol::RenderSettings;
+
 /// The Blender release series the worker script is written and tested against.
 pub const BLENDER_SERIES: &str = "4.5";
 /// The pip requirement that installs it.
@@ -70,13 +74,9 @@ impl Blender {
         }
     }
 
-    /// Starts this Blender once to ask for its version and data files (about a second).
+    /// Starts this Blender once to ask for its build and data files (about a second).
     pub fn probe(&self) -> Result<BlenderInfo, ProvisionError> {
-        const PREFIX: &str = "synthgen-probe:";
-        let code = format!(
-            "import bpy, json; print('{PREFIX}' + json.dumps([bpy.app.version_string, \
-             bpy.utils.system_resource('DATAFILES')]))"
-        );
+        let code = format!("PREFIX = {PROBE_PREFIX:?}\n{PROBE}");
         let mut command = match self {
             Blender::PythonModule { python } => {
                 let mut command = Command::new(python);
@@ -97,10 +97,10 @@ impl Blender {
         let stdout = String::from_utf8_lossy(&output.stdout);
         let parsed = stdout
             .lines()
-            .find_map(|line| line.strip_prefix(PREFIX))
-            .and_then(|json| serde_json::from_str::<(String, PathBuf)>(json).ok());
+            .find_map(|line| line.strip_prefix(PROBE_PREFIX))
+            .and_then(|json| serde_json::from_str::<BlenderInfo>(json).ok());
         match parsed {
-            Some((version, datafiles)) if output.status.success() => Ok(BlenderInfo { version, datafiles }),
+            Some(info) if output.status.success() => Ok(info),
             _ => Err(ProvisionError::Probe {
                 program,
                 status: output.status.to_string(),
@@ -110,16 +110,53 @@ impl Blender {
     }
 }
 
+/// Marks the probe's line among Blender's own output.
+const PROBE_PREFIX: &str = "synthgen-probe:";
+/// Prints a [`BlenderInfo`] as JSON after `PREFIX` (set to [`PROBE_PREFIX`] before it runs).
+/// bpy reports no OpenImageDenoise version, so it is read
+/// from the name of the library the build ships in its `lib` folder, two levels above the
+/// data files in a Blender download and in the bpy wheel alike, e.g.
+/// `libOpenImageDenoise_core.so.2.3.3` (`None` where the name carries none, as on Windows).
+const PROBE: &str = r#"
+import bpy, json, os, re
+datafiles = bpy.utils.system_resource('DATAFILES')
+lib = os.path.join(datafiles, os.pardir, os.pardir, 'lib')
+found = [re.search(r'OpenImageDenoise_core\D*?(\d+\.\d+\.\d+)', name) for name in (os.listdir(lib) if os.path.isdir(lib) else [])]
+print(PREFIX + json.dumps({
+    'version': bpy.app.version_string,
+    'build_hash': bpy.app.build_hash.decode(),
+    'datafiles': datafiles,
+    'oidn_version': max((m.group(1) for m in found if m), default=None),
+}))
+"#;
+
 /// What a Blender says about itself.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize)]
 pub struct BlenderInfo {
     /// `bpy.app.version_string`, e.g. `4.5.17 LTS`.
     pub version: String,
+    /// `bpy.app.build_hash`, the commit it was built from.
+    pub build_hash: String,
     /// Blender's `datafiles` folder.
     pub datafiles: PathBuf,
+    /// The version of the OpenImageDenoise it ships, where its library could be found.
+    pub oidn_version: Option<String>,
 }
 
 impl BlenderInfo {
+    /// What `dataset.json` records of this Blender rendering with `settings`.
+    pub fn renderer(&self, settings: &RenderSettings) -> RendererInfo {
+        let denoiser = match &self.oidn_version {
+            Some(version) => format!("OpenImageDenoise {version}"),
+            None => "OpenImageDenoise".to_owned(),
+        };
+        RendererInfo {
+            blender_version: self.version.clone(),
+            blender_build_hash: self.build_hash.clone(),
+            denoiser: settings.denoise.then_some(denoiser),
+        }
+    }
+
     /// The CC0 HDRIs Blender ships (Poly Haven originals, 1K): `city`, `courtyard`, `forest`,
     /// `interior`, `night`, `studio`, `sunrise`, `sunset`, as `.exr` files, sorted by name.
     pub fn studio_hdris(&self) -> Result<Vec<PathBuf>, ProvisionError> {

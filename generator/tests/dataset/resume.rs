@@ -1,7 +1,7 @@
 //! Opening an output directory and resuming in it.
 
-use dataset_spec::{shard_path, DatasetManifest, SHARDS_DIR};
-use synthgen::dataset::{open_output, plan_work, DatasetError, DatasetPlan, OutputState, ResumeCheck, TaskAssignment};
+use dataset_spec::{shard_path, DatasetManifest, RendererInfo, SHARDS_DIR};
+use synthgen::dataset::{open_output, plan_work, DatasetDescription, DatasetError, DatasetPlan, OutputState, ResumeCheck, TaskAssignment};
 
 use super::util::{description, members, snapshot, write_dataset, write_shard};
 
@@ -72,17 +72,43 @@ fn a_different_config_is_refused_naming_the_fields_and_changes_nothing() {
     other.rig["cameras"][0]["width"] = serde_json::json!(16);
     match open_output(root, &other) {
         Err(DatasetError::ConfigMismatch { fields, .. }) => assert_eq!(
-            fields,
+            fields.iter().map(|f| f.field.as_str()).collect::<Vec<_>>(),
             ["seed", "counts.frames", "config.scene.hdri_strength", "rig.cameras[0].width"],
         ),
         other => panic!("expected a config mismatch, got {other:?}"),
     }
+    let error = open_output(root, &other).unwrap_err().to_string();
+    assert!(error.contains("seed (the dataset's 7, this run's 8)"), "{error}");
     let mut moved = description(plan, 7);
     moved.templates.verts[1][17][0] += 0.001;
     let error = open_output(root, &moved).unwrap_err();
     assert!(error.to_string().contains("Differing fields: templates"), "{error}");
     assert!(error.to_string().contains("nothing was changed"), "{error}");
     assert_eq!(snapshot(root), before, "a refused run changed the directory");
+}
+
+/// Cycles' pixels change between Blender releases: a dataset resumes only with its own build.
+#[test]
+fn a_different_blender_is_refused_naming_both_versions() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = DatasetPlan::new(4, 2).unwrap();
+    let blender = |version: &str, hash: &str| RendererInfo {
+        blender_version: version.to_owned(),
+        blender_build_hash: hash.to_owned(),
+        denoiser: Some("OpenImageDenoise 2.3.3".to_owned()),
+    };
+    let first = DatasetDescription { renderer: Some(blender("4.5.17 LTS", "2f5ec98689b8")), ..description(plan, 7) };
+    assert_eq!(open_output(dir.path(), &first).unwrap(), OutputState::Created);
+    assert_eq!(DatasetManifest::read(dir.path()).unwrap().renderer, first.renderer);
+    assert_eq!(open_output(dir.path(), &first).unwrap(), OutputState::Matched);
+
+    let other = DatasetDescription { renderer: Some(blender("4.5.3 LTS", "67807e1800cc")), ..description(plan, 7) };
+    let error = open_output(dir.path(), &other).unwrap_err().to_string();
+    assert!(error.contains(r#"renderer.blender_version (the dataset's "4.5.17 LTS", this run's "4.5.3 LTS")"#), "{error}");
+    assert!(error.contains("renderer.blender_build_hash"), "{error}");
+    // Labels only (no renderer) does not resume a rendered dataset either.
+    let labels_only = description(plan, 7);
+    assert!(open_output(dir.path(), &labels_only).unwrap_err().to_string().contains("renderer"));
 }
 
 #[test]

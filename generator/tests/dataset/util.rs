@@ -98,6 +98,7 @@ pub fn description(plan: DatasetPlan, seed: u64) -> DatasetDescription {
         seed,
         config: serde_json::json!({"scene": {"hdri_strength": 1.0, "skin": "default"}, "image": [WIDTH, HEIGHT]}),
         rig: serde_json::json!({"cameras": [{"name": "cam0", "width": WIDTH, "height": HEIGHT}]}),
+        renderer: None,
         members: members(),
         plan,
         templates: templates(),

@@ -25,6 +25,8 @@ pub enum Tag {
     Scene = 4,
     /// Per-sequence interaction (how often the hands come together).
     Interaction = 5,
+    /// Cycles' noise seed of one camera's image of one frame.
+    Render = 6,
 }
 
 /// SplitMix64's finaliser: a bijective mix of 64 bits with full avalanche,
