@@ -284,6 +284,17 @@ pub fn encode_depth(depth: &DepthMap) -> Result<Vec<u8>, Error> {
 
 /// Decodes a depth EXR: one float32 channel `Z`, finite values >= 0.
 pub fn decode_depth(bytes: &[u8]) -> Result<DepthMap, Error> {
+    let (name, depth) = decode_single_channel(bytes)?;
+    if name != DEPTH_CHANNEL {
+        return Err(ErrorKind::DepthChannels { found: vec![name] }.into());
+    }
+    depth.validate()?;
+    Ok(depth)
+}
+
+/// The one float32 channel of an EXR and its name, unchecked: what a renderer writes before
+/// it becomes a dataset's depth (Blender names a black-and-white channel after itself, not `Z`).
+pub fn decode_single_channel(bytes: &[u8]) -> Result<(String, DepthMap), Error> {
     use exr::prelude::*;
     let image = read()
         .no_deep_data()
@@ -297,16 +308,14 @@ pub fn decode_depth(bytes: &[u8]) -> Result<DepthMap, Error> {
     let layer = image.layer_data;
     let channels = layer.channel_data.list;
     let names = || channels.iter().map(|c| c.name.to_string()).collect::<Vec<_>>();
-    let metres = match channels.as_slice() {
-        [channel] if channel.name.to_string() == DEPTH_CHANNEL => match &channel.sample_data {
-            FlatSamples::F32(values) => values.clone(),
+    let (name, metres) = match channels.as_slice() {
+        [channel] => match &channel.sample_data {
+            FlatSamples::F32(values) => (channel.name.to_string(), values.clone()),
             _ => return Err(ErrorKind::DepthChannels { found: names() }.into()),
         },
         _ => return Err(ErrorKind::DepthChannels { found: names() }.into()),
     };
-    let depth = DepthMap { width: layer.size.width() as u32, height: layer.size.height() as u32, metres };
-    depth.validate()?;
-    Ok(depth)
+    Ok((name, DepthMap { width: layer.size.width() as u32, height: layer.size.height() as u32, metres }))
 }
 
 /// Serialises labels as compact JSON; they must serialise to a JSON object.

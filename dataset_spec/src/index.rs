@@ -14,7 +14,7 @@ use crate::error::{Error, ErrorKind};
 use crate::fsutil;
 use crate::key::{parse_shard_file_name, SHARDS_DIR};
 use crate::manifest::Counts;
-use crate::shard::{shard_path, ShardReader};
+use crate::shard::{shard_path, ShardInfo, ShardReader};
 
 /// The index file at the dataset root.
 pub const INDEX_FILE: &str = "shardindex.json";
@@ -139,52 +139,88 @@ impl IndexReport {
     }
 }
 
-/// Builds the index from the shards present under `root/shards/`, reading each shard
-/// whole (MD5, sample count, tar framing, keys) and checking its sample count against
-/// `counts`. Writes nothing; write `report.index` to `root/shardindex.json` to publish it.
-pub fn build_index(root: &Path, counts: &Counts) -> Result<IndexReport, Error> {
+/// The files under `root/shards/` sorted into candidates (shard names of sequences of
+/// `counts`, with their sizes), temporaries and unexpected files.
+#[derive(Debug, Default)]
+pub struct ShardListing {
+    /// `(sequence, file size)` of files named like a shard of a planned sequence, ascending.
+    pub shards: Vec<(u32, u64)>,
+    /// Temporary files of interrupted writes (`.NAME.XXXXXX.partial`).
+    pub temporaries: Vec<PathBuf>,
+    /// Everything else, including shards of sequences beyond the counts.
+    pub unexpected: Vec<PathBuf>,
+}
+
+impl ShardListing {
+    /// Total bytes of the candidate shards.
+    pub fn bytes(&self) -> u64 {
+        self.shards.iter().map(|&(_, size)| size).sum()
+    }
+}
+
+/// Lists `root/shards/` (an absent directory is empty).
+pub fn list_shards(root: &Path, counts: &Counts) -> Result<ShardListing, Error> {
     let dir = root.join(SHARDS_DIR);
-    let mut names = Vec::new();
-    match std::fs::read_dir(&dir) {
-        Ok(entries) => {
-            for entry in entries {
-                let entry = entry.map_err(|e| Error::io(&dir, e))?;
-                names.push(entry.file_name().to_string_lossy().into_owned());
+    let mut listing = ShardListing::default();
+    let entries = match std::fs::read_dir(&dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(listing),
+        Err(e) => return Err(Error::io(&dir, e)),
+    };
+    for entry in entries {
+        let entry = entry.map_err(|e| Error::io(&dir, e))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let path = entry.path();
+        match parse_shard_file_name(&name).filter(|&s| counts.frames_in_sequence(s).is_some()) {
+            Some(sequence) => listing.shards.push((sequence, entry.metadata().map_err(|e| Error::io(&path, e))?.len())),
+            None if fsutil::is_temp_name(&name) => listing.temporaries.push(path),
+            None => listing.unexpected.push(path),
+        }
+    }
+    listing.shards.sort_unstable();
+    listing.temporaries.sort();
+    listing.unexpected.sort();
+    Ok(listing)
+}
+
+/// Reads the shard of `sequence` whole (MD5, sample count, tar framing, keys) and checks its
+/// sample count against `counts`.
+pub fn read_shard(root: &Path, counts: &Counts, sequence: u32) -> Result<ShardInfo, Error> {
+    let path = shard_path(root, sequence);
+    let info = ShardReader::open(&path).and_then(ShardReader::finish)?;
+    // A sequence beyond the counts should have no shard at all.
+    let frames = counts.frames_in_sequence(sequence).unwrap_or(0);
+    if info.nsamples != u64::from(frames) {
+        let kind = ErrorKind::SampleCount { expected: frames.into(), found: info.nsamples, source_of_truth: "dataset.json counts" };
+        return Err(Error::from(kind).in_file(&path));
+    }
+    Ok(info)
+}
+
+impl IndexReport {
+    /// The report of `listing` from the [`read_shard`] result of each of its shards, in order.
+    pub fn from_reads(counts: &Counts, listing: ShardListing, reads: impl IntoIterator<Item = Result<ShardInfo, Error>>) -> Result<Self, Error> {
+        let mut index = ShardIndex::new("synthgen", Vec::new());
+        let mut invalid = Vec::new();
+        for read in reads {
+            match read {
+                Ok(info) => index.shardlist.push(info.index_entry()),
+                Err(e) => invalid.push(e),
             }
         }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-        Err(e) => return Err(Error::io(&dir, e)),
+        let missing = index.missing_sequences(counts)?;
+        Ok(IndexReport { index, missing, invalid, temporaries: listing.temporaries, unexpected: listing.unexpected })
     }
-    names.sort();
-    let mut report = IndexReport {
-        index: ShardIndex::new("synthgen", Vec::new()),
-        missing: Vec::new(),
-        invalid: Vec::new(),
-        temporaries: Vec::new(),
-        unexpected: Vec::new(),
-    };
-    for name in names {
-        let path = dir.join(&name);
-        let expected = parse_shard_file_name(&name).and_then(|s| Some((s, counts.frames_in_sequence(s)?)));
-        match expected {
-            Some((sequence, frames)) => match ShardReader::open(&path).and_then(ShardReader::finish) {
-                Ok(info) if info.nsamples == u64::from(frames) => report.index.shardlist.push(info.index_entry()),
-                Ok(info) => report.invalid.push(
-                    Error::from(ErrorKind::SampleCount {
-                        expected: frames.into(),
-                        found: info.nsamples,
-                        source_of_truth: "dataset.json counts",
-                    })
-                    .in_file(&shard_path(root, sequence)),
-                ),
-                Err(e) => report.invalid.push(e),
-            },
-            None if fsutil::is_temp_name(&name) => report.temporaries.push(path),
-            None => report.unexpected.push(path),
-        }
-    }
-    report.missing = report.index.missing_sequences(counts)?;
-    Ok(report)
+}
+
+/// Builds the index from the shards present under `root/shards/`, reading them one after
+/// another with [`read_shard`]. Writes nothing; write `report.index` to
+/// `root/shardindex.json` to publish it. (synthgen's `index` reads shards in parallel, from
+/// the same pieces.)
+pub fn build_index(root: &Path, counts: &Counts) -> Result<IndexReport, Error> {
+    let listing = list_shards(root, counts)?;
+    let reads: Vec<_> = listing.shards.iter().map(|&(sequence, _)| read_shard(root, counts, sequence)).collect();
+    IndexReport::from_reads(counts, listing, reads)
 }
 
 /// Writes `root/splits/{name}.json`, a wids shard list of `entries` (index entries, urls

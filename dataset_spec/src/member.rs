@@ -23,6 +23,17 @@ pub enum RgbFormat {
 }
 
 impl RgbFormat {
+    /// Every format, in the order tools list them.
+    pub const ALL: [RgbFormat; 2] = [RgbFormat::Png, RgbFormat::Jpeg];
+
+    /// The format's name, as serialised (`png`, `jpeg`) and as flags take it.
+    pub fn name(self) -> &'static str {
+        match self {
+            RgbFormat::Png => "png",
+            RgbFormat::Jpeg => "jpeg",
+        }
+    }
+
     /// The file extension the member name ends with.
     pub fn extension(self) -> &'static str {
         match self {
@@ -84,6 +95,14 @@ impl Member {
 
 fn bad_name(name: &str, reason: impl Into<String>) -> Error {
     ErrorKind::BadMemberName { name: name.to_owned(), reason: reason.into() }.into()
+}
+
+impl FromStr for RgbFormat {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        RgbFormat::ALL.into_iter().find(|f| f.name() == text).ok_or_else(|| format!("unknown RGB format {text:?}: expected png or jpeg"))
+    }
 }
 
 impl FromStr for Member {

@@ -11,7 +11,7 @@ use std::cell::RefCell;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
-use anyhow::{anyhow, Context, Result};
+use anyhow::{Context, Result};
 use dataset_spec::{DepthMap, Member, RgbFormat, Sample, SampleKey, ShardWriter};
 use indicatif::ProgressBar;
 use rand::RngCore;
@@ -19,7 +19,7 @@ use rand::RngCore;
 use crate::dataset::DatasetPlan;
 use crate::labels::{FrameLabels, LabelGenerator};
 use crate::render::look::{skin_params, world_params};
-use crate::render::{CameraFrame, FrameRequest, ImageFormat, OutputPaths, PoolEvent, RenderPool};
+use crate::render::{CameraFrame, FrameRequest, OutputPaths, PoolEvent, RenderPool};
 use crate::rig::blender::blender_camera;
 use crate::random::{stream, Tag};
 use crate::rig::Rig;
@@ -33,14 +33,6 @@ pub fn label_sample(labels: &FrameLabels) -> Result<Sample> {
     Ok(sample)
 }
 
-/// The dataset's RGB encoding for the worker's image format.
-pub fn rgb_format(format: ImageFormat) -> RgbFormat {
-    match format {
-        ImageFormat::Png => RgbFormat::Png,
-        ImageFormat::Jpeg => RgbFormat::Jpeg,
-    }
-}
-
 /// What turns labels into pixels: the pool of workers, the rig they were set up with, the
 /// environment maps by id, and where the workers' files land before they go into a shard.
 pub struct PixelStage<'a> {
@@ -49,7 +41,7 @@ pub struct PixelStage<'a> {
     pub hdris: &'a BTreeMap<String, PathBuf>,
     /// Background plates by id.
     pub plates: &'a BTreeMap<String, PathBuf>,
-    pub image_format: ImageFormat,
+    pub image_format: RgbFormat,
     /// A scratch directory; every frame's files are removed once they are in its sample.
     pub staging: PathBuf,
     /// The dataset's master seed, which Cycles' noise seeds derive from.
@@ -113,9 +105,9 @@ impl PixelStage<'_> {
             }
             match self.image_format {
                 // Lossless: re-encoded by the dataset's own deterministic PNG encoder.
-                ImageFormat::Png => sample.set_rgb(c, RgbFormat::Png, &rgb_image)?,
+                RgbFormat::Png => sample.set_rgb(c, RgbFormat::Png, &rgb_image)?,
                 // The worker's JPEG as it is: decoding and encoding again would lose quality twice.
-                ImageFormat::Jpeg => {
+                RgbFormat::Jpeg => {
                     let bytes = std::fs::read(rgb).with_context(|| format!("reading the worker's image {}", rgb.display()))?;
                     sample.insert(Member::Rgb { camera: c, format: RgbFormat::Jpeg }, bytes);
                 }
@@ -138,18 +130,11 @@ fn cycles_seed(seed: u64, sequence: u32, frame: u32, camera: usize) -> u32 {
     stream(seed, Tag::Render, &[u64::from(sequence), u64::from(frame), camera as u64]).next_u32() & 0x7FFF_FFFF
 }
 
-/// A single-channel float32 EXR (the worker's depth) as a depth map.
+/// The worker's depth: a single-channel float32 EXR.
 fn read_depth(path: &Path) -> Result<DepthMap> {
-    let image = exr::prelude::read_first_flat_layer_from_file(path).with_context(|| format!("reading the worker's depth {}", path.display()))?;
-    let size = image.layer_data.size;
-    let mut channels = image.layer_data.channel_data.list.into_iter();
-    let (Some(channel), None) = (channels.next(), channels.next()) else {
-        return Err(anyhow!("{}: expected one depth channel", path.display()));
-    };
-    let exr::prelude::FlatSamples::F32(metres) = channel.sample_data else {
-        return Err(anyhow!("{}: the depth channel is not float32", path.display()));
-    };
-    Ok(DepthMap { width: size.width() as u32, height: size.height() as u32, metres })
+    let context = || format!("reading the worker's depth {}", path.display());
+    let bytes = std::fs::read(path).with_context(context)?;
+    Ok(dataset_spec::codec::decode_single_channel(&bytes).with_context(context)?.1)
 }
 
 /// `w0 212 frames 810 MiB | w1 starting`: what each worker slot is doing.

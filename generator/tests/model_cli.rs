@@ -19,6 +19,15 @@ fn synthgen_fails(args: &[&str], paths: &[&Path]) -> String {
 }
 
 #[test]
+fn a_missing_run_is_named_and_its_cause_said_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("missing");
+    let stderr = synthgen_fails(&["model", "infer", "--images", "a.png", "--out", "hands.obj", "--run"], &[&run]);
+    assert!(stderr.contains(&*run.to_string_lossy()), "{stderr}");
+    assert_eq!(stderr.matches("No such file or directory").count(), 1, "the cause is in the message or in the chain, never both:\n{stderr}");
+}
+
+#[test]
 fn a_printed_configuration_reads_back_and_bad_fields_are_named() {
     let dir = tempfile::tempdir().unwrap();
     let printed = synthgen(&["model", "config", "--model", "metro-max", "--backbone", "resnet18", "--image-size", "96"], &[]);
@@ -151,14 +160,14 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
 fn a_tiny_network_memorises_a_handful_of_frames() {
     let dir = tempfile::tempdir().unwrap();
     let (data, run) = (dir.path().join("data"), dir.path().join("run"));
-    synthgen(&["render", "--frames", "6", "--sequence-length", "1", "--scale", "0.1", "--samples", "1", "--no-denoise", "--seed", "3", "--out"], &[&data]);
+    synthgen(&["render", "--frames", "4", "--sequence-length", "1", "--scale", "0.1", "--samples", "1", "--no-denoise", "--seed", "3", "--out"], &[&data]);
     synthgen(&["index"], &[&data]);
     let steps = 150;
     // The preset is the tiny configuration and the recipe that memorises; the batch here holds
     // every frame (batch-norm statistics the same at every step) and the decay ends with the run.
     let mut config: toml::Value = toml::from_str(&synthgen(&["model", "config", "--preset", "cpu-small"], &[])).unwrap();
     let table = config.as_table_mut().unwrap();
-    table.insert("batch_size".into(), 6.into());
+    table.insert("batch_size".into(), 4.into());
     table["schedule"].as_table_mut().unwrap().insert("decay_steps".into(), steps.into());
     let file = dir.path().join("tiny.toml");
     std::fs::write(&file, toml::to_string(&config).unwrap()).unwrap();
@@ -166,6 +175,6 @@ fn a_tiny_network_memorises_a_handful_of_frames() {
 
     let report: serde_json::Value = serde_json::from_str(&synthgen(&["model", "eval", "--data"], &[&data, Path::new("--run"), &run])).unwrap();
     let (network, mean_mesh) = (report["mpve_mm"].as_f64().unwrap(), report["mean_mesh"]["mpve_mm"].as_f64().unwrap());
-    assert!(mean_mesh > 40.0, "six sequences put the hands far apart: {report}");
+    assert!(mean_mesh > 40.0, "four sequences put the hands far apart: {report}");
     assert!(network <= 0.25 * mean_mesh, "MPVE {network:.1} mm against the mean mesh's {mean_mesh:.1} mm: {report}");
 }

@@ -174,14 +174,10 @@ fn read_mask(path: &Path) -> Vec<u8> {
 }
 
 fn read_depth(path: &Path) -> (usize, usize, Vec<f32>) {
-    let image = exr::prelude::read_first_flat_layer_from_file(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let layer = image.layer_data;
-    let channel = &layer.channel_data.list[0];
-    assert_eq!(channel.name.to_string(), "V", "{}: depth channel", path.display());
-    let exr::prelude::FlatSamples::F32(samples) = &channel.sample_data else {
-        panic!("{}: depth is not float32", path.display())
-    };
-    (layer.size.0, layer.size.1, samples.clone())
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let (channel, depth) = dataset_spec::codec::decode_single_channel(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(channel, "V", "{}: depth channel", path.display());
+    (depth.width as usize, depth.height as usize, depth.metres)
 }
 
 fn iou(rendered: &[u8], expected: &[(u8, f32)], label: u8) -> f64 {

@@ -43,7 +43,7 @@ pub fn plot_loss_curve(metrics: &[StepMetrics], path: &Path) -> Result<(), Model
     let (lo, hi) = if lo.is_finite() { (lo * 0.8, hi * 1.25) } else { (1e-3, 1.0) };
 
     let mut pixels = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
-    let draw = |pixels: &mut [u8]| -> Result<(), Box<dyn std::error::Error>> {
+    let draw = |pixels: &mut [u8]| -> Result<(), crate::Cause> {
         let root = BitMapBackend::with_buffer(pixels, SIZE).into_drawing_area();
         root.fill(&WHITE)?;
         let mut chart = ChartBuilder::on(&root)
@@ -64,10 +64,10 @@ pub fn plot_loss_curve(metrics: &[StepMetrics], path: &Path) -> Result<(), Model
         root.present()?;
         Ok(())
     };
-    draw(&mut pixels).map_err(|e| ModelError::Plot { path: path.into(), reason: e.to_string() })?;
+    draw(&mut pixels).map_err(|source| ModelError::Plot { path: path.into(), source })?;
     let image = image::RgbImage::from_raw(SIZE.0, SIZE.1, pixels).expect("buffer of the plot's size");
     let mut png = std::io::Cursor::new(Vec::new());
-    image.write_to(&mut png, image::ImageFormat::Png).map_err(|e| ModelError::Plot { path: path.into(), reason: e.to_string() })?;
+    image.write_to(&mut png, image::ImageFormat::Png).map_err(|e| ModelError::Plot { path: path.into(), source: e.into() })?;
     Ok(dataset_spec::write_atomic(path, png.get_ref())?)
 }
 

@@ -40,8 +40,8 @@ pub enum DataError {
     Sample { key: String, reason: String },
     #[error("{} lists no shards", .0.display())]
     Empty(PathBuf),
-    #[error("cannot start the data loader's threads: {0}")]
-    Threads(String),
+    #[error("cannot start the data loader's threads")]
+    Threads(#[source] rayon::ThreadPoolBuildError),
 }
 
 /// The shards of a dataset, or of one of its splits, in index order.
@@ -104,7 +104,7 @@ impl Loader {
             .num_threads(config.threads.max(1))
             .thread_name(|i| format!("decode-{i}"))
             .build()
-            .map_err(|e| DataError::Threads(e.to_string()))?;
+            .map_err(DataError::Threads)?;
         Ok(Self { list, config, pool: std::sync::Arc::new(pool) })
     }
 

@@ -39,7 +39,11 @@ pub mod transformer;
 
 use std::path::PathBuf;
 
-/// Errors of building, training, saving and loading models.
+/// Another library's error kept as the source (its type survives for `downcast_ref`).
+pub type Cause = Box<dyn std::error::Error + Send + Sync>;
+
+/// Errors of building, training, saving and loading models. A variant's message says where
+/// and what; an underlying error is its `source()`, never repeated in the message.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
     #[error(transparent)]
@@ -69,21 +73,21 @@ pub enum ModelError {
     JointSamples,
     #[error("joint {joint}: the regressor's least-squares system is singular")]
     JointFit { joint: usize },
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io { path: PathBuf, source: std::io::Error },
-    #[error("{path}: invalid JSON: {reason}")]
-    Json { path: PathBuf, reason: String },
-    #[error("{path}: cannot plot the loss curve: {reason}")]
-    Plot { path: PathBuf, reason: String },
-    #[error("refinement: {0}")]
+    #[error("{}: invalid JSON{}", path.display(), line.map_or(String::new(), |l| format!(" on line {l}")))]
+    Json { path: PathBuf, line: Option<usize>, source: serde_json::Error },
+    #[error("{path}: cannot plot the loss curve")]
+    Plot { path: PathBuf, source: Cause },
+    #[error("refinement")]
     Refine(#[from] handmesh::penetration::CollisionError),
     #[error(
         "{}: written by run format {found}, this synthgen reads format {expected} (targets and predictions in the rig frame of each frame, offsets from the training mean mesh, a right-hand PCA for the parametric baseline); train a new run with `synthgen model train --out NEW_DIR`",
         dir.display()
     )]
     RunFormat { dir: PathBuf, found: u32, expected: u32 },
-    #[error("{path}: cannot save or load weights: {reason}")]
-    Record { path: PathBuf, reason: String },
+    #[error("{path}: cannot save or load weights")]
+    Record { path: PathBuf, source: Cause },
     #[error(transparent)]
     Write(#[from] dataset_spec::Error),
 }

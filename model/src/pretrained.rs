@@ -58,8 +58,8 @@ impl TorchvisionWeights {
 pub enum PretrainedError {
     #[error("{path}: expected a torchvision checkpoint ending in .pth, .pt or .safetensors")]
     Format { path: PathBuf },
-    #[error("{path}: cannot read the weights: {reason}")]
-    Read { path: PathBuf, reason: String },
+    #[error("{path}: cannot read the weights")]
+    Read { path: PathBuf, source: crate::Cause },
     #[error("{path}: does not match the backbone ({count} problems): {}", .problems.join("; "))]
     Mismatch { path: PathBuf, count: usize, problems: Vec<String> },
 }
@@ -77,17 +77,16 @@ const LISTED: usize = 8;
 
 /// Loads `path` into `backbone`; returns how many tensors were applied.
 pub fn load_torchvision(backbone: &mut ResNet, path: &Path) -> Result<usize, PretrainedError> {
-    let read = |reason: String| PretrainedError::Read { path: path.into(), reason };
     let extension = path.extension().and_then(|e| e.to_str()).unwrap_or("");
     let result = match extension {
         "pth" | "pt" => {
             let store = REMAP.iter().fold(PytorchStore::from_file(path), |s, (from, to)| s.with_key_remapping(*from, *to));
-            backbone.load_from(&mut store.allow_partial(true).validate(false)).map_err(|e| read(e.to_string()))?
+            backbone.load_from(&mut store.allow_partial(true).validate(false)).map_err(|e| PretrainedError::Read { path: path.into(), source: e.into() })?
         }
         "safetensors" => {
             let store = REMAP.iter().fold(SafetensorsStore::from_file(path), |s, (from, to)| s.with_key_remapping(*from, *to));
             let mut store = store.with_from_adapter(PyTorchToBurnAdapter).allow_partial(true).validate(false);
-            backbone.load_from(&mut store).map_err(|e| read(e.to_string()))?
+            backbone.load_from(&mut store).map_err(|e| PretrainedError::Read { path: path.into(), source: e.into() })?
         }
         _ => return Err(PretrainedError::Format { path: path.into() }),
     };

@@ -215,7 +215,7 @@ fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), ModelError> {
 
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, ModelError> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-    serde_json::from_str(&text).map_err(|e| ModelError::Json { path: path.to_path_buf(), reason: e.to_string() })
+    serde_json::from_str(&text).map_err(|source| ModelError::Json { path: path.to_path_buf(), line: None, source })
 }
 
 /// A model with its optimiser, on an autodiff device.
@@ -296,9 +296,9 @@ impl Trainer {
         self.model
             .valid()
             .save_file(&model_path)
-            .map_err(|e| ModelError::Record { path: model_path, reason: e.to_string() })?;
+            .map_err(|e| ModelError::Record { path: model_path, source: e.into() })?;
         let optim_path = dir.join(RunFiles::OPTIMIZER);
-        self.optimizer.save(&optim_path).map_err(|e| ModelError::Record { path: optim_path, reason: e.to_string() })?;
+        self.optimizer.save(&optim_path).map_err(|e| ModelError::Record { path: optim_path, source: e.into() })?;
         write_json(&state, &TrainState { step: self.step, format: RUN_FORMAT })?;
         self.saved = Some((dir.to_path_buf(), self.step));
         Ok(())
@@ -326,7 +326,7 @@ impl Trainer {
         trainer.optimizer = trainer
             .optimizer
             .load(&optim_path)
-            .map_err(|e| ModelError::Record { path: optim_path, reason: e.to_string() })?;
+            .map_err(|e| ModelError::Record { path: optim_path, source: e.into() })?;
         trainer.step = state.step;
         trainer.saved = Some((dir.to_path_buf(), state.step));
         Ok(trainer)
@@ -365,7 +365,7 @@ fn read_label_models(dir: &Path) -> Result<LabelModels, ModelError> {
 
 fn load_weights(model: HandNet, dir: &Path) -> Result<HandNet, ModelError> {
     let path = dir.join(RunFiles::MODEL);
-    model.try_load_file(&path).map_err(|e| ModelError::Record { path, reason: e.to_string() })
+    model.try_load_file(&path).map_err(|e| ModelError::Record { path, source: e.into() })
 }
 
 /// A run directory loaded for evaluation and inference: the trained network in inference
@@ -511,7 +511,7 @@ pub fn read_metrics(dir: &Path) -> Result<Vec<StepMetrics>, ModelError> {
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
         .map(|(i, l)| {
-            serde_json::from_str(l).map_err(|e| ModelError::Json { path: path.clone(), reason: format!("line {}: {e}", i + 1) })
+            serde_json::from_str(l).map_err(|source| ModelError::Json { path: path.clone(), line: Some(i + 1), source })
         })
         .collect()
 }

@@ -267,7 +267,7 @@ pub fn bake(source: &MakeHumanSource) -> Result<Baked, AssetError> {
     let uv_chart_count = charts.iter().copied().max().map_or(0, |c| c + 1);
 
     let config = DecimateConfig { target_vertices: TARGET_VERTICES, target_boundary_edges: TARGET_BOUNDARY_EDGES, ..Default::default() };
-    let dec = decimate(sp, &tris, &seams, &config).map_err(|e| bad(e.to_string()))?;
+    let dec = decimate(sp, &tris, &seams, &config).map_err(|e| AssetError::cause("baking the hands: decimating", e))?;
 
     // Attribute transfer by projection onto the subdivided surface.
     let surface = parry_mesh(sp, &tris)?;

@@ -212,7 +212,7 @@ pub fn write_glb(asset: &HandAsset) -> Result<Vec<u8>, AssetError> {
             head_offsets: Some(asset.shape_targets.iter().map(|t| t.head_offsets.clone()).collect()),
         }),
     };
-    let extras_json = serde_json::to_string(&mesh_extras).and_then(serde_json::value::RawValue::from_string).map_err(|e| AssetError::Bake(e.to_string()))?;
+    let extras_json = serde_json::to_string(&mesh_extras).and_then(serde_json::value::RawValue::from_string).map_err(|e| AssetError::cause("baking the hands: serialising the mesh extras", e))?;
     let mut attributes = BTreeMap::new();
     attributes.insert(Valid(json::mesh::Semantic::Positions), positions);
     attributes.insert(Valid(json::mesh::Semantic::Normals), normal_acc);
@@ -276,9 +276,9 @@ pub fn write_glb(asset: &HandAsset) -> Result<Vec<u8>, AssetError> {
     }
     w.root.buffers.push(json::Buffer { byte_length: USize64::from(w.bin.len()), name: None, uri: None, extensions: None, extras: None });
 
-    let json_bytes = w.root.to_vec().map_err(|e| AssetError::Bake(format!("serialising glTF: {e}")))?;
+    let json_bytes = w.root.to_vec().map_err(|e| AssetError::cause("baking the hands: serialising glTF", e))?;
     let glb = gltf::binary::Glb { header: gltf::binary::Header { magic: *b"glTF", version: 2, length: 0 }, json: json_bytes.into(), bin: Some(w.bin.into()) };
-    glb.to_vec().map_err(|e| AssetError::Bake(format!("writing glb: {e}")))
+    glb.to_vec().map_err(|e| AssetError::cause("baking the hands: writing the glb", e))
 }
 
 /// Reads a skinned hand from glTF bytes (`.glb`, or `.gltf` with embedded buffers).
@@ -286,14 +286,14 @@ pub fn write_glb(asset: &HandAsset) -> Result<Vec<u8>, AssetError> {
 /// `side` overrides what the file says; without either, the file name must say `left` or `right`.
 pub fn read_glb(bytes: &[u8], path: &Path, side: Option<HandSide>) -> Result<HandAsset, AssetError> {
     let (doc, buffers, _) = gltf::import_slice(bytes)
-        .map_err(|e| AssetError::Invalid { path: path.to_path_buf(), problem: format!("not a readable glTF 2.0 file: {e}") })?;
+        .map_err(|e| AssetError::cause(format!("{}: not a readable glTF 2.0 file", path.display()), e))?;
     read_document(&doc, &buffers, path, side)
 }
 
 /// Reads a skinned hand from a `.glb` or `.gltf` file, resolving external buffers beside it.
 pub fn read_file(path: &Path) -> Result<HandAsset, AssetError> {
     let (doc, buffers, _) = gltf::import(path)
-        .map_err(|e| AssetError::Invalid { path: path.to_path_buf(), problem: format!("not a readable glTF 2.0 file: {e}") })?;
+        .map_err(|e| AssetError::cause(format!("{}: not a readable glTF 2.0 file", path.display()), e))?;
     read_document(&doc, &buffers, path, None)
 }
 

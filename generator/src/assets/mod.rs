@@ -208,7 +208,7 @@ pub fn load_file(path: &Path) -> Result<HandAsset, AssetError> {
 /// Everything that can be wrong with a hand asset or its sources.
 #[derive(Debug, Error)]
 pub enum AssetError {
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io { path: PathBuf, source: std::io::Error },
     #[error("{path}: {problem}")]
     Invalid { path: PathBuf, problem: String },
@@ -216,4 +216,13 @@ pub enum AssetError {
     Wheel { path: PathBuf, detail: String },
     #[error("baking the hands: {0}")]
     Bake(String),
+    /// Another library's error, with what was being done when it happened.
+    #[error("{context}")]
+    Cause { context: String, source: Box<dyn std::error::Error + Send + Sync> },
+}
+
+impl AssetError {
+    pub(crate) fn cause(context: impl Into<String>, source: impl std::error::Error + Send + Sync + 'static) -> Self {
+        AssetError::Cause { context: context.into(), source: Box::new(source) }
+    }
 }

@@ -54,7 +54,7 @@ pub struct ObjGeometry {
 pub fn read_obj(path: &Path) -> Result<ObjGeometry, AssetError> {
     let invalid = |problem: String| AssetError::Invalid { path: path.to_path_buf(), problem };
     let file = std::fs::File::open(path).map_err(|source| AssetError::Io { path: path.to_path_buf(), source })?;
-    let raw = obj::raw::parse_obj(std::io::BufReader::new(file)).map_err(|e| invalid(format!("not a readable OBJ: {e}")))?;
+    let raw = obj::raw::parse_obj(std::io::BufReader::new(file)).map_err(|e| AssetError::cause(format!("{}: not a readable OBJ", path.display()), e))?;
     let uv = |t: usize| raw.tex_coords.get(t).map_or([0.0, 0.0], |&(u, v, _)| [u, v]);
     let mut geometry = ObjGeometry {
         positions: raw.positions.iter().map(|&(x, y, z, _)| [x, y, z]).collect(),
@@ -88,8 +88,8 @@ pub fn read_obj_with_skin(path: &Path) -> Result<HandAsset, AssetError> {
     let skin_path = path.with_extension("skin.json");
     let ObjGeometry { positions, triangles: tris, corner_uvs } = read_obj(path)?;
     let skin_text = std::fs::read_to_string(&skin_path)
-        .map_err(|e| invalid(&skin_path, format!("an OBJ hand needs its skin file beside it ({e})")))?;
-    let skin: SkinFile = serde_json::from_str(&skin_text).map_err(|e| invalid(&skin_path, e.to_string()))?;
+        .map_err(|e| AssetError::cause(format!("{}: an OBJ hand needs its skin file beside it", skin_path.display()), e))?;
+    let skin: SkinFile = serde_json::from_str(&skin_text).map_err(|e| AssetError::cause(skin_path.display().to_string(), e))?;
 
     let names: BTreeMap<&str, usize> = skin.bones.iter().enumerate().map(|(i, b)| (b.name.as_str(), i)).collect();
     let mut bones = Vec::new();

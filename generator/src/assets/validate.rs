@@ -80,7 +80,7 @@ pub(crate) fn assemble(
                     missing.join(", ")
                 )));
             }
-            super::bake::keypoints(&mesh, &skin, &skeleton).map_err(|e| invalid(e.to_string()))?
+            super::bake::keypoints(&mesh, &skin, &skeleton).map_err(|e| AssetError::cause(format!("{}: deriving the keypoints", path.display()), e))?
         }
     };
     for t in &shape_targets {

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use dataset_spec::{DatasetManifest, INDEX_FILE};
-use synthgen::dataset::index::{format_ranges, index_shards, list_shards};
+use dataset_spec::{list_shards, DatasetManifest, INDEX_FILE};
+use synthgen::dataset::index::{format_ranges, index_shards};
 use synthgen::dataset::default_threads;
 
 use super::progress::bytes_bar;

@@ -4,9 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use dataset_spec::{shard_path, DatasetManifest, ShardReader, SHARDS_DIR};
+use dataset_spec::{list_shards, shard_path, DatasetManifest, ShardReader, SHARDS_DIR};
 
-use synthgen::dataset::index::list_shards;
 use synthgen::preview::contact_sheet;
 
 /// Draw a few frames of a rendered dataset, every camera side by side, with the labels over

@@ -6,17 +6,17 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use dataset_spec::{Member, Templates};
+use dataset_spec::{Member, RgbFormat, Templates};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use synthgen::assets::{HandAsset, HandSide};
 use synthgen::dataset::{open_output, plan_work, DatasetArgs, DatasetDescription};
 use synthgen::labels::{LabelConfig, LabelGenerator};
 use synthgen::motion::keyframes::KeyPoseLibrary;
-use synthgen::pipeline::{rgb_format, write_shards, PixelStage};
+use synthgen::pipeline::{write_shards, PixelStage};
 use synthgen::poses::default_key_poses;
 use synthgen::render::{
-    CameraSetup, Device, HdriLibrary, ImageFormat, MeshSetup, PoolConfig, Provisioner, RenderPool, RenderSettings, SceneSetup,
+    CameraSetup, Device, HdriLibrary, MeshSetup, PoolConfig, Provisioner, RenderPool, RenderSettings, SceneSetup,
     DEFAULT_REPLY_TIMEOUT,
 };
 use synthgen::rig::{self, DEFAULT_PRESET};
@@ -78,8 +78,8 @@ struct CyclesArgs {
     #[arg(long, value_enum, default_value_t = Device::Cpu)]
     device: Device,
     /// RGB image format.
-    #[arg(long, value_enum, default_value_t = ImageFormat::Png)]
-    image_format: ImageFormat,
+    #[arg(long, default_value = "png", value_parser = rgb_format_parser())]
+    image_format: RgbFormat,
     /// JPEG quality (1-100).
     #[arg(long, default_value_t = 90, value_parser = clap::value_parser!(u8).range(1..=100))]
     jpeg_quality: u8,
@@ -118,7 +118,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let cameras = u8::try_from(rig.cameras().len()).context("rigs of more than 255 cameras")?;
     let members = match args.labels_only {
         true => vec![Member::Joints, Member::Labels, Member::Verts],
-        false => Member::full_set(cameras, rgb_format(render.image_format)),
+        false => Member::full_set(cameras, render.image_format),
     };
     // The Blender comes first: the dataset records it, and a resumed dataset must match it.
     let blender = match args.labels_only {
@@ -210,4 +210,10 @@ fn scratch_dir(out: &std::path::Path, prefix: &str) -> Result<tempfile::TempDir>
         }
     }
     tempfile::Builder::new().prefix(prefix).tempdir_in(out).context("creating the render scratch directory")
+}
+
+/// `--image-format`: the dataset's RGB encodings, by name.
+fn rgb_format_parser() -> impl clap::builder::TypedValueParser<Value = RgbFormat> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(RgbFormat::ALL.map(RgbFormat::name)).map(|name| name.parse::<RgbFormat>().expect("one of the possible values"))
 }

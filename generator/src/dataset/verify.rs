@@ -13,12 +13,13 @@ use std::collections::BTreeSet;
 use std::path::Path;
 
 use dataset_spec::verify::verify_shard;
+use handmesh::metrics::EdgeLengths;
+use handmesh::TriMesh;
 use dataset_spec::{
-    shard_file_name, DatasetManifest, HandPoints, Sample, SampleKey, ShardIndex, ShardReader, Templates, HANDS,
+    list_shards, shard_file_name, DatasetManifest, HandPoints, Sample, SampleKey, ShardIndex, ShardReader, Templates, HANDS,
     INDEX_FILE,
 };
 
-use super::index::list_shards;
 use super::{map_parallel, DatasetError};
 
 /// Posed-to-template ratio of a hand's bounding-box diagonal allowed by [`LabelCheck`].
@@ -32,7 +33,7 @@ pub const SIZE_RATIO: (f32, f32) = (0.5, 2.0);
 /// 339–1847, pose `sample_70`), and 72 of the 100 key poses exceed 2 even at the
 /// template's shape; a misplaced vertex makes ratios in the tens. The test
 /// below keeps this bound above what the generator can produce.
-pub const MAX_EDGE_STRETCH: f32 = 8.0;
+pub const MAX_EDGE_STRETCH: f64 = 8.0;
 /// Largest allowed distance from a keypoint to its hand's nearest vertex, as a fraction of
 /// that hand's template bounding-box diagonal.
 pub const MAX_JOINT_DISTANCE: f32 = 0.25;
@@ -106,8 +107,8 @@ pub struct LabelCheck {
 
 struct HandBounds {
     diagonal: f32,
-    /// Unique template edges `(a, b, length)`, from the triangles.
-    edges: Vec<(u32, u32, f32)>,
+    /// The template's edges.
+    edges: EdgeLengths,
 }
 
 fn distance(a: [f32; 3], b: [f32; 3]) -> f32 {
@@ -130,20 +131,8 @@ impl LabelCheck {
     /// The bounds of `templates`.
     pub fn new(templates: &Templates) -> Self {
         let hand = |h: usize| {
-            let verts = &templates.verts[h];
-            let mut pairs: Vec<(u32, u32)> = templates.faces[h]
-                .iter()
-                .flat_map(|&[a, b, c]| [(a, b), (b, c), (c, a)])
-                .map(|(a, b)| (a.min(b), a.max(b)))
-                .collect();
-            pairs.sort_unstable();
-            pairs.dedup();
-            let edges = pairs
-                .into_iter()
-                .map(|(a, b)| (a, b, distance(verts[a as usize], verts[b as usize])))
-                .filter(|&(_, _, length)| length > 0.0)
-                .collect();
-            HandBounds { diagonal: bbox_diagonal(verts), edges }
+            let template = TriMesh::new(templates.verts[h].clone(), templates.faces[h].clone());
+            HandBounds { diagonal: bbox_diagonal(&template.positions), edges: EdgeLengths::new(&template) }
         };
         LabelCheck { hands: [hand(0), hand(1)] }
     }
@@ -177,15 +166,11 @@ impl LabelCheck {
                     names[h], SIZE_RATIO.0, SIZE_RATIO.1
                 ));
             }
-            let worst = bounds
-                .edges
-                .iter()
-                .map(|&(a, b, length)| (distance(posed[a as usize], posed[b as usize]) / length, a, b))
-                .fold((0.0f32, 0, 0), |best, e| if e.0 > best.0 { e } else { best });
-            if worst.0 > MAX_EDGE_STRETCH {
+            let (ratio, (a, b)) = bounds.edges.ratios(posed).fold((0.0, (0, 0)), |worst, e| if e.0 > worst.0 { e } else { worst });
+            if ratio > MAX_EDGE_STRETCH {
                 problems.push(format!(
-                    "verts.npy: {} hand edge {}-{} is {:.2} times its template length, expected at most {MAX_EDGE_STRETCH}",
-                    names[h], worst.1, worst.2, worst.0
+                    "verts.npy: {} hand edge {a}-{b} is {ratio:.2} times its template length, expected at most {MAX_EDGE_STRETCH}",
+                    names[h]
                 ));
             }
             let limit = MAX_JOINT_DISTANCE * bounds.diagonal;
@@ -304,7 +289,7 @@ mod tests {
         let key_poses = default_key_poses();
         // Every shape parameter at −1 or +1, through the mapping the generator itself uses.
         let shape_corner = |corner: u32| ShapeParams(std::array::from_fn(|k| if corner >> k & 1 == 1 { 1.0 } else { -1.0 }));
-        let mut worst = 0f32;
+        let mut worst = 0f64;
         for key_pose in &key_poses.poses {
             let right = key_pose.pose(&assets[1]);
             let poses = [right.mirrored(), right];
@@ -316,9 +301,7 @@ mod tests {
                 let problems = check.check_points(&verts, &joints);
                 assert!(problems.is_empty(), "key pose {}, shape corner {corner:05b}: {problems:?}", key_pose.name);
                 for (h, hand) in check.hands.iter().enumerate() {
-                    for &(a, b, length) in &hand.edges {
-                        worst = worst.max(distance(verts[h][a as usize], verts[h][b as usize]) / length);
-                    }
+                    worst = hand.edges.ratios(&verts[h]).map(|(ratio, _)| ratio).fold(worst, f64::max);
                 }
             }
         }

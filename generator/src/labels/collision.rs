@@ -9,13 +9,9 @@
 //! vertices of one hand inside an overlapping sphere of the other are tested,
 //! and when no spheres overlap nothing else is built.
 //!
-//! The inside test is [`InsideGrid`]: the winding number along the ray in +z,
-//! from triangles binned by their xy footprint. Building it is one pass over
-//! the triangles (≈ 10× cheaper than [`handmesh::Solid`]'s topology, normals and
-//! BVH, which matters because touching hands are common), and the top-left
-//! fill rule counts a ray through a shared edge or vertex exactly once, so one
-//! ray suffices instead of a vote of several. The tests check the result with
-//! `handmesh`'s own penetration test.
+//! The inside test is [`WindingGrid`] (one pass over the triangles to build, ≈ 10× cheaper
+//! than [`handmesh::Solid`], which matters because touching hands are common). The tests
+//! check the result with `handmesh`'s own penetration test.
 //!
 //! **Measurement** ([`separations`]) tells how far apart a frame's hands must
 //! move to stop interpenetrating: for each of six fixed directions
@@ -30,6 +26,7 @@
 //! length changed from one frame to the next by up to 6 cm); [`super::contact`]
 //! plans it over the whole sequence from these measurements instead.
 
+use handmesh::inside::WindingGrid;
 use nalgebra::Vector3;
 
 /// Added to every bone sphere's radius (m), so the spheres bound the skin
@@ -88,122 +85,6 @@ pub struct CollisionHand<'a> {
     pub boundary_loops: &'a [Vec<u32>],
 }
 
-/// Cells per side of an [`InsideGrid`].
-const CELLS: usize = 48;
-
-/// A closed surface's triangles binned by their footprint in the xy plane,
-/// for winding numbers along +z.
-pub struct InsideGrid {
-    lo: [f64; 2],
-    cell: [f64; 2],
-    start: Vec<u32>,
-    items: Vec<u32>,
-    /// Corners of each triangle (mesh triangles, then the caps).
-    triangles: Vec<[V3; 3]>,
-}
-
-/// Twice the signed area of (a, b, p) in xy: > 0 when p is left of a → b.
-fn edge(a: &V3, b: &V3, p: &V3) -> f64 {
-    (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x)
-}
-
-/// Whether a point exactly on edge a → b of a counter-clockwise (in xy)
-/// triangle belongs to it: the top-left rule, so that of two triangles
-/// sharing the edge exactly one owns it.
-fn owns_edge(a: &V3, b: &V3) -> bool {
-    let (dx, dy) = (b.x - a.x, b.y - a.y);
-    dy < 0.0 || (dy == 0.0 && dx > 0.0)
-}
-
-impl InsideGrid {
-    pub fn new(hand: &CollisionHand) -> Self {
-        let mut triangles: Vec<[V3; 3]> = hand.triangles.iter().map(|t| t.map(|v| point(&hand.vertices[v as usize]))).collect();
-        for lp in hand.boundary_loops {
-            let c = lp.iter().map(|&v| point(&hand.vertices[v as usize])).sum::<V3>() / lp.len() as f64;
-            for k in 0..lp.len() {
-                let (a, b) = (point(&hand.vertices[lp[k] as usize]), point(&hand.vertices[lp[(k + 1) % lp.len()] as usize]));
-                triangles.push([b, a, c]);
-            }
-        }
-        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-        for p in triangles.iter().flatten() {
-            for i in 0..2 {
-                lo[i] = lo[i].min(p[i]);
-                hi[i] = hi[i].max(p[i]);
-            }
-        }
-        let cell = [(hi[0] - lo[0]).max(1e-9) / CELLS as f64, (hi[1] - lo[1]).max(1e-9) / CELLS as f64];
-        let mut grid = InsideGrid { lo, cell, start: vec![0; CELLS * CELLS + 1], items: Vec::new(), triangles };
-        let rect = |g: &InsideGrid, t: &[V3; 3]| {
-            let r = |i: usize| {
-                let a = t.iter().map(|p| p[i]).fold(f64::INFINITY, f64::min);
-                let b = t.iter().map(|p| p[i]).fold(f64::NEG_INFINITY, f64::max);
-                (g.index(a, i), g.index(b, i))
-            };
-            (r(0), r(1))
-        };
-        let rects: Vec<_> = grid.triangles.iter().map(|t| rect(&grid, t)).collect();
-        for &((x0, x1), (y0, y1)) in &rects {
-            for y in y0..=y1 {
-                for x in x0..=x1 {
-                    grid.start[y * CELLS + x + 1] += 1;
-                }
-            }
-        }
-        for i in 0..CELLS * CELLS {
-            grid.start[i + 1] += grid.start[i];
-        }
-        let mut fill = grid.start.clone();
-        grid.items = vec![0; grid.start[CELLS * CELLS] as usize];
-        for (t, &((x0, x1), (y0, y1))) in rects.iter().enumerate() {
-            for y in y0..=y1 {
-                for x in x0..=x1 {
-                    grid.items[fill[y * CELLS + x] as usize] = t as u32;
-                    fill[y * CELLS + x] += 1;
-                }
-            }
-        }
-        grid
-    }
-
-    fn index(&self, v: f64, axis: usize) -> usize {
-        (((v - self.lo[axis]) / self.cell[axis]).floor().max(0.0) as usize).min(CELLS - 1)
-    }
-
-    /// The winding number of the surface around `p`: exits minus entries of the ray `p + t·z`, `t > 0`.
-    pub fn winding(&self, p: V3) -> i32 {
-        if p.x < self.lo[0] || p.y < self.lo[1] || p.x > self.lo[0] + self.cell[0] * CELLS as f64 || p.y > self.lo[1] + self.cell[1] * CELLS as f64 {
-            return 0;
-        }
-        let c = self.index(p.y, 1) * CELLS + self.index(p.x, 0);
-        let mut w = 0;
-        for &t in &self.items[self.start[c] as usize..self.start[c + 1] as usize] {
-            let [a, b, d] = &self.triangles[t as usize];
-            let area = edge(a, b, d);
-            if area == 0.0 {
-                continue; // Edge-on in xy: the ray runs along it, not through it.
-            }
-            // Counter-clockwise corners in xy; a clockwise triangle faces −z.
-            let (a, b, d, facing) = if area > 0.0 { (a, b, d, 1) } else { (a, d, b, -1) };
-            let inside = |u: &V3, v: &V3| {
-                let e = edge(u, v, &p);
-                e > 0.0 || (e == 0.0 && owns_edge(u, v))
-            };
-            if !(inside(a, b) && inside(b, d) && inside(d, a)) {
-                continue;
-            }
-            // Height of the triangle's plane above p, by barycentric weights.
-            let (wa, wb, wd) = (edge(b, d, &p), edge(d, a, &p), edge(a, b, &p));
-            let z = (wa * a.z + wb * b.z + wd * d.z) / (wa + wb + wd);
-            if z > p.z {
-                // A counter-clockwise (in xy) outward triangle has its normal along +z: the ray exits there.
-                w += facing;
-            }
-        }
-        w
-    }
-}
-
 /// Why a frame's collision cannot be resolved.
 #[derive(Debug, thiserror::Error)]
 pub enum CollisionError {
@@ -247,7 +128,7 @@ fn candidates(hands: &[CollisionHand; 2], shift: V3) -> [Vec<usize>; 2] {
 }
 
 /// Whether any candidate vertex of one hand, moved by its shift, lies inside the other (unmoved) solid.
-fn penetrates(hands: &[CollisionHand; 2], solids: &[InsideGrid; 2], shift: V3) -> bool {
+fn penetrates(hands: &[CollisionHand; 2], solids: &[WindingGrid; 2], shift: V3) -> bool {
     let cand = candidates(hands, shift);
     (0..2).any(|h| {
         let sign = if h == 0 { 1.0 } else { -1.0 };
@@ -278,7 +159,7 @@ pub fn separations(hands: &[CollisionHand; 2]) -> Option<[f64; 6]> {
     if candidates(hands, V3::zeros()).iter().all(Vec::is_empty) {
         return None;
     }
-    let solids = [InsideGrid::new(&hands[0]), InsideGrid::new(&hands[1])];
+    let solids = hands.each_ref().map(|hand| WindingGrid::new(hand.vertices, hand.triangles, hand.boundary_loops));
     if !penetrates(hands, &solids, V3::zeros()) {
         return None;
     }
@@ -293,7 +174,7 @@ pub fn extra_separation(hands: &[CollisionHand; 2], shift: &V3, direction: &V3) 
     if candidates(hands, moved(0.0)).iter().all(Vec::is_empty) {
         return Some(0.0);
     }
-    let solids = [InsideGrid::new(&hands[0]), InsideGrid::new(&hands[1])];
+    let solids = hands.each_ref().map(|hand| WindingGrid::new(hand.vertices, hand.triangles, hand.boundary_loops));
     if !penetrates(hands, &solids, moved(0.0)) {
         return Some(0.0);
     }

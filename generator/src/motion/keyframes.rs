@@ -13,10 +13,10 @@
 //! Slerp of two rotations inside the joint limits can leave them slightly for
 //! bones with two or three degrees of freedom (the limits are boxes in
 //! flexion/abduction/twist angles, not in rotation space), so the result is
-//! decomposed into those angles ([`decompose`], the inverse of
-//! [`KeyPose::right_hand_rotations`]) and clamped to [`JOINT_LIMITS`].
+//! decomposed into those angles ([`JointAngles::of_right_hand_rotation`]) and clamped to
+//! [`JOINT_LIMITS`].
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::UnitQuaternion;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -39,27 +39,6 @@ pub struct KeyPoseBlend {
 pub struct KeyPoseLibrary {
     pub names: Vec<String>,
     rotations: Vec<Vec<UnitQuaternion<f64>>>,
-    /// Per bone: the sign with which flexion and abduction enter the rotations about x and z.
-    signs: Vec<(f64, f64)>,
-}
-
-/// The rotation angles `(α, β, γ)` (radians) with `q = R_x(α) · R_z(β) · R_y(γ)`,
-/// for `|β| < 90°` (all joint limits are far inside).
-pub fn decompose(q: &UnitQuaternion<f64>) -> (f64, f64, f64) {
-    let m = q.to_rotation_matrix();
-    let m = m.matrix();
-    // R = Rx(α)Rz(β)Ry(γ) has R01 = −sin β, R21/R11 = tan α, R02/R00 = tan γ.
-    let beta = (-m[(0, 1)]).clamp(-1.0, 1.0).asin();
-    let alpha = m[(2, 1)].atan2(m[(1, 1)]);
-    let gamma = m[(0, 2)].atan2(m[(0, 0)]);
-    (alpha, beta, gamma)
-}
-
-/// The rotation of angles `(α, β, γ)`, the inverse of [`decompose`].
-fn compose(alpha: f64, beta: f64, gamma: f64) -> UnitQuaternion<f64> {
-    UnitQuaternion::from_axis_angle(&Vector3::x_axis(), alpha)
-        * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), beta)
-        * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), gamma)
 }
 
 /// Smoothstep easing: 0 → 0, 1 → 1, zero slope at both ends.
@@ -68,27 +47,14 @@ pub fn ease(x: f64) -> f64 {
 }
 
 impl KeyPoseLibrary {
-    /// Prepares a key pose set. The signs of flexion and abduction about each
-    /// bone's axes are read off [`KeyPose::right_hand_rotations`] itself (a
-    /// positive unit angle per degree of freedom), so this inverse always
-    /// matches the poses module's convention.
+    /// Prepares a key pose set.
     pub fn new(set: &KeyPoseSet) -> Result<Self, super::MotionError> {
         if set.poses.is_empty() {
             return Err(super::MotionError::NoKeyPoses);
         }
-        let bones = JOINT_LIMITS.len();
-        let probe = |dof: fn(&mut JointAngles)| {
-            let mut pose = KeyPose::flat("probe");
-            pose.joints.iter_mut().for_each(dof);
-            pose.right_hand_rotations()
-        };
-        let flex = probe(|a| a.flexion = 1.0);
-        let abd = probe(|a| a.abduction = 1.0);
-        let signs = (0..bones).map(|b| (flex[b].i.signum(), abd[b].k.signum())).collect();
         Ok(KeyPoseLibrary {
             names: set.poses.iter().map(|p| p.name.clone()).collect(),
             rotations: set.poses.iter().map(KeyPose::right_hand_rotations).collect(),
-            signs,
         })
     }
 
@@ -115,14 +81,7 @@ impl KeyPoseLibrary {
 
     /// The joint angles (degrees, anatomical signs) of right-hand local rotations.
     pub fn joint_angles(&self, rotations: &[UnitQuaternion<f64>]) -> Vec<JointAngles> {
-        rotations
-            .iter()
-            .zip(&self.signs)
-            .map(|(q, (sx, sz))| {
-                let (a, b, c) = decompose(q);
-                JointAngles { flexion: sx * a.to_degrees(), abduction: sz * b.to_degrees(), twist: c.to_degrees() }
-            })
-            .collect()
+        rotations.iter().enumerate().map(|(bone, q)| JointAngles::of_right_hand_rotation(bone, q)).collect()
     }
 
     /// Right-hand local rotations of a blend: per-bone slerp, clamped to the joint limits.
@@ -130,16 +89,16 @@ impl KeyPoseLibrary {
         let (a, b) = (&self.rotations[blend.from as usize], &self.rotations[blend.to as usize]);
         a.iter()
             .zip(b)
-            .zip(JOINT_LIMITS.iter().zip(&self.signs))
-            .map(|((qa, qb), (limits, (sx, sz)))| {
+            .zip(&JOINT_LIMITS)
+            .enumerate()
+            .map(|(bone, ((qa, qb), limits))| {
                 let q = qa.try_slerp(qb, blend.weight, 1e-12).unwrap_or(*qa);
-                let (al, be, ga) = decompose(&q);
-                let clamp = |v: f64, s: f64, (lo, hi): (f64, f64)| (s * v.to_degrees()).clamp(lo, hi).to_radians() * s;
-                let (cl, cb, cg) = (clamp(al, *sx, limits.flexion), clamp(be, *sz, limits.abduction), clamp(ga, 1.0, limits.twist));
-                if (cl, cb, cg) == (al, be, ga) {
+                let angles = JointAngles::of_right_hand_rotation(bone, &q);
+                let clamped = angles.clamped(limits);
+                if clamped == angles {
                     q
                 } else {
-                    compose(cl, cb, cg)
+                    clamped.right_hand_rotation(bone)
                 }
             })
             .collect()

@@ -22,8 +22,8 @@ pub enum GenerateError {
     NamedPosePenetrates(String),
     #[error("only {found} self-penetration-free poses among {tried} candidates; {wanted} were asked for")]
     TooFewCandidates { found: usize, tried: usize, wanted: usize },
-    #[error("checking self-penetration: {0}")]
-    Collision(String),
+    #[error("checking self-penetration")]
+    Collision(#[source] handmesh::inside::SolidError),
 }
 
 fn bone(finger: usize, segment: usize) -> usize {
@@ -172,7 +172,7 @@ fn distance(a: &KeyPose, b: &KeyPose) -> f64 {
 /// Whether the right hand in `pose` is free of self-penetration.
 pub fn penetration_free(hand: &HandAsset, pose: &KeyPose) -> Result<bool, GenerateError> {
     let posed = hand.pose(&pose.pose(hand), &Shape::default());
-    let solid = Solid::new(&TriMesh::new(posed.vertices, hand.mesh.triangles.clone())).map_err(|e| GenerateError::Collision(e.to_string()))?;
+    let solid = Solid::new(&TriMesh::new(posed.vertices, hand.mesh.triangles.clone())).map_err(GenerateError::Collision)?;
     Ok(self_penetrations(&solid).is_empty())
 }
 

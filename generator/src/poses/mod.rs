@@ -35,6 +35,47 @@ pub struct JointAngles {
     pub twist: f64,
 }
 
+impl JointAngles {
+    /// Bone `bone`'s local rotation in the right hand: `R_x(±flexion) · R_z(±abduction) ·
+    /// R_y(twist)`, the signs those of the rig's axes ([`axis_signs`]).
+    pub fn right_hand_rotation(&self, bone: usize) -> UnitQuaternion<f64> {
+        let (sx, sz) = axis_signs(bone);
+        compose((sx * self.flexion).to_radians(), (sz * self.abduction).to_radians(), self.twist.to_radians())
+    }
+
+    /// The angles of bone `bone`'s right-hand local rotation `q`: the inverse of
+    /// [`JointAngles::right_hand_rotation`] for `|abduction| < 90°` (every limit is far inside).
+    pub fn of_right_hand_rotation(bone: usize, q: &UnitQuaternion<f64>) -> Self {
+        let (sx, sz) = axis_signs(bone);
+        let (alpha, beta, gamma) = decompose(q);
+        JointAngles { flexion: sx * alpha.to_degrees(), abduction: sz * beta.to_degrees(), twist: gamma.to_degrees() }
+    }
+
+    /// These angles, each clamped into its range of `limits`.
+    pub fn clamped(&self, limits: &JointLimits) -> Self {
+        let clamp = |v: f64, (lo, hi): (f64, f64)| v.clamp(lo, hi);
+        JointAngles { flexion: clamp(self.flexion, limits.flexion), abduction: clamp(self.abduction, limits.abduction), twist: clamp(self.twist, limits.twist) }
+    }
+}
+
+/// The angles `(α, β, γ)` (radians) with `q = R_x(α) · R_z(β) · R_y(γ)`, for `|β| < 90°`.
+fn decompose(q: &UnitQuaternion<f64>) -> (f64, f64, f64) {
+    let m = q.to_rotation_matrix();
+    let m = m.matrix();
+    // R = Rx(α)Rz(β)Ry(γ) has R01 = −sin β, R21/R11 = tan α, R02/R00 = tan γ.
+    let beta = (-m[(0, 1)]).clamp(-1.0, 1.0).asin();
+    let alpha = m[(2, 1)].atan2(m[(1, 1)]);
+    let gamma = m[(0, 2)].atan2(m[(0, 0)]);
+    (alpha, beta, gamma)
+}
+
+/// The rotation of angles `(α, β, γ)`, the inverse of [`decompose`].
+fn compose(alpha: f64, beta: f64, gamma: f64) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_axis_angle(&Vector3::x_axis(), alpha)
+        * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), beta)
+        * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), gamma)
+}
+
 /// Range of each degree of freedom of one bone, in degrees.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct JointLimits {
@@ -108,18 +149,9 @@ impl KeyPose {
         Self { name: name.to_string(), joints: vec![JointAngles::default(); BONE_NAMES.len()] }
     }
 
-    /// Local bone rotations of the right hand, `R_x(flexion) · R_z(abduction) · R_y(twist)`.
+    /// Local bone rotations of the right hand ([`JointAngles::right_hand_rotation`]).
     pub fn right_hand_rotations(&self) -> Vec<UnitQuaternion<f64>> {
-        self.joints
-            .iter()
-            .enumerate()
-            .map(|(b, a)| {
-                let (sx, sz) = axis_signs(b);
-                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), (sx * a.flexion).to_radians())
-                    * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), (sz * a.abduction).to_radians())
-                    * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), a.twist.to_radians())
-            })
-            .collect()
+        self.joints.iter().enumerate().map(|(bone, angles)| angles.right_hand_rotation(bone)).collect()
     }
 
     /// The pose for `asset`'s side, with the root at the identity.
@@ -191,5 +223,5 @@ impl KeyPoseSet {
 
 /// The default key poses, embedded from `poses/key_poses.json`.
 pub fn default_key_poses() -> KeyPoseSet {
-    KeyPoseSet::from_json(include_str!("../../../poses/key_poses.json"), "poses/key_poses.json").expect("the committed key poses are valid")
+    KeyPoseSet::from_json(include_str!("../../poses/key_poses.json"), "poses/key_poses.json").expect("the committed key poses are valid")
 }

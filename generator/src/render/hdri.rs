@@ -14,7 +14,7 @@ use serde::Deserialize;
 
 use super::BlenderInfo;
 
-const MANIFEST: &str = include_str!("../../../hdri/manifest.toml");
+const MANIFEST: &str = include_str!("../../hdri/manifest.toml");
 
 /// Where a map's file is.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -35,7 +35,7 @@ pub struct HdriEntry {
 /// Why the environment maps cannot be listed or found.
 #[derive(Debug, thiserror::Error)]
 pub enum HdriError {
-    #[error("the embedded hdri/manifest.toml is invalid: {0}")]
+    #[error("the embedded hdri/manifest.toml is invalid")]
     Manifest(#[from] toml::de::Error),
     #[error("hdri/manifest.toml: source {kind:?} of `{id}` is unknown; expected \"blender\"")]
     Source { id: String, kind: String },

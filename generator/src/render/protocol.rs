@@ -19,6 +19,7 @@ use std::io::{self, Read, Write};
 use std::path::PathBuf;
 
 use nalgebra::Point2;
+use dataset_spec::RgbFormat;
 use serde::{Deserialize, Serialize};
 
 use crate::assets::{HandAsset, HandSide};
@@ -41,24 +42,6 @@ pub enum Device {
     Cuda,
     /// NVIDIA RTX GPUs through OptiX (hardware ray tracing).
     Optix,
-}
-
-/// File format of the RGB image.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "UPPERCASE")]
-pub enum ImageFormat {
-    Png,
-    Jpeg,
-}
-
-impl ImageFormat {
-    /// The file extension, without the dot.
-    pub fn extension(self) -> &'static str {
-        match self {
-            ImageFormat::Png => "png",
-            ImageFormat::Jpeg => "jpg",
-        }
-    }
 }
 
 /// Cycles settings, applied once per worker.
@@ -85,7 +68,8 @@ pub struct RenderSettings {
     pub clip: [f64; 2],
     /// OpenColorIO view transform of the RGB image ("AgX", "Filmic", "Standard").
     pub view_transform: String,
-    pub image_format: ImageFormat,
+    /// The RGB encoding (the worker names it to Blender in upper case).
+    pub image_format: RgbFormat,
     /// JPEG quality, 1–100 (ignored for PNG).
     pub jpeg_quality: u8,
 }
@@ -151,7 +135,7 @@ impl Default for RenderSettings {
             max_bounces: 8,
             clip: [0.005, 100.0],
             view_transform: "AgX".to_owned(),
-            image_format: ImageFormat::Png,
+            image_format: RgbFormat::Png,
             jpeg_quality: 90,
         }
     }

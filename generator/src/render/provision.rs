@@ -33,7 +33,7 @@ const PYTHON_VERSION: &str = "3.11";
 const READY_MARKER: &str = "synthgen-bpy-ready";
 
 /// The worker script, embedded so that an installed `synthgen` binary needs no checkout.
-const WORKER_SCRIPT: &str = include_str!("../../../blender_scripts/worker.py");
+const WORKER_SCRIPT: &str = include_str!("../../blender_scripts/worker.py");
 
 /// How to start Blender.
 #[derive(Debug, Clone, PartialEq, Eq)]

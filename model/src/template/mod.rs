@@ -42,10 +42,10 @@ pub enum TemplateError {
     Eigen { size: usize, reason: String },
     #[error("template config field `{field}` = {value}: expected {expected}")]
     BadConfig { field: &'static str, value: String, expected: String },
-    #[error("template cache {path}: {source}")]
+    #[error("template cache {path}")]
     Io { path: PathBuf, source: std::io::Error },
-    #[error("template cache {path} is unreadable: {reason}")]
-    Decode { path: PathBuf, reason: String },
+    #[error("template cache {path} cannot be encoded or decoded")]
+    Codec { path: PathBuf, source: postcard::Error },
     #[error(transparent)]
     Write(dataset_spec::Error),
 }
@@ -382,14 +382,14 @@ impl TemplateSet {
     /// Writes the set to `path` (postcard), atomically: concurrent runs share the cache.
     pub fn save(&self, path: &Path) -> Result<(), TemplateError> {
         let bytes = postcard::to_stdvec(self)
-            .map_err(|e| TemplateError::Decode { path: path.into(), reason: e.to_string() })?;
+            .map_err(|source| TemplateError::Codec { path: path.into(), source })?;
         dataset_spec::write_atomic(path, &bytes).map_err(TemplateError::Write)
     }
 
     /// Reads a set written by [`TemplateSet::save`].
     pub fn load(path: &Path) -> Result<Self, TemplateError> {
         let bytes = std::fs::read(path).map_err(|source| TemplateError::Io { path: path.into(), source })?;
-        postcard::from_bytes(&bytes).map_err(|e| TemplateError::Decode { path: path.into(), reason: e.to_string() })
+        postcard::from_bytes(&bytes).map_err(|source| TemplateError::Codec { path: path.into(), source })
     }
 
     /// The cached precomputation for these meshes and config from `cache_dir`, computed and

@@ -2,7 +2,8 @@
 //!
 //! [`Solid`] turns a [`TriMesh`] into a closed, oriented surface with a BVH
 //! over its triangles. Everything that asks "is this point inside a hand?"
-//! goes through it.
+//! goes through it, or, where only that is asked many times of a mesh that changes every
+//! frame, through the cheaper [`WindingGrid`] of the same capped surface.
 //!
 //! # Inside means: winding number ≥ 1
 //!
@@ -97,6 +98,14 @@ pub struct Solid {
     bvh: Bvh,
 }
 
+/// The cap that closes boundary loop `lp`: its centroid, and each edge `a → b` of the loop as
+/// `(b, a)`. The loop runs the way its own triangles walk it; a cap triangle `(b, a, centre)`
+/// walks the edge the other way, so the capped surface is consistently oriented.
+fn cap(lp: &[u32], position: impl Fn(u32) -> V3) -> (V3, impl Iterator<Item = (u32, u32)> + '_) {
+    let centre = lp.iter().map(|&v| position(v)).sum::<V3>() / lp.len() as f64;
+    (centre, (0..lp.len()).map(move |k| (lp[(k + 1) % lp.len()], lp[k])))
+}
+
 /// The nearest point of a [`Solid`] to a query point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Nearest {
@@ -125,15 +134,10 @@ impl Solid {
         let mut positions: Vec<V3> = (0..n as u32).map(|v| mesh.vertex(v)).collect();
         let mut triangles = mesh.triangles.clone();
         for lp in Topology::new(mesh).boundary_loops() {
-            let centre = lp.iter().map(|&v| positions[v as usize]).sum::<V3>() / lp.len() as f64;
+            let (centre, edges) = cap(&lp, |v| positions[v as usize]);
             let c = positions.len() as u32;
+            triangles.extend(edges.map(|(b, a)| [b, a, c]));
             positions.push(centre);
-            // The loop runs the way its own triangles walk it; the cap must
-            // walk each edge the other way to be consistently oriented.
-            for k in 0..lp.len() {
-                let (a, b) = (lp[k], lp[(k + 1) % lp.len()]);
-                triangles.push([b, a, c]);
-            }
         }
 
         let face_normals: Vec<V3> = triangles
@@ -406,6 +410,129 @@ fn closest_point_on_triangle(p: V3, a: V3, b: V3, c: V3) -> V3 {
     }
     let denom = 1.0 / (va + vb + vc);
     a + ab * (vb * denom) + ac * (vc * denom)
+}
+
+
+/// Cells per side of a [`WindingGrid`].
+const CELLS: usize = 48;
+
+/// A mesh's triangles (boundary loops capped as by [`Solid`]) binned by their footprint in
+/// the xy plane, for exact winding numbers along one ray, +z.
+///
+/// The cheap inside test: building it is one pass over the triangles (no topology, normals
+/// or BVH), and the top-left fill rule counts a ray through a shared edge or vertex exactly
+/// once, so one ray is enough where [`Solid`] takes a vote of several. [`Solid`] stays the
+/// test for everything else (nearest points, arbitrary rays, volumes).
+pub struct WindingGrid {
+    lo: [f64; 2],
+    cell: [f64; 2],
+    start: Vec<u32>,
+    items: Vec<u32>,
+    /// Corners of each triangle (mesh triangles, then the caps).
+    triangles: Vec<[V3; 3]>,
+}
+
+/// Twice the signed area of (a, b, p) in xy: > 0 when p is left of a → b.
+fn edge(a: &V3, b: &V3, p: &V3) -> f64 {
+    (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x)
+}
+
+/// Whether a point exactly on edge a → b of a counter-clockwise (in xy)
+/// triangle belongs to it: the top-left rule, so that of two triangles
+/// sharing the edge exactly one owns it.
+fn owns_edge(a: &V3, b: &V3) -> bool {
+    let (dx, dy) = (b.x - a.x, b.y - a.y);
+    dy < 0.0 || (dy == 0.0 && dx > 0.0)
+}
+
+impl WindingGrid {
+    /// The grid of a mesh with these positions and triangles, and these boundary loops (as
+    /// [`Topology::boundary_loops`] gives them; passed in because a posed mesh keeps its
+    /// template's loops).
+    pub fn new(positions: &[[f32; 3]], triangles: &[[u32; 3]], boundary_loops: &[Vec<u32>]) -> Self {
+        let at = |v: u32| V3::from(positions[v as usize].map(f64::from));
+        let mut triangles: Vec<[V3; 3]> = triangles.iter().map(|t| t.map(at)).collect();
+        for lp in boundary_loops {
+            let (centre, edges) = cap(lp, at);
+            triangles.extend(edges.map(|(b, a)| [at(b), at(a), centre]));
+        }
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for p in triangles.iter().flatten() {
+            for i in 0..2 {
+                lo[i] = lo[i].min(p[i]);
+                hi[i] = hi[i].max(p[i]);
+            }
+        }
+        let cell = [(hi[0] - lo[0]).max(1e-9) / CELLS as f64, (hi[1] - lo[1]).max(1e-9) / CELLS as f64];
+        let mut grid = WindingGrid { lo, cell, start: vec![0; CELLS * CELLS + 1], items: Vec::new(), triangles };
+        let rect = |g: &WindingGrid, t: &[V3; 3]| {
+            let r = |i: usize| {
+                let a = t.iter().map(|p| p[i]).fold(f64::INFINITY, f64::min);
+                let b = t.iter().map(|p| p[i]).fold(f64::NEG_INFINITY, f64::max);
+                (g.index(a, i), g.index(b, i))
+            };
+            (r(0), r(1))
+        };
+        let rects: Vec<_> = grid.triangles.iter().map(|t| rect(&grid, t)).collect();
+        for &((x0, x1), (y0, y1)) in &rects {
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    grid.start[y * CELLS + x + 1] += 1;
+                }
+            }
+        }
+        for i in 0..CELLS * CELLS {
+            grid.start[i + 1] += grid.start[i];
+        }
+        let mut fill = grid.start.clone();
+        grid.items = vec![0; grid.start[CELLS * CELLS] as usize];
+        for (t, &((x0, x1), (y0, y1))) in rects.iter().enumerate() {
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    grid.items[fill[y * CELLS + x] as usize] = t as u32;
+                    fill[y * CELLS + x] += 1;
+                }
+            }
+        }
+        grid
+    }
+
+    fn index(&self, v: f64, axis: usize) -> usize {
+        (((v - self.lo[axis]) / self.cell[axis]).floor().max(0.0) as usize).min(CELLS - 1)
+    }
+
+    /// The winding number of the surface around `p`: exits minus entries of the ray `p + t·z`, `t > 0`.
+    pub fn winding(&self, p: V3) -> i32 {
+        if p.x < self.lo[0] || p.y < self.lo[1] || p.x > self.lo[0] + self.cell[0] * CELLS as f64 || p.y > self.lo[1] + self.cell[1] * CELLS as f64 {
+            return 0;
+        }
+        let c = self.index(p.y, 1) * CELLS + self.index(p.x, 0);
+        let mut w = 0;
+        for &t in &self.items[self.start[c] as usize..self.start[c + 1] as usize] {
+            let [a, b, d] = &self.triangles[t as usize];
+            let area = edge(a, b, d);
+            if area == 0.0 {
+                continue; // Edge-on in xy: the ray runs along it, not through it.
+            }
+            // Counter-clockwise corners in xy; a clockwise triangle faces −z.
+            let (a, b, d, facing) = if area > 0.0 { (a, b, d, 1) } else { (a, d, b, -1) };
+            let inside = |u: &V3, v: &V3| {
+                let e = edge(u, v, &p);
+                e > 0.0 || (e == 0.0 && owns_edge(u, v))
+            };
+            if !(inside(a, b) && inside(b, d) && inside(d, a)) {
+                continue;
+            }
+            // Height of the triangle's plane above p, by barycentric weights.
+            let (wa, wb, wd) = (edge(b, d, &p), edge(d, a, &p), edge(a, b, &p));
+            let z = (wa * a.z + wb * b.z + wd * d.z) / (wa + wb + wd);
+            if z > p.z {
+                // A counter-clockwise (in xy) outward triangle has its normal along +z: the ray exits there.
+                w += facing;
+            }
+        }
+        w
+    }
 }
 
 

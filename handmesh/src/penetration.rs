@@ -133,13 +133,13 @@ impl DepthSummary {
 /// Why collision queries cannot run on a set of meshes.
 #[derive(Debug, Error)]
 pub enum CollisionError {
-    #[error("mesh {index}: {source}")]
+    #[error("mesh {index}")]
     Mesh {
         index: usize,
         #[source]
         source: SolidError,
     },
-    #[error("mesh {index}: {source}")]
+    #[error("mesh {index}")]
     Arap {
         index: usize,
         #[source]

@@ -98,19 +98,31 @@ impl CollisionMetrics {
     }
 }
 
+/// A mesh's edges with their lengths in a reference pose, to measure how much another pose
+/// of the same mesh (same vertex order) stretches each edge.
+pub struct EdgeLengths {
+    edges: Vec<((u32, u32), f64)>,
+}
+
+impl EdgeLengths {
+    /// Every edge of `mesh` (once, as `(lo, hi)`) of non-zero length.
+    pub fn new(mesh: &TriMesh) -> Self {
+        let length = |(a, b): (u32, u32)| (mesh.vertex(a) - mesh.vertex(b)).norm();
+        EdgeLengths { edges: Topology::new(mesh).edge_faces.into_keys().map(|e| (e, length(e))).filter(|&(_, l)| l > 0.0).collect() }
+    }
+
+    /// `(l₁ / l₀, edge)` of every edge, `l₁` its length with the vertices at `positions`.
+    pub fn ratios<'a>(&'a self, positions: &'a [[f32; 3]]) -> impl Iterator<Item = (f64, (u32, u32))> + 'a {
+        let at = |v: u32| nalgebra::Vector3::from(positions[v as usize].map(f64::from));
+        self.edges.iter().map(move |&((a, b), l0)| ((at(a) - at(b)).norm() / l0, (a, b)))
+    }
+}
+
 /// Relative length change `|l₁ − l₀| / l₀` of every edge between two poses of one mesh
 /// (`after` has `before`'s triangles): how much a deformation such as [`crate::refine`]
 /// changed the shape.
 pub fn edge_strains(before: &TriMesh, after: &TriMesh) -> Vec<f64> {
-    Topology::new(before)
-        .edge_faces
-        .keys()
-        .map(|&(a, b)| {
-            let l0 = (before.vertex(a) - before.vertex(b)).norm();
-            let l1 = (after.vertex(a) - after.vertex(b)).norm();
-            (l1 - l0).abs() / l0
-        })
-        .collect()
+    EdgeLengths::new(before).ratios(&after.positions).map(|(ratio, _)| (ratio - 1.0).abs()).collect()
 }
 
 fn write_volumes(f: &mut fmt::Formatter<'_>, volumes: &[VoxelVolume]) -> fmt::Result {

@@ -441,7 +441,7 @@ def build_compositor(scene, r):
     rgb = files.file_slots["rgb_"]
     rgb.use_node_format = False
     rgb.save_as_render = True  # view transform and white balance, like the render result
-    rgb.format.file_format = r["image_format"]
+    rgb.format.file_format = r["image_format"].upper()  # "png" -> Blender's "PNG"
     rgb.format.color_mode = "RGB"
     rgb.format.color_depth = "8"
     rgb.format.quality = r["jpeg_quality"]
@@ -476,8 +476,7 @@ def setup(header, buffers):
     world = build_world(scene)
     scene.frame_set(1)
     return {"scene": scene, "meshes": meshes, "cameras": cameras, **world,
-            "compositor": build_compositor(scene, header["render"]),
-            "rgb_extension": {"PNG": ".png", "JPEG": ".jpg"}[header["render"]["image_format"]]}
+            "compositor": build_compositor(scene, header["render"])}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -534,7 +533,9 @@ def render_camera(state, frame_camera):
     bpy.ops.render.render(write_still=False)
     seconds = time.perf_counter() - start
     suffix = "%04d" % scene.frame_current
-    os.replace(os.path.join(staging, "rgb_" + suffix + state["rgb_extension"]), frame_camera["rgb"])
+    # Blender's extension for the format is the one synthgen asked for (.png, .jpg).
+    rgb_extension = os.path.splitext(frame_camera["rgb"])[1]
+    os.replace(os.path.join(staging, "rgb_" + suffix + rgb_extension), frame_camera["rgb"])
     os.replace(os.path.join(staging, "depth_" + suffix + ".exr"), frame_camera["depth"])
     os.replace(os.path.join(staging, "mask_" + suffix + ".png"), frame_camera["mask"])
     os.rmdir(staging)
