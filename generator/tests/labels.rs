@@ -328,3 +328,29 @@ fn labels_only_render_writes_a_readable_dataset() {
         reader.finish().unwrap();
     }
 }
+
+#[test]
+fn the_task_that_completes_a_dataset_indexes_it_and_the_others_say_what_is_left() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("data");
+    let task = |index: &str| {
+        let output = std::process::Command::new(env!("CARGO_BIN_EXE_synthgen"))
+            .args(["render", "--labels-only", "--frames", "30", "--sequence-length", "10", "--shard-count", "2", "--shard-index", index, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+        assert!(output.status.success(), "{stderr}");
+        stderr
+    };
+    let index_file = out.join(dataset_spec::INDEX_FILE);
+    let first = task("0");
+    assert!(!index_file.exists(), "a task that leaves shards to others must not index");
+    assert!(first.contains("of 3 shards are present") && first.contains("synthgen index"), "{first}");
+    let last = task("1");
+    assert!(last.contains("every shard is present: wrote"), "{last}");
+    let index = dataset_spec::ShardIndex::read(&index_file).unwrap();
+    let report = dataset_spec::build_index(&out, &dataset_spec::DatasetManifest::read(&out).unwrap().counts).unwrap();
+    assert_eq!(index, report.index, "the render's index is the one `synthgen index` would write");
+    assert_eq!(index.shardlist.len(), 3);
+}

@@ -82,6 +82,8 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
 
     let summary = synthgen(&["model", "summary", "--data"], &[&data]);
     assert!(summary.contains("backbone") && summary.contains("23.51M") && summary.contains("total"), "{summary}");
+    // Without --data: the embedded hands, which a default render writes as its templates.
+    assert_eq!(synthgen(&["model", "summary"], &[]), summary);
 
     let config = dir.path().join("model.toml");
     std::fs::write(&config, synthgen(&["model", "config", "--batch-size", "2", "--image-size", "64", "--backbone", "resnet18"], &[])).unwrap();

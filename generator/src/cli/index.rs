@@ -1,12 +1,12 @@
 //! `synthgen index DIR`: read every shard present, write `shardindex.json`, report the
 //! dataset's totals and what is missing.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use dataset_spec::{list_shards, DatasetManifest, INDEX_FILE};
+use dataset_spec::{list_shards, Counts, DatasetManifest, IndexReport, INDEX_FILE};
 use synthgen::dataset::index::{format_ranges, index_shards};
 use synthgen::dataset::default_threads;
 
@@ -34,11 +34,7 @@ pub fn run(args: IndexArgs) -> Result<()> {
     let root = &args.dir;
     let manifest = DatasetManifest::read(root).with_context(|| format!("{} is not a synthgen dataset", root.display()))?;
     let counts = manifest.counts;
-    let listing = list_shards(root, &counts)?;
-    let bar = bytes_bar(listing.bytes(), "indexing");
-    let report = index_shards(root, &counts, listing, args.threads.unwrap_or_else(default_threads), &|bytes: u64| bar.inc(bytes))?;
-    bar.finish_and_clear();
-    report.index.write(&root.join(INDEX_FILE))?;
+    let report = write_index(root, &counts, args.threads.unwrap_or_else(default_threads))?;
 
     let shards = report.index.shardlist.len();
     let frames = report.index.total_samples();
@@ -66,4 +62,15 @@ pub fn run(args: IndexArgs) -> Result<()> {
         bail!("{} of {} shards are missing or invalid", report.missing.len(), counts.sequences);
     }
     Ok(())
+}
+
+/// Reads every shard present under `root` (with a progress bar) and writes `shardindex.json`
+/// of the valid ones.
+pub(super) fn write_index(root: &Path, counts: &Counts, threads: usize) -> Result<IndexReport> {
+    let listing = list_shards(root, counts)?;
+    let bar = bytes_bar(listing.bytes(), "indexing");
+    let report = index_shards(root, counts, listing, threads, &|bytes: u64| bar.inc(bytes))?;
+    bar.finish_and_clear();
+    report.index.write(&root.join(INDEX_FILE))?;
+    Ok(report)
 }

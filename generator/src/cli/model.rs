@@ -25,6 +25,7 @@ use synthgen_model::train::{
 };
 
 use synthgen::assets::obj_io::write_meshes;
+use synthgen::assets::{HandAsset, HandSide};
 use synthgen::download::{verify, Checksum, Download, Downloader, Fetched};
 
 /// Train, evaluate and run the bundled model (`--device cpu|cuda|wgpu`).
@@ -38,9 +39,9 @@ pub struct ModelArgs {
 enum ModelCommand {
     /// Parameter counts of a network, part by part, against the paper's.
     Summary {
-        /// A dataset whose templates to build the network on.
+        /// A dataset whose templates to build the network on (default: the embedded hands).
         #[arg(long)]
-        data: PathBuf,
+        data: Option<PathBuf>,
         #[command(flatten)]
         config: ConfigArgs,
     },
@@ -385,7 +386,12 @@ pub fn run(args: ModelArgs) -> Result<()> {
     match args.command {
         ModelCommand::Summary { data, config } => {
             let config = config.resolve()?.model;
-            let templates = templates(&data, config.template())?;
+            let meshes = match &data {
+                Some(data) => template_meshes(data)?,
+                // What `render` writes as a dataset's templates.
+                None => [HandAsset::default_hand(HandSide::Left)?.mesh, HandAsset::default_hand(HandSide::Right)?.mesh],
+            };
+            let templates = TemplateSet::load_or_compute([&meshes[0], &meshes[1]], config.template(), &cache_dir().join("templates"))?;
             let mean_mesh = MeanMesh::of_templates(&templates);
             let pca = match &config {
                 ModelConfig::Parametric(c) => {
@@ -605,6 +611,7 @@ fn fetch_weights(args: FetchWeightsArgs) -> Result<()> {
     Ok(())
 }
 
+/// The two template meshes of a dataset.
 fn template_meshes(data: &Path) -> Result<[TriMesh; 2]> {
     let manifest = DatasetManifest::read(data).with_context(|| format!("reading the dataset {}", data.display()))?;
     let meshes = Templates::read(data, &manifest.templates)?;
@@ -614,8 +621,7 @@ fn template_meshes(data: &Path) -> Result<[TriMesh; 2]> {
 /// The precomputed templates of a dataset's two template meshes, cached in the user cache.
 fn templates(data: &Path, config: &TemplateConfig) -> Result<TemplateSet> {
     let [left, right] = template_meshes(data)?;
-    let cache = cache_dir().join("templates");
-    Ok(TemplateSet::load_or_compute([&left, &right], config, &cache)?)
+    Ok(TemplateSet::load_or_compute([&left, &right], config, &cache_dir().join("templates"))?)
 }
 
 /// A run's network is tied to its template meshes (vertex count and order): refuse a dataset

@@ -6,11 +6,11 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use dataset_spec::{Member, RgbFormat, Templates};
+use dataset_spec::{list_shards, Counts, Member, RgbFormat, Templates, INDEX_FILE};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use synthgen::assets::{HandAsset, HandSide};
-use synthgen::dataset::{open_output, plan_work, DatasetArgs, DatasetDescription};
+use synthgen::dataset::{default_threads, open_output, plan_work, DatasetArgs, DatasetDescription};
 use synthgen::labels::{LabelConfig, LabelGenerator};
 use synthgen::motion::keyframes::KeyPoseLibrary;
 use synthgen::pipeline::{write_shards, PixelStage};
@@ -159,7 +159,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let Some((provisioner, blender, info)) = blender.filter(|_| !work.todo.is_empty()) else {
         write_shards(&args.out, &plan, &work.todo, &generator, &members, None, &bar)?;
         bar.finish();
-        return Ok(());
+        return index_if_complete(&args.out, &plan.counts());
     };
     let hdri_paths = hdris.resolve(&info)?;
     let setup = SceneSetup {
@@ -178,6 +178,31 @@ pub fn run(args: RenderArgs) -> Result<()> {
     bar.suspend(|| eprintln!("rendering with Blender {} ({} workers × {} threads)", info.version, pool.config().workers, pool.config().threads_per_worker()));
     write_shards(&args.out, &plan, &work.todo, &generator, &members, Some(&pixels), &bar)?;
     bar.finish();
+    index_if_complete(&args.out, &plan.counts())
+}
+
+/// Writes `shardindex.json` when every planned sequence has its shard: the process that
+/// finishes a dataset (the only one, or the last task of a sharded run) leaves it ready for
+/// `wids`, `verify` and `split`. Any other task says what is left to do.
+fn index_if_complete(out: &std::path::Path, counts: &Counts) -> Result<()> {
+    let present = list_shards(out, counts)?.shards.len();
+    if present < counts.sequences as usize {
+        eprintln!(
+            "{present} of {} shards are present; once every task has finished, run `synthgen index {}`",
+            counts.sequences,
+            out.display()
+        );
+        return Ok(());
+    }
+    let report = super::index::write_index(out, counts, default_threads())?;
+    match report.is_complete() {
+        true => eprintln!("every shard is present: wrote {}", out.join(INDEX_FILE).display()),
+        false => eprintln!(
+            "wrote {} without {} invalid shards; resume the render to redo them",
+            out.join(INDEX_FILE).display(),
+            report.invalid.len()
+        ),
+    }
     Ok(())
 }
 
