@@ -114,8 +114,7 @@ fn main() {
     let root = dir.path();
 
     let started = Instant::now();
-    let distinct: Vec<Sample> =
-        (0..DISTINCT).map(|f| common::sample_with_noise(common::key(0, f), LAYOUT, 5)).collect();
+    let distinct: Vec<Sample> = (0..DISTINCT).map(|f| common::sample_with_noise(common::key(0, f), LAYOUT, 5)).collect();
     let shard: Vec<Sample> = (0..samples).map(|f| rekeyed(&distinct[(f % DISTINCT) as usize], f)).collect();
     let sizes: Vec<String> = distinct[0].members().map(|(m, b)| format!("{m} {:.1} KB", b.len() as f64 / 1e3)).collect();
     println!("sample: {:.1} KB = {}", distinct[0].payload_len() as f64 / 1e3, sizes.join(", "));

@@ -53,20 +53,15 @@ impl DepthMap {
     fn validate(&self) -> Result<(), Error> {
         let expected = self.width as usize * self.height as usize;
         if self.metres.len() != expected {
-            return Err(ErrorKind::ArrayShape {
-                expected: format!("[{}, {}]", self.height, self.width),
-                found: vec![self.metres.len() as u64],
-            }
-            .into());
+            return Err(
+                ErrorKind::ArrayShape { expected: format!("[{}, {}]", self.height, self.width), found: vec![self.metres.len() as u64] }.into()
+            );
         }
         let bad = self.metres.iter().position(|d| !(d.is_finite() && *d >= 0.0));
         match bad {
-            Some(i) => Err(ErrorKind::DepthValue {
-                x: (i % self.width as usize) as u32,
-                y: (i / self.width as usize) as u32,
-                value: self.metres[i],
+            Some(i) => {
+                Err(ErrorKind::DepthValue { x: (i % self.width as usize) as u32, y: (i / self.width as usize) as u32, value: self.metres[i] }.into())
             }
-            .into()),
             None => Ok(()),
         }
     }
@@ -80,11 +75,7 @@ fn shape_text(shape: &[Option<u64>]) -> String {
 /// Reads a C-order `.npy` array of exactly `dtype` whose shape matches `shape` (`None` =
 /// any length), returning its shape and flat data. Trailing bytes after the data are an
 /// error: a damaged length field must not pass as a valid array.
-fn read_npy<T: npyz::Deserialize>(
-    bytes: &[u8],
-    dtype: &'static str,
-    shape: &[Option<u64>],
-) -> Result<(Vec<u64>, Vec<T>), Error> {
+fn read_npy<T: npyz::Deserialize>(bytes: &[u8], dtype: &'static str, shape: &[Option<u64>]) -> Result<(Vec<u64>, Vec<T>), Error> {
     let mut rest = bytes;
     let npy = npyz::NpyFile::new(&mut rest).map_err(ErrorKind::Npy)?;
     let found_dtype = match npy.dtype() {
@@ -95,8 +86,7 @@ fn read_npy<T: npyz::Deserialize>(
         return Err(ErrorKind::ArrayDtype { expected: dtype, found: found_dtype }.into());
     }
     let found_shape = npy.shape().to_vec();
-    let shape_ok = found_shape.len() == shape.len()
-        && found_shape.iter().zip(shape).all(|(f, e)| e.is_none_or(|e| e == *f));
+    let shape_ok = found_shape.len() == shape.len() && found_shape.iter().zip(shape).all(|(f, e)| e.is_none_or(|e| e == *f));
     if !shape_ok {
         return Err(ErrorKind::ArrayShape { expected: shape_text(shape), found: found_shape }.into());
     }
@@ -113,12 +103,7 @@ fn read_npy<T: npyz::Deserialize>(
 
 fn write_npy<T: npyz::AutoSerialize + Copy>(shape: &[u64], data: impl IntoIterator<Item = T>) -> Result<Vec<u8>, Error> {
     let mut out = Vec::new();
-    let mut writer = npyz::WriteOptions::new()
-        .default_dtype()
-        .shape(shape)
-        .writer(&mut out)
-        .begin_nd()
-        .map_err(ErrorKind::Npy)?;
+    let mut writer = npyz::WriteOptions::new().default_dtype().shape(shape).writer(&mut out).begin_nd().map_err(ErrorKind::Npy)?;
     writer.extend(data).map_err(ErrorKind::Npy)?;
     writer.finish().map_err(ErrorKind::Npy)?;
     Ok(out)
@@ -136,11 +121,9 @@ fn check_finite(values: &[f32]) -> Result<(), Error> {
 pub fn encode_points(points: &HandPoints, per_hand: usize) -> Result<Vec<u8>, Error> {
     for hand in points {
         if hand.len() != per_hand {
-            return Err(ErrorKind::ArrayShape {
-                expected: format!("[{HANDS}, {per_hand}, 3]"),
-                found: vec![HANDS as u64, hand.len() as u64, 3],
-            }
-            .into());
+            return Err(
+                ErrorKind::ArrayShape { expected: format!("[{HANDS}, {per_hand}, 3]"), found: vec![HANDS as u64, hand.len() as u64, 3] }.into()
+            );
         }
     }
     let flat: Vec<f32> = points.iter().flatten().flatten().copied().collect();
@@ -196,9 +179,7 @@ fn image_format(format: RgbFormat) -> image::ImageFormat {
 
 fn encode_png(raw: &[u8], width: u32, height: u32, color: image::ExtendedColorType) -> Result<Vec<u8>, Error> {
     let mut out = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut out)
-        .write_image(raw, width, height, color)
-        .map_err(ErrorKind::Image)?;
+    image::codecs::png::PngEncoder::new(&mut out).write_image(raw, width, height, color).map_err(ErrorKind::Image)?;
     Ok(out)
 }
 
@@ -274,11 +255,7 @@ pub fn encode_depth(depth: &DepthMap) -> Result<Vec<u8>, Error> {
         AnyChannels::sort(SmallVec::from_vec(vec![channel])),
     );
     let mut out = Cursor::new(Vec::new());
-    Image::from_layer(layer)
-        .write()
-        .non_parallel()
-        .to_buffered(&mut out)
-        .map_err(ErrorKind::Exr)?;
+    Image::from_layer(layer).write().non_parallel().to_buffered(&mut out).map_err(ErrorKind::Exr)?;
     Ok(out.into_inner())
 }
 
@@ -417,11 +394,7 @@ mod tests {
 
     #[test]
     fn depth_round_trips_exactly_and_deterministically() {
-        let depth = DepthMap {
-            width: 7,
-            height: 5,
-            metres: (0..35).map(|i| if i % 4 == 0 { 0.0 } else { 0.25 + i as f32 * 0.01 }).collect(),
-        };
+        let depth = DepthMap { width: 7, height: 5, metres: (0..35).map(|i| if i % 4 == 0 { 0.0 } else { 0.25 + i as f32 * 0.01 }).collect() };
         let bytes = encode_depth(&depth).unwrap();
         assert_eq!(decode_depth(&bytes).unwrap(), depth);
         assert_eq!(encode_depth(&depth).unwrap(), bytes);

@@ -81,8 +81,7 @@ impl ShardIndex {
     /// Reads and checks an index or split file.
     pub fn read(path: &Path) -> Result<Self, Error> {
         let bytes = fsutil::read(path)?;
-        let index: ShardIndex =
-            serde_json::from_slice(&bytes).map_err(|e| Error::from(ErrorKind::Json(e)).in_file(path))?;
+        let index: ShardIndex = serde_json::from_slice(&bytes).map_err(|e| Error::from(ErrorKind::Json(e)).in_file(path))?;
         let not_index = |detail: String| Error::from(ErrorKind::NotAShardIndex { detail }).in_file(path);
         if index.kind != WIDS_KIND {
             return Err(not_index(format!("__kind__ is {:?}, expected {WIDS_KIND:?}", index.kind)));

@@ -69,16 +69,12 @@ impl FromStr for SampleKey {
     type Err = Error;
 
     fn from_str(text: &str) -> Result<Self, Error> {
-        let rest = text
-            .strip_prefix('s')
-            .ok_or_else(|| bad_key(text.to_owned(), "does not start with 's'"))?;
+        let rest = text.strip_prefix('s').ok_or_else(|| bad_key(text.to_owned(), "does not start with 's'"))?;
         if !rest.is_ascii() || rest.len() != 11 || rest.as_bytes()[6] != b'f' {
             return Err(bad_key(text.to_owned(), "wrong length or no 'f' after the sequence"));
         }
-        let sequence =
-            digits(&rest[..6], 6).ok_or_else(|| bad_key(text.to_owned(), "sequence is not 6 digits"))?;
-        let frame =
-            digits(&rest[7..], 4).ok_or_else(|| bad_key(text.to_owned(), "frame is not 4 digits"))?;
+        let sequence = digits(&rest[..6], 6).ok_or_else(|| bad_key(text.to_owned(), "sequence is not 6 digits"))?;
+        let frame = digits(&rest[7..], 4).ok_or_else(|| bad_key(text.to_owned(), "frame is not 4 digits"))?;
         Ok(SampleKey { sequence, frame })
     }
 }

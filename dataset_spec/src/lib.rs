@@ -33,13 +33,13 @@ pub use codec::{DepthMap, HandPoints, HandTriangles, HANDS, JOINTS_PER_HAND, VER
 pub use error::{Error, ErrorKind, Location, Result};
 pub use fsutil::{rename_durably, write_atomic};
 pub use index::{
-    build_index, list_shards, read_shard, write_split, IndexReport, ShardEntry, ShardIndex, ShardListing, INDEX_FILE, SPLITS_DIR,
-    WIDS_KIND, WIDS_VERSION,
+    build_index, list_shards, read_shard, write_split, IndexReport, ShardEntry, ShardIndex, ShardListing, INDEX_FILE, SPLITS_DIR, WIDS_KIND,
+    WIDS_VERSION,
 };
 pub use key::{parse_shard_file_name, shard_file_name, SampleKey, SHARDS_DIR};
 pub use manifest::{
-    Counts, DatasetManifest, GeneratorInfo, RendererInfo, TemplateFiles, Templates, MANIFEST_FILE, SPEC_VERSION,
-    TEMPLATE_FACES_FILE, TEMPLATE_VERTS_FILE,
+    Counts, DatasetManifest, GeneratorInfo, RendererInfo, TemplateFiles, Templates, MANIFEST_FILE, SPEC_VERSION, TEMPLATE_FACES_FILE,
+    TEMPLATE_VERTS_FILE,
 };
 pub use member::{Member, RgbFormat};
 pub use sample::Sample;

@@ -186,8 +186,7 @@ impl DatasetManifest {
     pub fn read(root: &Path) -> Result<Self, Error> {
         let path = root.join(MANIFEST_FILE);
         let bytes = fsutil::read(&path)?;
-        let manifest: DatasetManifest =
-            serde_json::from_slice(&bytes).map_err(|e| Error::from(ErrorKind::Json(e)).in_file(&path))?;
+        let manifest: DatasetManifest = serde_json::from_slice(&bytes).map_err(|e| Error::from(ErrorKind::Json(e)).in_file(&path))?;
         manifest.validate().map_err(|e| e.in_file(&path))?;
         Ok(manifest)
     }

@@ -118,12 +118,8 @@ impl FromStr for Member {
         let rest = name
             .strip_prefix("cam")
             .ok_or_else(|| bad_name(name, "expected camN.png, camN.jpg, camN.depth.exr, camN.mask.png, verts.npy, joints.npy or json"))?;
-        let (number, kind) = rest
-            .split_once('.')
-            .ok_or_else(|| bad_name(name, "no extension after the camera number"))?;
-        let valid_number = !number.is_empty()
-            && number.bytes().all(|b| b.is_ascii_digit())
-            && (number == "0" || !number.starts_with('0'));
+        let (number, kind) = rest.split_once('.').ok_or_else(|| bad_name(name, "no extension after the camera number"))?;
+        let valid_number = !number.is_empty() && number.bytes().all(|b| b.is_ascii_digit()) && (number == "0" || !number.starts_with('0'));
         let camera: u8 = valid_number
             .then(|| number.parse().ok())
             .flatten()
@@ -195,10 +191,7 @@ mod tests {
         let names: Vec<String> = Member::full_set(2, RgbFormat::Png).iter().map(Member::name).collect();
         assert_eq!(
             names,
-            [
-                "cam0.depth.exr", "cam0.mask.png", "cam0.png", "cam1.depth.exr", "cam1.mask.png", "cam1.png",
-                "joints.npy", "json", "verts.npy"
-            ]
+            ["cam0.depth.exr", "cam0.mask.png", "cam0.png", "cam1.depth.exr", "cam1.mask.png", "cam1.png", "joints.npy", "json", "verts.npy"]
         );
     }
 }

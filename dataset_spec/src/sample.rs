@@ -46,8 +46,7 @@ impl Sample {
 
     /// The payload of `member`, or a [`ErrorKind::MissingMember`] error naming key and member.
     pub fn require(&self, member: Member) -> Result<&[u8], Error> {
-        self.get(member)
-            .ok_or_else(|| Error::from(ErrorKind::MissingMember).for_key(self.key).for_member(member))
+        self.get(member).ok_or_else(|| Error::from(ErrorKind::MissingMember).for_key(self.key).for_member(member))
     }
 
     /// The members in name order (the order a shard stores them in).
@@ -81,13 +80,10 @@ impl Sample {
 
     /// Which encoding camera `camera`'s RGB image has in this sample (PNG is looked for first).
     pub fn rgb_format(&self, camera: u8) -> Result<RgbFormat, Error> {
-        [RgbFormat::Png, RgbFormat::Jpeg]
-            .into_iter()
-            .find(|&format| self.members.contains_key(&Member::Rgb { camera, format }))
-            .ok_or_else(|| {
-                let png = Member::Rgb { camera, format: RgbFormat::Png };
-                Error::from(ErrorKind::MissingMember).for_key(self.key).for_member(png)
-            })
+        [RgbFormat::Png, RgbFormat::Jpeg].into_iter().find(|&format| self.members.contains_key(&Member::Rgb { camera, format })).ok_or_else(|| {
+            let png = Member::Rgb { camera, format: RgbFormat::Png };
+            Error::from(ErrorKind::MissingMember).for_key(self.key).for_member(png)
+        })
     }
 
     /// Decodes camera `camera`'s RGB image (PNG or JPEG).

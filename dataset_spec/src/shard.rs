@@ -273,8 +273,7 @@ impl ShardReader {
     /// Opens the shard at `path`, whose file name must be `seq-NNNNNN.tar`.
     pub fn open(path: &Path) -> Result<Self, Error> {
         let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
-        let sequence = parse_shard_file_name(name)
-            .ok_or_else(|| Error::from(ErrorKind::BadShardName { name: name.to_owned() }).in_file(path))?;
+        let sequence = parse_shard_file_name(name).ok_or_else(|| Error::from(ErrorKind::BadShardName { name: name.to_owned() }).in_file(path))?;
         let file = File::open(path).map_err(|e| Error::io(path, e))?;
         Ok(ShardReader {
             path: path.to_owned(),
@@ -306,11 +305,10 @@ impl ShardReader {
         }
         match self.state {
             ReadState::Done(info) => Ok(info),
-            ReadState::Reading | ReadState::Failed => Err(Error::from(ErrorKind::Truncated {
-                offset: self.input.len,
-                detail: "reading stopped at the error reported before".to_owned(),
-            })
-            .in_file(&self.path)),
+            ReadState::Reading | ReadState::Failed => {
+                Err(Error::from(ErrorKind::Truncated { offset: self.input.len, detail: "reading stopped at the error reported before".to_owned() })
+                    .in_file(&self.path))
+            }
         }
     }
 
@@ -347,8 +345,7 @@ impl ShardReader {
         if recomputed.cksum().ok() != Some(stored) {
             return Err(corrupt("header checksum mismatch".to_owned()).into());
         }
-        let name = String::from_utf8(header.path_bytes().into_owned())
-            .map_err(|_| corrupt("entry name is not UTF-8".to_owned()))?;
+        let name = String::from_utf8(header.path_bytes().into_owned()).map_err(|_| corrupt("entry name is not UTF-8".to_owned()))?;
         let unsupported = |detail: String| ErrorKind::UnsupportedEntry { name: name.clone(), offset, detail };
         if header.entry_type() != tar::EntryType::Regular {
             let detail = format!("entry type {:?}; a shard holds only regular files", header.entry_type());
@@ -397,9 +394,9 @@ impl ShardReader {
 
     fn next_member(&mut self) -> Result<Option<RawMember>, Error> {
         let Some((name, bytes)) = self.next_entry()? else { return Ok(None) };
-        let (key, member) = name.split_once('.').ok_or_else(|| {
-            Error::from(ErrorKind::BadMemberName { name: name.clone(), reason: "no '.' after the sample key".to_owned() })
-        })?;
+        let (key, member) = name
+            .split_once('.')
+            .ok_or_else(|| Error::from(ErrorKind::BadMemberName { name: name.clone(), reason: "no '.' after the sample key".to_owned() }))?;
         let key: SampleKey = key.parse()?;
         let member = member.parse::<Member>().map_err(|e| e.for_key(key))?;
         Ok(Some(RawMember { key, member, bytes }))
@@ -443,12 +440,7 @@ impl Iterator for ShardReader {
         match self.next_sample() {
             Ok(Some(sample)) => Some(Ok(sample)),
             Ok(None) => {
-                let info = ShardInfo {
-                    sequence: self.sequence,
-                    nsamples: self.nsamples,
-                    size: self.input.len,
-                    md5: self.input.md5_hex(),
-                };
+                let info = ShardInfo { sequence: self.sequence, nsamples: self.nsamples, size: self.input.len, md5: self.input.md5_hex() };
                 self.state = ReadState::Done(info);
                 None
             }

@@ -91,9 +91,9 @@ pub fn verify_shard(root: &Path, entry: &ShardEntry, manifest: &DatasetManifest)
     let mut check = ShardCheck { sequence, samples_checked: 0, errors: Vec::new() };
     let in_shard = |e: Error| e.in_file(&path);
     match std::fs::metadata(&path) {
-        Ok(meta) if meta.len() != entry.filesize => check
-            .errors
-            .push(in_shard(ErrorKind::FileSize { expected: entry.filesize, found: meta.len() }.into())),
+        Ok(meta) if meta.len() != entry.filesize => {
+            check.errors.push(in_shard(ErrorKind::FileSize { expected: entry.filesize, found: meta.len() }.into()))
+        }
         Ok(_) => {}
         Err(e) => {
             check.errors.push(Error::io(&path, e));

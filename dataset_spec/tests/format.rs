@@ -11,8 +11,8 @@ use std::process::{Command, Stdio};
 use common::{key, Layout, TINY};
 use dataset_spec::verify::{check_sample, verify_shard};
 use dataset_spec::{
-    build_index, remove_temporaries, shard_path, write_split, Counts, DatasetManifest, ErrorKind, Member, RgbFormat, Sample, ShardIndex,
-    ShardReader, ShardWriter, Templates, INDEX_FILE, JOINTS_PER_HAND, SPEC_VERSION, VERTS_PER_HAND,
+    build_index, remove_temporaries, shard_path, write_split, Counts, DatasetManifest, ErrorKind, Member, RgbFormat, Sample, ShardIndex, ShardReader,
+    ShardWriter, Templates, INDEX_FILE, JOINTS_PER_HAND, SPEC_VERSION, VERTS_PER_HAND,
 };
 
 fn md5_of(path: &Path) -> String {
@@ -21,10 +21,8 @@ fn md5_of(path: &Path) -> String {
 }
 
 fn shard_dir_names(root: &Path) -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir(root.join("shards"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
+    let mut names: Vec<String> =
+        std::fs::read_dir(root.join("shards")).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
     names.sort();
     names
 }
@@ -69,15 +67,10 @@ fn shards_are_plain_ustar_with_fixed_metadata_in_member_order() {
         let header = entry.header();
         assert!(header.as_ustar().is_some());
         assert_eq!(header.entry_type(), tar::EntryType::Regular);
-        assert_eq!(
-            (header.mode().unwrap(), header.uid().unwrap(), header.gid().unwrap(), header.mtime().unwrap()),
-            (0o644, 0, 0, 0)
-        );
+        assert_eq!((header.mode().unwrap(), header.uid().unwrap(), header.gid().unwrap(), header.mtime().unwrap()), (0o644, 0, 0, 0));
         names.push(entry.path().unwrap().to_string_lossy().into_owned());
     }
-    let expected: Vec<String> = (0..2)
-        .flat_map(|f| TINY.members().into_iter().map(move |m| format!("{}.{m}", key(0, f))))
-        .collect();
+    let expected: Vec<String> = (0..2).flat_map(|f| TINY.members().into_iter().map(move |m| format!("{}.{m}", key(0, f)))).collect();
     assert_eq!(names, expected);
     assert_eq!(names[0], "s000000f0000.cam0.depth.exr");
 }
@@ -307,8 +300,7 @@ fn verify_catches_a_wrong_array_shape() {
         &TINY.members(),
     );
     assert_eq!(errors.len(), 3, "{errors:?}");
-    assert!(errors.iter().all(|e| matches!(e.kind, ErrorKind::ArrayShape { .. })
-        && e.location.member == Some(Member::Joints)));
+    assert!(errors.iter().all(|e| matches!(e.kind, ErrorKind::ArrayShape { .. }) && e.location.member == Some(Member::Joints)));
     assert!(errors[1].to_string().contains("s000000f0001, member joints.npy: array shape is [2, 20, 3], expected [2, 21, 3]"));
 }
 
@@ -435,7 +427,8 @@ fn manifest_and_templates_are_checked_on_read() {
     assert!(matches!(wrong.write(dir.path()).unwrap_err().kind, ErrorKind::BadManifest { .. }));
     let text = std::fs::read_to_string(dir.path().join("dataset.json")).unwrap();
     let (current, next) = (SPEC_VERSION, SPEC_VERSION + 1);
-    std::fs::write(dir.path().join("dataset.json"), text.replace(&format!("\"spec_version\": {current}"), &format!("\"spec_version\": {next}"))).unwrap();
+    std::fs::write(dir.path().join("dataset.json"), text.replace(&format!("\"spec_version\": {current}"), &format!("\"spec_version\": {next}")))
+        .unwrap();
     let err = DatasetManifest::read(dir.path()).unwrap_err();
     assert!(err.to_string().contains(&format!("dataset.json: dataset spec version is {next}")), "{err}");
 }

@@ -45,7 +45,18 @@ struct Totals {
 
 impl Totals {
     fn new(name: &'static str) -> Self {
-        Totals { name, count: 0, resolved: 0, reduced_95: 0, depth: [0.0; 2], volume: [[0.0; 2]; 2], seconds: 0.0, edge_change: 0.0, max_edge_change: 0.0, worst_after_mm: 0.0 }
+        Totals {
+            name,
+            count: 0,
+            resolved: 0,
+            reduced_95: 0,
+            depth: [0.0; 2],
+            volume: [[0.0; 2]; 2],
+            seconds: 0.0,
+            edge_change: 0.0,
+            max_edge_change: 0.0,
+            worst_after_mm: 0.0,
+        }
     }
 
     fn add(&mut self, meshes: Vec<TriMesh>, config: &RefineConfig) -> Result<()> {

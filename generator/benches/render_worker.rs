@@ -16,8 +16,8 @@ use anyhow::{bail, Context, Result};
 use nalgebra::Isometry3;
 use synthgen::assets::{HandAsset, HandSide};
 use synthgen::render::{
-    CameraFrame, CameraSetup, FrameRequest, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner, RenderPool,
-    RenderSettings, SceneSetup, SkinParams, Worker, WorldParams, DEFAULT_REPLY_TIMEOUT,
+    CameraFrame, CameraSetup, FrameRequest, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner, RenderPool, RenderSettings, SceneSetup,
+    SkinParams, Worker, WorldParams, DEFAULT_REPLY_TIMEOUT,
 };
 use synthgen::rig::blender::blender_camera;
 use synthgen::rig::{Camera, CameraSpec, IntrinsicsSpec, PoseSpec};
@@ -74,15 +74,7 @@ fn camera_for(hands: &[HandAsset; 2], size: [u32; 2]) -> Result<Camera> {
     Ok(CameraSpec {
         name: "bench".into(),
         model: "pinhole".into(),
-        intrinsics: IntrinsicsSpec {
-            fx: w,
-            fy: w,
-            cx: 0.5 * (w - 1.0),
-            cy: 0.5 * (h - 1.0),
-            width: size[0],
-            height: size[1],
-            fov_max_deg: None,
-        },
+        intrinsics: IntrinsicsSpec { fx: w, fy: w, cx: 0.5 * (w - 1.0), cy: 0.5 * (h - 1.0), width: size[0], height: size[1], fov_max_deg: None },
         // Columns: camera x = asset +x, camera y (down) = asset −y, camera z = asset −z.
         rig_from_camera: PoseSpec {
             rotation: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
@@ -100,10 +92,7 @@ fn frame(i: u64, hands: &[HandAsset; 2], camera: &Camera, hdri: &Path, dir: &Pat
     let world_from_camera: Isometry3<f64> = *camera.rig_from_camera();
     Ok(FrameRequest {
         frame_id: i,
-        positions: hands
-            .iter()
-            .map(|h| h.mesh.positions.iter().map(|p| [p[0] + offset[0], p[1] + offset[1], p[2]]).collect())
-            .collect(),
+        positions: hands.iter().map(|h| h.mesh.positions.iter().map(|p| [p[0] + offset[0], p[1] + offset[1], p[2]]).collect()).collect(),
         skins: vec![SkinParams::default(), SkinParams::default()],
         world: WorldParams::neutral(hdri.to_path_buf()),
         cameras: vec![CameraFrame {
@@ -138,8 +127,15 @@ fn main() -> Result<()> {
     let out = o.out.as_deref().unwrap_or(dir.path());
     println!(
         "Blender {}; {}×{} px, {} samples, adaptive {:?}, denoise {}, {} threads; hands {} + {} vertices",
-        info.version, o.size[0], o.size[1], o.samples, render.adaptive_threshold, render.denoise, threads,
-        hands[0].mesh.positions.len(), hands[1].mesh.positions.len()
+        info.version,
+        o.size[0],
+        o.size[1],
+        o.samples,
+        render.adaptive_threshold,
+        render.denoise,
+        threads,
+        hands[0].mesh.positions.len(),
+        hands[1].mesh.positions.len()
     );
     let pool_config = |frames_per_worker| PoolConfig {
         workers: 1,

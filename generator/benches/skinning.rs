@@ -23,5 +23,10 @@ fn main() {
         }
     }
     let per_frame = start.elapsed().as_secs_f64() / rounds as f64;
-    println!("skinning both hands (2 × {} vertices, shape applied): {:.1} µs per frame, {:.0} frames/s on one core", hands[0].mesh.positions.len(), per_frame * 1e6, 1.0 / per_frame);
+    println!(
+        "skinning both hands (2 × {} vertices, shape applied): {:.1} µs per frame, {:.0} frames/s on one core",
+        hands[0].mesh.positions.len(),
+        per_frame * 1e6,
+        1.0 / per_frame
+    );
 }

@@ -18,10 +18,10 @@ use rand::RngCore;
 
 use crate::dataset::DatasetPlan;
 use crate::labels::{FrameLabels, LabelGenerator};
+use crate::random::{stream, Tag};
 use crate::render::look::{skin_params, world_params};
 use crate::render::{CameraFrame, FrameRequest, OutputPaths, PoolEvent, RenderPool};
 use crate::rig::blender::blender_camera;
-use crate::random::{stream, Tag};
 use crate::rig::Rig;
 
 /// The dataset sample of a frame's labels alone (verts, joints, json).
@@ -57,7 +57,9 @@ impl PixelStage<'_> {
         let id = environment.hdri.as_deref().context("the scene has no environment map; rendering needs one (an HDRI id)")?;
         let hdri = self.hdris.get(id).with_context(|| format!("environment map `{id}` of the labels is not among the maps of this run"))?;
         let plate = match &labels.scene.plate {
-            Some(id) => Some(self.plates.get(id).with_context(|| format!("background plate `{id}` of the labels is not among the plates of this run"))?.clone()),
+            Some(id) => Some(
+                self.plates.get(id).with_context(|| format!("background plate `{id}` of the labels is not among the plates of this run"))?.clone(),
+            ),
             None => None,
         };
         let skin = skin_params(&labels.scene.skin, labels.scene.sleeve.as_ref());
@@ -100,7 +102,8 @@ impl PixelStage<'_> {
             let rgb_image = image::open(rgb).with_context(|| format!("reading the worker's image {}", rgb.display()))?.to_rgb8();
             let mask_image = image::open(mask).with_context(|| format!("reading the worker's mask {}", mask.display()))?.to_luma8();
             let depth_map = read_depth(depth)?;
-            for (what, got) in [("image", rgb_image.dimensions()), ("mask", mask_image.dimensions()), ("depth", (depth_map.width, depth_map.height))] {
+            for (what, got) in [("image", rgb_image.dimensions()), ("mask", mask_image.dimensions()), ("depth", (depth_map.width, depth_map.height))]
+            {
                 anyhow::ensure!(got == size, "camera {}: the worker's {what} is {}×{}, expected {}×{}", camera.name, got.0, got.1, size.0, size.1);
             }
             match self.image_format {

@@ -122,11 +122,7 @@ impl SceneParams {
     pub fn sample(config: &SceneConfig, seed: u64, sequence: u32) -> Self {
         let mut rng = stream(seed, Tag::Scene, &[u64::from(sequence)]);
         let hdri = (!config.hdris.is_empty()).then(|| config.hdris[rng.random_range(0..config.hdris.len())].clone());
-        let environment = Environment {
-            hdri,
-            rotation_deg: rng.random_range(0.0..360.0),
-            strength: rng.random_range(0.5f64.ln()..2f64.ln()).exp(),
-        };
+        let environment = Environment { hdri, rotation_deg: rng.random_range(0.0..360.0), strength: rng.random_range(0.5f64.ln()..2f64.ln()).exp() };
         let white_balance = WhiteBalance { temperature_k: rng.random_range(4000.0..8000.0), tint: rng.random_range(-0.1..0.1) };
         let mut skin = Skin {
             melanin: rng.random_range(0.0..1.0),

@@ -155,8 +155,8 @@ impl Arap {
                 }
             }
         }
-        let matrix = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &entries)
-            .map_err(|e| ArapError::NotPositiveDefinite(format!("{e:?}")))?;
+        let matrix =
+            SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &entries).map_err(|e| ArapError::NotPositiveDefinite(format!("{e:?}")))?;
         let llt = matrix.sp_cholesky(Side::Lower).map_err(|e| ArapError::NotPositiveDefinite(format!("{e:?}")))?;
 
         let mut rhs = Mat::<f64>::zeros(n, 3);

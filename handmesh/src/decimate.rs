@@ -8,7 +8,7 @@
 //! output vertex a point of the input surface's edge graph.
 
 use std::cmp::Ordering;
-use std::collections::{BinaryHeap, BTreeSet, HashMap};
+use std::collections::{BTreeSet, BinaryHeap, HashMap};
 
 use nalgebra::{Matrix4, Vector3, Vector4};
 use thiserror::Error;
@@ -152,7 +152,11 @@ impl State {
             let d = self.pos[b as usize] - pa;
             let qh = q * Vector4::new(pa.x, pa.y, pa.z, 1.0);
             let dqd = (q.fixed_view::<3, 3>(0, 0) * d).dot(&d);
-            if dqd > 1e-30 { (-(d.dot(&qh.xyz())) / dqd).clamp(0.0, 1.0) } else { 0.5 }
+            if dqd > 1e-30 {
+                (-(d.dot(&qh.xyz())) / dqd).clamp(0.0, 1.0)
+            } else {
+                0.5
+            }
         }))
     }
 
@@ -332,10 +336,7 @@ pub fn decimate(
                 });
             };
             let (a, b) = (c.a, c.b);
-            if !state.vertex_alive[a as usize]
-                || !state.vertex_alive[b as usize]
-                || (state.stamp[a as usize], state.stamp[b as usize]) != c.stamps
-            {
+            if !state.vertex_alive[a as usize] || !state.vertex_alive[b as usize] || (state.stamp[a as usize], state.stamp[b as usize]) != c.stamps {
                 continue;
             }
             let Some(t) = state.placement(a, b, boundary_phase) else { continue };

@@ -66,13 +66,8 @@ pub enum SolidError {
 /// Ray directions for point queries (normalised where used): five
 /// directions spread over the sphere, none along an axis or a diagonal, so that they do not line up with
 /// the axis-aligned grids and shapes that tests and voxelisation use.
-const POINT_RAYS: [[f64; 3]; 5] = [
-    [0.5317, 0.6204, 0.5766],
-    [-0.7103, 0.2183, 0.6693],
-    [0.1312, -0.8845, 0.4476],
-    [-0.3390, -0.4057, -0.8487],
-    [0.8203, -0.1148, -0.5604],
-];
+const POINT_RAYS: [[f64; 3]; 5] =
+    [[0.5317, 0.6204, 0.5766], [-0.7103, 0.2183, 0.6693], [0.1312, -0.8845, 0.4476], [-0.3390, -0.4057, -0.8487], [0.8203, -0.1148, -0.5604]];
 
 /// Half-angle (radians) of the cone of rays that [`Solid::vertex_winding`]
 /// casts around a vertex normal: wide enough that the rays are independent,
@@ -217,10 +212,7 @@ impl Solid {
 
     /// Axis-aligned bounds `(min, max)` of the closed surface.
     pub fn bounds(&self) -> (V3, V3) {
-        self.positions.iter().fold(
-            (V3::repeat(f64::INFINITY), V3::repeat(f64::NEG_INFINITY)),
-            |(lo, hi), p| (lo.inf(p), hi.sup(p)),
-        )
+        self.positions.iter().fold((V3::repeat(f64::INFINITY), V3::repeat(f64::NEG_INFINITY)), |(lo, hi), p| (lo.inf(p), hi.sup(p)))
     }
 
     /// Calls `hit(t, exit)` for every crossing of the ray `origin + t·dir`,
@@ -412,7 +404,6 @@ fn closest_point_on_triangle(p: V3, a: V3, b: V3, c: V3) -> V3 {
     a + ab * (vb * denom) + ac * (vc * denom)
 }
 
-
 /// Cells per side of a [`WindingGrid`].
 const CELLS: usize = 48;
 
@@ -534,7 +525,6 @@ impl WindingGrid {
         w
     }
 }
-
 
 #[cfg(test)]
 mod tests {

@@ -75,10 +75,7 @@ impl TriMesh {
 
     /// The same surface seen from the other side: every triangle reversed.
     pub fn flipped(&self) -> TriMesh {
-        TriMesh {
-            positions: self.positions.clone(),
-            triangles: self.triangles.iter().map(|&[a, b, c]| [a, c, b]).collect(),
-        }
+        TriMesh { positions: self.positions.clone(), triangles: self.triangles.iter().map(|&[a, b, c]| [a, c, b]).collect() }
     }
 }
 

@@ -54,16 +54,12 @@ impl CollisionMetrics {
     pub fn measure(meshes: &[TriMesh], voxel_sizes: &[f64]) -> Result<Self, CollisionError> {
         let solids = solids(meshes)?;
         let detection = Detection::run(&solids, true);
-        let volumes = |f: &dyn Fn(f64) -> f64| {
-            voxel_sizes.iter().map(|&s| VoxelVolume { voxel_cm: s * 1e2, volume_cm3: f(s) * 1e6 }).collect::<Vec<_>>()
-        };
+        let volumes =
+            |f: &dyn Fn(f64) -> f64| voxel_sizes.iter().map(|&s| VoxelVolume { voxel_cm: s * 1e2, volume_cm3: f(s) * 1e6 }).collect::<Vec<_>>();
         let meshes_out = solids
             .iter()
             .zip(&detection.self_penetrations)
-            .map(|(s, p)| SelfMetrics {
-                penetration: DepthSummary::of(p),
-                volumes: volumes(&|size| self_intersection_volume(s, size)),
-            })
+            .map(|(s, p)| SelfMetrics { penetration: DepthSummary::of(p), volumes: volumes(&|size| self_intersection_volume(s, size)) })
             .collect();
         let into = |a: usize, b: usize| {
             detection.into.iter().find(|(pair, _)| *pair == (a, b)).map_or(DepthSummary::default(), |(_, p)| DepthSummary::of(p))
@@ -135,11 +131,7 @@ fn write_volumes(f: &mut fmt::Formatter<'_>, volumes: &[VoxelVolume]) -> fmt::Re
 impl fmt::Display for CollisionMetrics {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         for (i, m) in self.meshes.iter().enumerate() {
-            write!(
-                f,
-                "mesh {i} self: {} penetrating vertices, max depth {:.3} mm",
-                m.penetration.penetrating_vertices, m.penetration.max_depth_mm
-            )?;
+            write!(f, "mesh {i} self: {} penetrating vertices, max depth {:.3} mm", m.penetration.penetrating_vertices, m.penetration.max_depth_mm)?;
             write_volumes(f, &m.volumes)?;
             writeln!(f)?;
         }

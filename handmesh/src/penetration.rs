@@ -69,8 +69,7 @@ pub const OFFSET_CHECK: f64 = 2e-5;
 /// crease folded to a sharp ridge), where rays from the vertex itself can
 /// pass under its own one-ring and count the exit through the next ring.
 pub fn self_penetrating(solid: &Solid, v: u32) -> bool {
-    solid.vertex_winding(v) >= 1
-        && solid.winding_number(solid.position(v) + OFFSET_CHECK * solid.vertex_normal(v)) >= 1
+    solid.vertex_winding(v) >= 1 && solid.winding_number(solid.position(v) + OFFSET_CHECK * solid.vertex_normal(v)) >= 1
 }
 
 /// The vertices of `solid`'s own mesh that penetrate its surface elsewhere.
@@ -80,8 +79,7 @@ pub fn self_penetrations(solid: &Solid) -> Vec<Penetration> {
         .filter_map(|v| {
             // Every closed surface has triangles facing any way, so the
             // fallback (anything outside the one-ring) is for degenerate meshes.
-            let hit = disagreeing_nearest(solid, v, solid)
-                .or_else(|| solid.nearest(solid.position(v), |t| !solid.triangle_has_vertex(t, v)))?;
+            let hit = disagreeing_nearest(solid, v, solid).or_else(|| solid.nearest(solid.position(v), |t| !solid.triangle_has_vertex(t, v)))?;
             Some(Penetration { vertex: v, depth: hit.distance, target: hit.point })
         })
         .collect()
@@ -123,10 +121,7 @@ pub struct DepthSummary {
 
 impl DepthSummary {
     pub fn of(penetrations: &[Penetration]) -> Self {
-        Self {
-            penetrating_vertices: penetrations.len(),
-            max_depth_mm: penetrations.iter().map(|p| p.depth * 1e3).fold(0.0, f64::max),
-        }
+        Self { penetrating_vertices: penetrations.len(), max_depth_mm: penetrations.iter().map(|p| p.depth * 1e3).fold(0.0, f64::max) }
     }
 }
 
@@ -158,11 +153,7 @@ impl CollisionError {
 
 /// Builds the [`Solid`] of every mesh, naming the mesh that fails.
 pub fn solids(meshes: &[TriMesh]) -> Result<Vec<Solid>, CollisionError> {
-    meshes
-        .iter()
-        .enumerate()
-        .map(|(index, m)| Solid::new(m).map_err(|source| CollisionError::Mesh { index, source }))
-        .collect()
+    meshes.iter().enumerate().map(|(index, m)| Solid::new(m).map_err(|source| CollisionError::Mesh { index, source })).collect()
 }
 
 /// Every penetration among a set of solids.
@@ -177,8 +168,7 @@ pub struct Detection {
 impl Detection {
     /// Runs the self test (when `self_collisions`) and every pairwise test.
     pub fn run(solids: &[Solid], self_collisions: bool) -> Self {
-        let self_penetrations =
-            solids.iter().map(|s| if self_collisions { self_penetrations(s) } else { Vec::new() }).collect();
+        let self_penetrations = solids.iter().map(|s| if self_collisions { self_penetrations(s) } else { Vec::new() }).collect();
         let mut into = Vec::new();
         for a in 0..solids.len() {
             for b in (0..solids.len()).filter(|&b| b != a) {
@@ -199,7 +189,13 @@ impl Detection {
         let own = self.self_penetrations.get(m).into_iter().flatten();
         let others = self.into.iter().filter(|((a, _), _)| *a == m).flat_map(|(_, p)| p);
         for p in own.chain(others) {
-            best.entry(p.vertex).and_modify(|q| if p.depth > q.depth { *q = *p }).or_insert(*p);
+            best.entry(p.vertex)
+                .and_modify(|q| {
+                    if p.depth > q.depth {
+                        *q = *p
+                    }
+                })
+                .or_insert(*p);
         }
         best.into_values().collect()
     }

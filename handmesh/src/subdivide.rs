@@ -51,8 +51,7 @@ pub fn catmull_clark(input: &QuadMesh) -> Subdivided {
             edge_faces.entry(edge_key(q[k], q[(k + 1) % 4])).or_default().push(f);
         }
     }
-    let edge_index: HashMap<(u32, u32), u32> =
-        edge_faces.keys().enumerate().map(|(i, &e)| (e, (n + i) as u32)).collect();
+    let edge_index: HashMap<(u32, u32), u32> = edge_faces.keys().enumerate().map(|(i, &e)| (e, (n + i) as u32)).collect();
     let face_base = n + edge_faces.len();
 
     let face_stencils: Vec<Stencil> = input.quads.iter().map(|q| q.iter().map(|&v| (v, 0.25)).collect()).collect();
@@ -106,10 +105,7 @@ pub fn catmull_clark(input: &QuadMesh) -> Subdivided {
         stencils[face_base + f] = s;
     }
 
-    let positions = stencils
-        .iter()
-        .map(|s| s.iter().fold(Vector3::zeros(), |p, &(i, c)| p + input.positions[i as usize] * c))
-        .collect();
+    let positions = stencils.iter().map(|s| s.iter().fold(Vector3::zeros(), |p, &(i, c)| p + input.positions[i as usize] * c)).collect();
     let mut quads = Vec::with_capacity(input.quads.len() * 4);
     let mut corner_uvs = Vec::with_capacity(input.quads.len() * 4);
     for (f, q) in input.quads.iter().enumerate() {

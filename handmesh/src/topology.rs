@@ -159,10 +159,7 @@ mod tests {
 
     /// A unit square split into two triangles, counter-clockwise seen from +z.
     fn square() -> TriMesh {
-        TriMesh::new(
-            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]],
-            vec![[0, 1, 2], [0, 2, 3]],
-        )
+        TriMesh::new(vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]], vec![[0, 1, 2], [0, 2, 3]])
     }
 
     #[test]

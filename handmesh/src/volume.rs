@@ -115,9 +115,7 @@ impl VoxelGrid {
 /// from voxels of side `size` (m).
 pub fn self_intersection_volume(solid: &Solid, size: f64) -> f64 {
     let (lo, hi) = solid.bounds();
-    VoxelGrid::covering(lo, hi, size).map_or(0.0, |grid| {
-        grid.winding_field(solid).iter().filter(|&&w| w >= 2).count() as f64 * grid.voxel_volume()
-    })
+    VoxelGrid::covering(lo, hi, size).map_or(0.0, |grid| grid.winding_field(solid).iter().filter(|&&w| w >= 2).count() as f64 * grid.voxel_volume())
 }
 
 /// Volume (m³) inside both `a` and `b`, from voxels of side `size` (m).

@@ -41,10 +41,14 @@ fn main() {
         cameras: Cameras {
             rotation: Tensor::from_data(TensorData::new(eye, [b, n, 3, 3]), &device),
             translation: Tensor::zeros([b, n, 3], &device),
-            intrinsics: Tensor::from_data(TensorData::new((0..b * n).flat_map(|_| [64.0f32, 64.0, 32.0, 32.0]).collect::<Vec<_>>(), [b, n, 4]), &device),
+            intrinsics: Tensor::from_data(
+                TensorData::new((0..b * n).flat_map(|_| [64.0f32, 64.0, 32.0, 32.0]).collect::<Vec<_>>(), [b, n, 4]),
+                &device,
+            ),
         },
     };
-    let mut trainer = Trainer::new(config, set.clone(), LabelModels { mean_mesh: MeanMesh::of_templates(&set), joints: None, pca: None }, &device).expect("model");
+    let mut trainer =
+        Trainer::new(config, set.clone(), LabelModels { mean_mesh: MeanMesh::of_templates(&set), joints: None, pca: None }, &device).expect("model");
     trainer.step(&batch);
     let steps = 10;
     let start = Instant::now();

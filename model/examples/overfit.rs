@@ -80,7 +80,10 @@ fn main() {
             started.elapsed().as_secs_f64()
         );
     };
-    report(&trainer, &StepMetrics { step: 0, loss: f32::NAN, vertices: f32::NAN, reprojection: f32::NAN, edge: f32::NAN, seconds: 0.0, learning_rate: 0.0 });
+    report(
+        &trainer,
+        &StepMetrics { step: 0, loss: f32::NAN, vertices: f32::NAN, reprojection: f32::NAN, edge: f32::NAN, seconds: 0.0, learning_rate: 0.0 },
+    );
     // Epochs of the examples in a new order each, as the training loader reads them.
     let mut order: Vec<usize> = Vec::new();
     while trainer.step < args.steps {

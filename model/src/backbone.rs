@@ -37,7 +37,11 @@ impl ResNetDepth {
 
     /// Channels of the output feature map (512 for basic blocks, 2048 for bottlenecks).
     pub fn out_channels(self) -> usize {
-        if self.bottleneck() { 2048 } else { 512 }
+        if self.bottleneck() {
+            2048
+        } else {
+            512
+        }
     }
 }
 
@@ -143,10 +147,7 @@ impl ResNet {
             conv1: conv(3, 64, 7, 2, device),
             bn1: Norm::new(norm, 64, device),
             relu: Relu::new(),
-            maxpool: MaxPool2dConfig::new([3, 3])
-                .with_strides([2, 2])
-                .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
-                .init(),
+            maxpool: MaxPool2dConfig::new([3, 3]).with_strides([2, 2]).with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1)).init(),
             layer1,
             layer2,
             layer3,

@@ -8,8 +8,8 @@ use serde::{Deserialize, Serialize};
 use crate::backbone::{ResNet, ResNetDepth};
 use crate::decoder::VertexLinear;
 use crate::label_models::MeanMesh;
-use crate::norm::NormKind;
 use crate::model::{base_mesh, check_templates, fold_views, TokenTemplate};
+use crate::norm::NormKind;
 use crate::summary::parameter_count;
 use crate::template::{TemplateConfig, TemplateSet};
 use crate::transformer::{zeroed, Encoder, EncoderConfig};
@@ -283,12 +283,7 @@ pub struct ParametricConfig {
 
 impl Default for ParametricConfig {
     fn default() -> Self {
-        Self {
-            backbone: ResNetDepth::ResNet50,
-            template: TemplateConfig::default(),
-            hidden: vec![1024, 512],
-            components: 200,
-        }
+        Self { backbone: ResNetDepth::ResNet50, template: TemplateConfig::default(), hidden: vec![1024, 512], components: 200 }
     }
 }
 

@@ -273,7 +273,10 @@ impl Example {
         };
         for (c, camera) in labels.cameras.iter().enumerate() {
             if camera.distortion != "pinhole" {
-                return Err(sample_error(sample, format!("camera {c} is {}: the reprojection loss projects pinhole cameras only", camera.distortion)));
+                return Err(sample_error(
+                    sample,
+                    format!("camera {c} is {}: the reprojection loss projects pinhole cameras only", camera.distortion),
+                ));
             }
             let k = &camera.k;
             let rgb = sample.rgb(c as u8)?;

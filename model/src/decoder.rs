@@ -36,16 +36,8 @@ impl ChebyshevConv {
     pub fn new(laplacian: Tensor<2>, order: usize, features: usize) -> Self {
         let device = laplacian.device();
         let eye = Tensor::<2>::eye(features, &device).unsqueeze_dim::<3>(0);
-        let weight = if order > 1 {
-            Tensor::cat(vec![eye, Tensor::zeros([order - 1, features, features], &device)], 0)
-        } else {
-            eye
-        };
-        Self {
-            weight: Param::from_tensor(weight),
-            bias: Param::from_tensor(Tensor::zeros([features], &device)),
-            laplacian,
-        }
+        let weight = if order > 1 { Tensor::cat(vec![eye, Tensor::zeros([order - 1, features, features], &device)], 0) } else { eye };
+        Self { weight: Param::from_tensor(weight), bias: Param::from_tensor(Tensor::zeros([features], &device)), laplacian }
     }
 
     /// # Shapes
@@ -89,15 +81,9 @@ impl LevelFilter {
         match (&level.operator, filter) {
             (FilterOperator::Chebyshev { .. }, SpectralFilter::Chebyshev { order }) => {
                 let l = level.rescaled_laplacian().expect("Chebyshev level has a Laplacian");
-                Some(LevelFilter::Chebyshev(ChebyshevConv::new(
-                    Tensor::from_data(TensorData::new(l, [n, n]), device),
-                    *order,
-                    features,
-                )))
+                Some(LevelFilter::Chebyshev(ChebyshevConv::new(Tensor::from_data(TensorData::new(l, [n, n]), device), *order, features)))
             }
-            (FilterOperator::Dense { matrix }, _) => {
-                Some(LevelFilter::Fixed(Tensor::from_data(TensorData::new(matrix.clone(), [n, n]), device)))
-            }
+            (FilterOperator::Dense { matrix }, _) => Some(LevelFilter::Fixed(Tensor::from_data(TensorData::new(matrix.clone(), [n, n]), device))),
             _ => None,
         }
     }
@@ -165,8 +151,7 @@ impl SpectralDecoder {
     /// mesh) and training learns corrections, not the mesh structure itself.
     pub fn new(hand: &HandTemplate, filter: &SpectralFilter, features: usize, device: &Device) -> Self {
         let stages = hand.stage_positions();
-        let mut upsample: Vec<VertexLinear> =
-            stages.windows(2).map(|pair| VertexLinear::interpolating(&pair[0], &pair[1], device)).collect();
+        let mut upsample: Vec<VertexLinear> = stages.windows(2).map(|pair| VertexLinear::interpolating(&pair[0], &pair[1], device)).collect();
         let output = upsample.pop().expect("the token template and the full mesh are stages");
         let filters = hand.levels.iter().map(|level| LevelFilter::new(level, filter, features, device)).collect();
         Self { upsample, filters, output }

@@ -52,11 +52,7 @@ pub struct UpBlock {
 impl UpBlock {
     fn new(cin: usize, cout: usize, norm: NormKind, device: &Device) -> Self {
         Self {
-            up: Interpolate2dConfig::new()
-                .with_scale_factor(Some([2.0, 2.0]))
-                .with_mode(InterpolateMode::Linear)
-                .with_align_corners(false)
-                .init(),
+            up: Interpolate2dConfig::new().with_scale_factor(Some([2.0, 2.0])).with_mode(InterpolateMode::Linear).with_align_corners(false).init(),
             conv: Conv2dConfig::new([cin, cout], [3, 3]).init(device),
             bn: Norm::new(norm, cout, device),
             relu: Relu::new(),
@@ -157,7 +153,13 @@ mod tests {
         let fusion = SoftAttentionFusion::new(&FusionConfig::default(), 2048, 7, NormKind::Batch, &device);
         // Two branches of (3×3 2048→256 + BN, 3×3 256→256 + BN) and a 1×1 256→7.
         assert_eq!(crate::summary::parameter_count(&fusion), 10_621_703);
-        let small = SoftAttentionFusion::new(&FusionConfig { channels: 8, separate_mask_branch: false, image_position: true }, 16, 3, NormKind::Group, &device);
+        let small = SoftAttentionFusion::new(
+            &FusionConfig { channels: 8, separate_mask_branch: false, image_position: true },
+            16,
+            3,
+            NormKind::Group,
+            &device,
+        );
         let (regions, mask) = small.forward(Tensor::random([4, 16, 7, 7], burn::tensor::Distribution::Default, &device), 2);
         assert_eq!(regions.dims(), [2, 3, 8 + 2], "C features and the image position");
         assert_eq!(mask.dims(), [2, 2, 3, 22 * 22]);

@@ -114,9 +114,8 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let base: Vec<[f32; 3]> = (0..NEIGHBOURS).map(|_| [rng.random::<f32>(), rng.random::<f32>(), rng.random::<f32>()]).collect();
         let joint_of = |v: &[[f32; 3]]| -> [f32; 3] { std::array::from_fn(|k| 0.25 * v[3][k] + 0.75 * v[7][k]) };
-        let meshes: Vec<Vec<[f32; 3]>> = (0..20)
-            .map(|_| base.iter().map(|p| std::array::from_fn(|k| p[k] + 0.2 * (rng.random::<f32>() - 0.5))).collect())
-            .collect();
+        let meshes: Vec<Vec<[f32; 3]>> =
+            (0..20).map(|_| base.iter().map(|p| std::array::from_fn(|k| p[k] + 0.2 * (rng.random::<f32>() - 0.5))).collect()).collect();
         let joints: Vec<Vec<[f32; 3]>> = meshes.iter().map(|m| vec![joint_of(m)]).collect();
         let labels: Vec<HandLabels> = meshes.iter().zip(&joints).map(|(v, j)| HandLabels { vertices: v, joints: j }).collect();
         let regressor = JointRegressor::fit([&labels, &labels]).unwrap();

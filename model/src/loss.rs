@@ -31,8 +31,8 @@ impl Cameras {
     pub fn project(&self, points: Tensor<3>) -> Tensor<4> {
         let [b, n, _] = self.translation.dims();
         let p = points.dims()[1];
-        let cam = points.unsqueeze_dim::<4>(1).repeat_dim(1, n).matmul(self.rotation.clone().swap_dims(2, 3))
-            + self.translation.clone().unsqueeze_dim(2); // [B, N, P, 3]
+        let cam =
+            points.unsqueeze_dim::<4>(1).repeat_dim(1, n).matmul(self.rotation.clone().swap_dims(2, 3)) + self.translation.clone().unsqueeze_dim(2); // [B, N, P, 3]
         let xy = cam.clone().slice([0..b, 0..n, 0..p, 0..2]);
         let z = cam.slice([0..b, 0..n, 0..p, 2..3]).clamp_min(MIN_DEPTH);
         let f = self.intrinsics.clone().slice([0..b, 0..n, 0..2]).unsqueeze_dim(2); // [B, N, 1, 2]
@@ -163,13 +163,9 @@ pub fn losses(predicted: Tensor<3>, batch: &Batch, scored: &ScoredMesh, weights:
     let (predicted, target) = (scored.vertices_of(predicted), scored.vertices_of(batch.vertices.clone()));
     let vertices = (predicted.clone() - target.clone()).abs().mean().reshape([1]);
     let focal = batch.cameras.focal();
-    let reprojection = ((batch.cameras.project(predicted) - batch.cameras.project(target)) / focal)
-        .abs()
-        .mean()
-        .reshape([1]);
-    let total = vertices.clone().mul_scalar(weights.vertices)
-        + reprojection.clone().mul_scalar(weights.reprojection)
-        + edge.clone().mul_scalar(weights.edge);
+    let reprojection = ((batch.cameras.project(predicted) - batch.cameras.project(target)) / focal).abs().mean().reshape([1]);
+    let total =
+        vertices.clone().mul_scalar(weights.vertices) + reprojection.clone().mul_scalar(weights.reprojection) + edge.clone().mul_scalar(weights.edge);
     Losses { total, vertices, reprojection, edge }
 }
 

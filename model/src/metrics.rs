@@ -189,8 +189,7 @@ impl PlausibilitySums {
     pub fn add(&mut self, metrics: &CollisionMetrics) {
         let s = &mut self.sums;
         s.self_max_penetration_mm += metrics.meshes.iter().map(|m| m.penetration.max_depth_mm).fold(0.0, f64::max);
-        s.hand_hand_max_penetration_mm +=
-            metrics.pairs.iter().flat_map(|p| [p.a_in_b.max_depth_mm, p.b_in_a.max_depth_mm]).fold(0.0, f64::max);
+        s.hand_hand_max_penetration_mm += metrics.pairs.iter().flat_map(|p| [p.a_in_b.max_depth_mm, p.b_in_a.max_depth_mm]).fold(0.0, f64::max);
         s.worst_max_penetration_mm = s.worst_max_penetration_mm.max(metrics.max_depth_mm());
         let volumes = metrics.meshes.iter().map(|m| &m.volumes).chain(metrics.pairs.iter().map(|p| &p.volumes));
         for list in volumes {

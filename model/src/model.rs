@@ -10,8 +10,8 @@ use crate::fusion::{FusionConfig, SoftAttentionFusion};
 use crate::label_models::{LabelModels, MeanMesh};
 use crate::norm::NormKind;
 use crate::template::{TemplateConfig, TemplateSet};
-use crate::transformer::{Encoder, EncoderConfig};
 use crate::train::Freeze;
+use crate::transformer::{Encoder, EncoderConfig};
 use crate::ModelError;
 
 /// Settings of the Spectral Graphormer.
@@ -50,11 +50,7 @@ impl GraphormerConfig {
     /// transformer hidden widths 384/192/96 with 3 heads. Nothing in the paper confirms it;
     /// it is offered so that the totals can be compared like for like.
     pub fn paper_totals() -> Self {
-        Self {
-            encoder: EncoderConfig::with_widths(&[384, 192, 96], &[3, 3, 3], &[130, 65, 3], 4),
-            shared_decoder: true,
-            ..Self::default()
-        }
+        Self { encoder: EncoderConfig::with_widths(&[384, 192, 96], &[3, 3, 3], &[130, 65, 3], 4), shared_decoder: true, ..Self::default() }
     }
 }
 
@@ -296,9 +292,7 @@ impl HandNet {
     /// output starts from, and for the parametric baseline its PCA ([`PcaModel::fit`]).
     pub fn new(config: &ModelConfig, templates: &TemplateSet, labels: &LabelModels, device: &Device) -> Result<Self, ModelError> {
         Ok(match config {
-            ModelConfig::SpectralGraphormer(c) => {
-                HandNet::SpectralGraphormer(SpectralGraphormer::new(c, templates, &labels.mean_mesh, device)?)
-            }
+            ModelConfig::SpectralGraphormer(c) => HandNet::SpectralGraphormer(SpectralGraphormer::new(c, templates, &labels.mean_mesh, device)?),
             ModelConfig::Metro(c) => HandNet::Metro(Metro::new(c, templates, &labels.mean_mesh, device)?),
             ModelConfig::Parametric(c) => {
                 let pca = labels.pca.as_ref().ok_or(ModelError::MissingPca)?;

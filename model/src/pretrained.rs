@@ -81,7 +81,9 @@ pub fn load_torchvision(backbone: &mut ResNet, path: &Path) -> Result<usize, Pre
     let result = match extension {
         "pth" | "pt" => {
             let store = REMAP.iter().fold(PytorchStore::from_file(path), |s, (from, to)| s.with_key_remapping(*from, *to));
-            backbone.load_from(&mut store.allow_partial(true).validate(false)).map_err(|e| PretrainedError::Read { path: path.into(), source: e.into() })?
+            backbone
+                .load_from(&mut store.allow_partial(true).validate(false))
+                .map_err(|e| PretrainedError::Read { path: path.into(), source: e.into() })?
         }
         "safetensors" => {
             let store = REMAP.iter().fold(SafetensorsStore::from_file(path), |s, (from, to)| s.with_key_remapping(*from, *to));
@@ -103,7 +105,11 @@ fn check(result: &ApplyResult) -> Result<(), Vec<String>> {
     let mut problems: Vec<String> = result.errors.iter().map(|e| e.to_string()).collect();
     problems.extend(result.missing.iter().map(|(key, _)| format!("backbone parameter {key} is not in the file")));
     problems.extend(result.unused.iter().filter(|k| !ignored(k)).map(|key| format!("file key {key} has no place in the backbone")));
-    if problems.is_empty() { Ok(()) } else { Err(problems) }
+    if problems.is_empty() {
+        Ok(())
+    } else {
+        Err(problems)
+    }
 }
 
 #[cfg(test)]
@@ -141,7 +147,9 @@ mod tests {
         let source = ResNet::new(ResNetDepth::ResNet18, crate::norm::NormKind::Batch, &device);
         torchvision_file(&source, &path);
         let names = keys(&path);
-        for key in ["conv1.weight", "bn1.weight", "bn1.running_var", "layer1.1.conv2.weight", "layer2.0.downsample.0.weight", "layer4.0.downsample.1.bias"] {
+        for key in
+            ["conv1.weight", "bn1.weight", "bn1.running_var", "layer1.1.conv2.weight", "layer2.0.downsample.0.weight", "layer4.0.downsample.1.bias"]
+        {
             assert!(names.iter().any(|k| k == key), "{key} not in {names:?}");
         }
         assert!(!names.iter().any(|k| k.contains("gamma") || k.contains("downsample.conv")), "{names:?}");

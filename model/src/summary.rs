@@ -87,7 +87,11 @@ impl Summary {
             }
             HandNet::Metro(m) => (
                 "metro",
-                vec![part("backbone", m.backbone_params()), part("transformer + xyz head", m.encoder_params()), part("FC upsampling", m.upsample_params())],
+                vec![
+                    part("backbone", m.backbone_params()),
+                    part("transformer + xyz head", m.encoder_params()),
+                    part("FC upsampling", m.upsample_params()),
+                ],
                 116_100_000,
                 "METRO's hand setting (hidden 1024/256/64) with 804 tokens of 2051 and FC \
                  upsampling 804→1624→4023→8046 read literally; the paper's 116.1M implies a \

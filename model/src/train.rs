@@ -14,11 +14,11 @@ use serde::{Deserialize, Serialize};
 use handmesh::{refine, RefineConfig, TriMesh};
 use rayon::prelude::*;
 
+use crate::backbone::ResNetDepth;
 use crate::data::{batch, Example};
 use crate::label_models::LabelModels;
 use crate::loss::{losses, Batch, LossWeights, ScoredMesh};
 use crate::metrics::{host_points, EvalReport, MetricSums, PlausibilitySums, RefinedReport, FRAME};
-use crate::backbone::ResNetDepth;
 use crate::model::{GraphormerConfig, HandNet, ModelConfig};
 use crate::template::TemplateSet;
 use crate::transformer::EncoderConfig;
@@ -293,10 +293,7 @@ impl Trainer {
             }
         }
         let model_path = dir.join(RunFiles::MODEL);
-        self.model
-            .valid()
-            .save_file(&model_path)
-            .map_err(|e| ModelError::Record { path: model_path, source: e.into() })?;
+        self.model.valid().save_file(&model_path).map_err(|e| ModelError::Record { path: model_path, source: e.into() })?;
         let optim_path = dir.join(RunFiles::OPTIMIZER);
         self.optimizer.save(&optim_path).map_err(|e| ModelError::Record { path: optim_path, source: e.into() })?;
         write_json(&state, &TrainState { step: self.step, format: RUN_FORMAT })?;
@@ -323,10 +320,7 @@ impl Trainer {
         let mut trainer = Self::new(config, templates, read_label_models(dir)?, device)?;
         trainer.model = load_weights(trainer.model, dir)?;
         let optim_path = dir.join(RunFiles::OPTIMIZER);
-        trainer.optimizer = trainer
-            .optimizer
-            .load(&optim_path)
-            .map_err(|e| ModelError::Record { path: optim_path, source: e.into() })?;
+        trainer.optimizer = trainer.optimizer.load(&optim_path).map_err(|e| ModelError::Record { path: optim_path, source: e.into() })?;
         trainer.step = state.step;
         trainer.saved = Some((dir.to_path_buf(), state.step));
         Ok(trainer)
@@ -352,7 +346,11 @@ impl Trainer {
 
 fn read_optional<T: for<'de> Deserialize<'de>>(dir: &Path, name: &str) -> Result<Option<T>, ModelError> {
     let path = dir.join(name);
-    if path.exists() { read_json(&path).map(Some) } else { Ok(None) }
+    if path.exists() {
+        read_json(&path).map(Some)
+    } else {
+        Ok(None)
+    }
 }
 
 fn read_label_models(dir: &Path) -> Result<LabelModels, ModelError> {
@@ -439,10 +437,8 @@ pub fn evaluate(
         }
         if let Some(config) = refine_config {
             let started = std::time::Instant::now();
-            let outcomes: Vec<_> = predicted
-                .into_par_iter()
-                .map(|hands| refine_prediction(&run.templates, hands, config))
-                .collect::<Result<_, ModelError>>()?;
+            let outcomes: Vec<_> =
+                predicted.into_par_iter().map(|hands| refine_prediction(&run.templates, hands, config)).collect::<Result<_, ModelError>>()?;
             refine_seconds += started.elapsed().as_secs_f64();
             for (outcome, example) in outcomes.iter().zip(&examples) {
                 match outcome {
@@ -486,9 +482,7 @@ pub fn refine_prediction(
     hands: [Vec<[f32; 3]>; 2],
     config: &RefineConfig,
 ) -> Result<Option<([Vec<[f32; 3]>; 2], handmesh::RefineReport)>, ModelError> {
-    let diagonal = |mesh: &TriMesh| {
-        mesh.bounding_box().map_or(0.0, |(lo, hi)| (0..3).map(|k| f64::from(hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt())
-    };
+    let diagonal = |mesh: &TriMesh| mesh.bounding_box().map_or(0.0, |(lo, hi)| (0..3).map(|k| f64::from(hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt());
     let mut meshes = templates.meshes(hands);
     let template = templates.meshes([0, 1].map(|h| templates.hands[h].positions.clone()));
     if (0..2).any(|h| diagonal(&meshes[h]) > REFINE_MAX_SIZE_RATIO * diagonal(&template[h])) {
@@ -510,9 +504,7 @@ pub fn read_metrics(dir: &Path) -> Result<Vec<StepMetrics>, ModelError> {
     text.lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| {
-            serde_json::from_str(l).map_err(|source| ModelError::Json { path: path.clone(), line: Some(i + 1), source })
-        })
+        .map(|(i, l)| serde_json::from_str(l).map_err(|source| ModelError::Json { path: path.clone(), line: Some(i + 1), source }))
         .collect()
 }
 

@@ -5,8 +5,8 @@
 //! `TransformerEncoder` with `norm_first = false`, GELU, feed-forward 4 × hidden), and maps to
 //! the next width with a linear head plus a linear residual of its input.
 
-use burn::nn::transformer::{TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput};
 use burn::module::Param;
+use burn::nn::transformer::{TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput};
 use burn::nn::{Dropout, DropoutConfig, Embedding, EmbeddingConfig, Linear, LinearConfig};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -36,12 +36,7 @@ impl EncoderConfig {
     /// Blocks with hidden widths `hidden` and output widths `outs`, `layers` each.
     pub fn with_widths(hidden: &[usize], heads: &[usize], outs: &[usize], layers: usize) -> Self {
         Self {
-            blocks: hidden
-                .iter()
-                .zip(heads)
-                .zip(outs)
-                .map(|((&hidden, &heads), &out)| BlockConfig { out, hidden, heads, layers })
-                .collect(),
+            blocks: hidden.iter().zip(heads).zip(outs).map(|((&hidden, &heads), &out)| BlockConfig { out, hidden, heads, layers }).collect(),
             dropout: 0.1,
         }
     }

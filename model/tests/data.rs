@@ -94,7 +94,13 @@ fn a_batch_holds_resized_normalised_views_and_rescaled_cameras() {
     }
     // The marked vertex: at (50·(0.05−0.03)/0.4 + 32, 50·(−0.02)/0.4 + 24) = (34.5, 21.5) in the
     // 64×48 image of camera 0, so (17.25, 14.333…) in the 32×32 one.
-    let projected: Vec<f32> = batch.cameras.project(batch.vertices.clone()).slice([0..1, 0..1, VERTS_PER_HAND + 7..VERTS_PER_HAND + 8, 0..2]).into_data().try_into_vec::<f32>().unwrap();
+    let projected: Vec<f32> = batch
+        .cameras
+        .project(batch.vertices.clone())
+        .slice([0..1, 0..1, VERTS_PER_HAND + 7..VERTS_PER_HAND + 8, 0..2])
+        .into_data()
+        .try_into_vec::<f32>()
+        .unwrap();
     assert!((projected[0] - 17.25).abs() < 1e-4 && (projected[1] - 21.5 * 32.0 / 48.0).abs() < 1e-4, "{projected:?}");
 }
 
@@ -130,10 +136,7 @@ fn fisheye_cameras_and_missing_splits_are_refused_by_name() {
 
 /// `(sequence, frame)` of every example of every batch of an epoch.
 fn epoch_order(loader: &Loader, epoch: u64) -> Vec<Vec<(u32, u32)>> {
-    loader
-        .epoch(epoch)
-        .map(|b| b.unwrap().iter().map(|e| (e.vertices[0] as u32, e.vertices[1] as u32)).collect())
-        .collect()
+    loader.epoch(epoch).map(|b| b.unwrap().iter().map(|e| (e.vertices[0] as u32, e.vertices[1] as u32)).collect()).collect()
 }
 
 #[test]

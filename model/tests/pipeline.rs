@@ -2,8 +2,8 @@
 //! training on one fixed batch, checkpoint round trips.
 
 use burn::prelude::*;
-use synthgen_model::baselines::{MetroConfig, ParametricConfig, PcaModel};
 use synthgen_model::backbone::ResNetDepth;
+use synthgen_model::baselines::{MetroConfig, ParametricConfig, PcaModel};
 use synthgen_model::fusion::FusionConfig;
 use synthgen_model::label_models::{LabelModels, MeanMesh};
 use synthgen_model::loss::{Batch, Cameras};
@@ -73,9 +73,7 @@ fn labels(set: &TemplateSet, pca: Option<PcaModel>) -> LabelModels {
 
 fn pca(set: &TemplateSet, count: usize) -> PcaModel {
     let meshes: Vec<Vec<f32>> = (0..count + 2)
-        .map(|i| {
-            set.hands[1].positions.iter().flat_map(|p| [p[0], p[1] * (1.0 + 0.05 * i as f32), p[2] + 0.4 + 0.01 * i as f32]).collect()
-        })
+        .map(|i| set.hands[1].positions.iter().flat_map(|p| [p[0], p[1] * (1.0 + 0.05 * i as f32), p[2] + 0.4 + 0.01 * i as f32]).collect())
         .collect();
     PcaModel::fit(&meshes, count).unwrap()
 }
@@ -129,11 +127,8 @@ fn training_on_a_fixed_batch_drives_the_loss_down_tenfold() {
     let device = Device::default();
     let set = templates(SpectralFilter::default());
     let b = batch(&set, &device);
-    let config = TrainConfig {
-        model: ModelConfig::SpectralGraphormer(graphormer(SpectralFilter::default())),
-        learning_rate: 1e-3,
-        ..Default::default()
-    };
+    let config =
+        TrainConfig { model: ModelConfig::SpectralGraphormer(graphormer(SpectralFilter::default())), learning_rate: 1e-3, ..Default::default() };
     let mut trainer = Trainer::new(config, set.clone(), labels(&set, None), &device).unwrap();
     let first = trainer.step(&b).loss;
     let mut best = first;

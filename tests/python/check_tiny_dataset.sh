@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The Python reader check: reads a dataset with the PyPI `webdataset` package
 # (tests/python/read_webdataset.py). Without an argument it writes the tiny dataset of
-# dataset_spec's example first; generator/tests/python_reader.rs passes a dataset that
+# dataset_spec's example first; generator/tests/it/python_reader.rs passes a dataset that
 # `synthgen render` made.
 #
 #   bash tests/python/check_tiny_dataset.sh [DATASET_DIR]

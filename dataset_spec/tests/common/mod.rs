@@ -8,8 +8,8 @@
 use std::path::Path;
 
 use dataset_spec::{
-    Counts, DatasetManifest, DepthMap, GeneratorInfo, HandPoints, Member, RgbFormat, Sample, SampleKey, ShardIndex,
-    ShardInfo, ShardWriter, Templates, JOINTS_PER_HAND, VERTS_PER_HAND,
+    Counts, DatasetManifest, DepthMap, GeneratorInfo, HandPoints, Member, RgbFormat, Sample, SampleKey, ShardIndex, ShardInfo, ShardWriter,
+    Templates, JOINTS_PER_HAND, VERTS_PER_HAND,
 };
 use image::{GrayImage, Luma, Rgb, RgbImage};
 
@@ -77,9 +77,7 @@ pub fn sample_with_noise(key: SampleKey, layout: Layout, noise_bits: u32) -> Sam
             Rgb([(x * 255 / width) as u8 ^ n, (y * 255 / height) as u8 ^ n, (key.frame() as u8).wrapping_add(camera)])
         });
         sample.set_rgb(camera, layout.format, &rgb).unwrap();
-        let metres = (0..width * height)
-            .map(|i| if i % width < width / 10 { 0.0 } else { 0.3 + 0.0001 * i as f32 + 0.01 * camera as f32 })
-            .collect();
+        let metres = (0..width * height).map(|i| if i % width < width / 10 { 0.0 } else { 0.3 + 0.0001 * i as f32 + 0.01 * camera as f32 }).collect();
         sample.set_depth(camera, &DepthMap { width, height, metres }).unwrap();
         let mask = GrayImage::from_fn(width, height, |x, _| Luma([(3 * x / width) as u8 % 3]));
         sample.set_mask(camera, &mask).unwrap();
@@ -109,11 +107,7 @@ pub fn write_shard(root: &Path, sequence: u32, frames: u32, layout: Layout) -> S
 
 pub fn templates() -> Templates {
     let key = key(0, 0);
-    let tris = |flip: bool| {
-        (0..VERTS_PER_HAND as u32 - 2)
-            .map(|i| if flip { [i, i + 2, i + 1] } else { [i, i + 1, i + 2] })
-            .collect()
-    };
+    let tris = |flip: bool| (0..VERTS_PER_HAND as u32 - 2).map(|i| if flip { [i, i + 2, i + 1] } else { [i, i + 1, i + 2] }).collect();
     Templates { verts: points(key, VERTS_PER_HAND), faces: [tris(true), tris(false)] }
 }
 
@@ -121,11 +115,7 @@ pub fn templates() -> Templates {
 pub fn write_dataset(root: &Path, counts: Counts, layout: Layout) -> (DatasetManifest, ShardIndex) {
     let manifest = DatasetManifest {
         spec_version: dataset_spec::SPEC_VERSION,
-        generator: GeneratorInfo {
-            name: "dataset_spec-tests".to_owned(),
-            version: env!("CARGO_PKG_VERSION").to_owned(),
-            git_revision: None,
-        },
+        generator: GeneratorInfo { name: "dataset_spec-tests".to_owned(), version: env!("CARGO_PKG_VERSION").to_owned(), git_revision: None },
         seed: 7,
         config: serde_json::json!({"frames": counts.frames, "note": "synthetic samples of dataset_spec/tests/common"}),
         rig: serde_json::json!({"cameras": layout.cameras, "width": layout.width, "height": layout.height}),
@@ -135,9 +125,7 @@ pub fn write_dataset(root: &Path, counts: Counts, layout: Layout) -> (DatasetMan
         counts,
     };
     manifest.write(root).unwrap();
-    let entries = (0..counts.sequences)
-        .map(|s| write_shard(root, s, counts.frames_in_sequence(s).unwrap(), layout).index_entry())
-        .collect();
+    let entries = (0..counts.sequences).map(|s| write_shard(root, s, counts.frames_in_sequence(s).unwrap(), layout).index_entry()).collect();
     let index = ShardIndex::new("synthgen", entries);
     index.write(&root.join(dataset_spec::INDEX_FILE)).unwrap();
     (manifest, index)

@@ -306,16 +306,7 @@ pub fn bake(source: &MakeHumanSource) -> Result<Baked, AssetError> {
 
     let mesh = TriMesh::new(positions.iter().map(|p| p.map(|x| x as f32).into()).collect(), dec.triangles.clone());
     let keypoints = keypoints(&mesh, &skin, &skeleton)?;
-    let right = HandAsset {
-        side: HandSide::Right,
-        mesh,
-        corner_uvs,
-        skin,
-        skeleton,
-        keypoints,
-        shape_targets,
-        attribution: attribution(source),
-    };
+    let right = HandAsset { side: HandSide::Right, mesh, corner_uvs, skin, skeleton, keypoints, shape_targets, attribution: attribution(source) };
     let left = mirror(&right);
 
     let final_tris: Vec<[u32; 3]> = right.mesh.triangles.clone();
@@ -394,8 +385,7 @@ fn parry_mesh(positions: &[Vector3<f64>], tris: &[[u32; 3]]) -> Result<parry3d::
 
 /// The closest point of the surface to `p`, and its stencil over the base vertices.
 fn project(surface: &parry3d::shape::TriMesh, tris: &[[u32; 3]], stencils: &[Stencil], p: &Vector3<f64>) -> (Vector3<f64>, Stencil) {
-    let (proj, (t, location)) =
-        surface.project_local_point_and_get_location(parry3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32), false);
+    let (proj, (t, location)) = surface.project_local_point_and_get_location(parry3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32), false);
     let bary = location.barycentric_coordinates().unwrap_or([1.0 / 3.0; 3]);
     let mut acc: BTreeMap<u32, f64> = BTreeMap::new();
     for (k, &v) in tris[t as usize].iter().enumerate() {
@@ -445,10 +435,7 @@ fn transfer_uvs(
     for (t, &c) in charts.iter().enumerate() {
         members[c].push(t);
     }
-    let meshes = members
-        .iter()
-        .map(|m| parry_mesh(positions, &m.iter().map(|&t| tris[t]).collect::<Vec<_>>()))
-        .collect::<Result<Vec<_>, _>>()?;
+    let meshes = members.iter().map(|m| parry_mesh(positions, &m.iter().map(|&t| tris[t]).collect::<Vec<_>>())).collect::<Result<Vec<_>, _>>()?;
     Ok(final_tris
         .iter()
         .zip(origin)
@@ -456,8 +443,8 @@ fn transfer_uvs(
             let chart = charts[o as usize];
             tri.map(|v| {
                 let p = final_positions[v as usize];
-                let (_, (t, loc)) = meshes[chart]
-                    .project_local_point_and_get_location(parry3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32), false);
+                let (_, (t, loc)) =
+                    meshes[chart].project_local_point_and_get_location(parry3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32), false);
                 let bary = loc.barycentric_coordinates().unwrap_or([1.0 / 3.0; 3]);
                 let uv = tri_uvs[members[chart][t as usize]];
                 let mut out = [0f32; 2];

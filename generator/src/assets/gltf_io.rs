@@ -212,7 +212,9 @@ pub fn write_glb(asset: &HandAsset) -> Result<Vec<u8>, AssetError> {
             head_offsets: Some(asset.shape_targets.iter().map(|t| t.head_offsets.clone()).collect()),
         }),
     };
-    let extras_json = serde_json::to_string(&mesh_extras).and_then(serde_json::value::RawValue::from_string).map_err(|e| AssetError::cause("baking the hands: serialising the mesh extras", e))?;
+    let extras_json = serde_json::to_string(&mesh_extras)
+        .and_then(serde_json::value::RawValue::from_string)
+        .map_err(|e| AssetError::cause("baking the hands: serialising the mesh extras", e))?;
     let mut attributes = BTreeMap::new();
     attributes.insert(Valid(json::mesh::Semantic::Positions), positions);
     attributes.insert(Valid(json::mesh::Semantic::Normals), normal_acc);
@@ -260,7 +262,8 @@ pub fn write_glb(asset: &HandAsset) -> Result<Vec<u8>, AssetError> {
         name: Some("hand_skeleton".into()),
         skeleton: bones.iter().position(|b| b.parent.is_none()).map(|r| json::Index::new(r as u32)),
     });
-    let mesh_node = w.root.push(json::Node { name: Some(format!("{}_hand", asset.side.name())), mesh: Some(mesh), skin: Some(skin), ..Default::default() });
+    let mesh_node =
+        w.root.push(json::Node { name: Some(format!("{}_hand", asset.side.name())), mesh: Some(mesh), skin: Some(skin), ..Default::default() });
     let mut scene_nodes = vec![mesh_node];
     scene_nodes.extend(bones.iter().enumerate().filter(|(_, b)| b.parent.is_none()).map(|(j, _)| json::Index::new(j as u32)));
     let scene = w.root.push(json::Scene { extensions: None, extras: None, name: None, nodes: scene_nodes });
@@ -277,7 +280,11 @@ pub fn write_glb(asset: &HandAsset) -> Result<Vec<u8>, AssetError> {
     w.root.buffers.push(json::Buffer { byte_length: USize64::from(w.bin.len()), name: None, uri: None, extensions: None, extras: None });
 
     let json_bytes = w.root.to_vec().map_err(|e| AssetError::cause("baking the hands: serialising glTF", e))?;
-    let glb = gltf::binary::Glb { header: gltf::binary::Header { magic: *b"glTF", version: 2, length: 0 }, json: json_bytes.into(), bin: Some(w.bin.into()) };
+    let glb = gltf::binary::Glb {
+        header: gltf::binary::Header { magic: *b"glTF", version: 2, length: 0 },
+        json: json_bytes.into(),
+        bin: Some(w.bin.into()),
+    };
     glb.to_vec().map_err(|e| AssetError::cause("baking the hands: writing the glb", e))
 }
 
@@ -285,25 +292,29 @@ pub fn write_glb(asset: &HandAsset) -> Result<Vec<u8>, AssetError> {
 ///
 /// `side` overrides what the file says; without either, the file name must say `left` or `right`.
 pub fn read_glb(bytes: &[u8], path: &Path, side: Option<HandSide>) -> Result<HandAsset, AssetError> {
-    let (doc, buffers, _) = gltf::import_slice(bytes)
-        .map_err(|e| AssetError::cause(format!("{}: not a readable glTF 2.0 file", path.display()), e))?;
+    let (doc, buffers, _) =
+        gltf::import_slice(bytes).map_err(|e| AssetError::cause(format!("{}: not a readable glTF 2.0 file", path.display()), e))?;
     read_document(&doc, &buffers, path, side)
 }
 
 /// Reads a skinned hand from a `.glb` or `.gltf` file, resolving external buffers beside it.
 pub fn read_file(path: &Path) -> Result<HandAsset, AssetError> {
-    let (doc, buffers, _) = gltf::import(path)
-        .map_err(|e| AssetError::cause(format!("{}: not a readable glTF 2.0 file", path.display()), e))?;
+    let (doc, buffers, _) = gltf::import(path).map_err(|e| AssetError::cause(format!("{}: not a readable glTF 2.0 file", path.display()), e))?;
     read_document(&doc, &buffers, path, None)
 }
 
 fn read_document(doc: &gltf::Document, buffers: &[gltf::buffer::Data], path: &Path, side: Option<HandSide>) -> Result<HandAsset, AssetError> {
     let invalid = |problem: String| AssetError::Invalid { path: path.to_path_buf(), problem };
     let node = doc.nodes().find(|n| n.mesh().is_some() && n.skin().is_some()).ok_or_else(|| {
-        invalid(if doc.meshes().len() == 0 { "the file holds no mesh".into() } else { "no mesh has a skin: a hand must be a skinned mesh (glTF `skin` with joints)".into() })
+        invalid(if doc.meshes().len() == 0 {
+            "the file holds no mesh".into()
+        } else {
+            "no mesh has a skin: a hand must be a skinned mesh (glTF `skin` with joints)".into()
+        })
     })?;
     let (mesh, skin) = (node.mesh().expect("checked"), node.skin().expect("checked"));
-    let primitive = mesh.primitives().find(|p| p.mode() == gltf::mesh::Mode::Triangles).ok_or_else(|| invalid("the mesh has no triangle primitive".into()))?;
+    let primitive =
+        mesh.primitives().find(|p| p.mode() == gltf::mesh::Mode::Triangles).ok_or_else(|| invalid("the mesh has no triangle primitive".into()))?;
     let reader = primitive.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
 
     let raw_positions: Vec<[f32; 3]> = reader.read_positions().ok_or_else(|| invalid("the mesh has no POSITION attribute".into()))?.collect();
@@ -373,7 +384,13 @@ fn read_document(doc: &gltf::Document, buffers: &[gltf::buffer::Data], path: &Pa
             up = parent_of.get(&p).copied();
         }
         let name = n.name().unwrap_or("").to_string();
-        bones.push(Bone { name: canonical_bone_name(&name), parent: up.map(|p| joint_slot[&p]), head: iso.translation.vector, tail: iso.translation.vector, frame: iso.rotation });
+        bones.push(Bone {
+            name: canonical_bone_name(&name),
+            parent: up.map(|p| joint_slot[&p]),
+            head: iso.translation.vector,
+            tail: iso.translation.vector,
+            frame: iso.rotation,
+        });
     }
     set_tails(&mut bones, synth.and_then(|s| s.bone_tails.as_deref()));
     let skeleton = Skeleton { bones };
@@ -387,14 +404,23 @@ fn read_document(doc: &gltf::Document, buffers: &[gltf::buffer::Data], path: &Pa
             *slot = inf;
         }
     }
-    let side = side
-        .or(synth.and_then(|s| s.side))
-        .or_else(|| side_from_name(path))
-        .ok_or_else(|| invalid("cannot tell which hand this is: set extras.synthgen.side on the mesh, or put `left` or `right` in the file name".into()))?;
+    let side = side.or(synth.and_then(|s| s.side)).or_else(|| side_from_name(path)).ok_or_else(|| {
+        invalid("cannot tell which hand this is: set extras.synthgen.side on the mesh, or put `left` or `right` in the file name".into())
+    })?;
 
     let shape_targets = read_targets(&primitive, buffers, extras.as_ref(), &remap, welded_n, skeleton.bones.len());
     let corner_uvs = raw_tris.iter().map(|t| t.map(|v| raw_uvs[v as usize])).collect();
-    super::validate::assemble(path, side, welded, corner_uvs, welded_influences, skeleton, synth.and_then(|s| s.keypoints.clone()), shape_targets, doc.as_json().asset.copyright.clone().unwrap_or_default())
+    super::validate::assemble(
+        path,
+        side,
+        welded,
+        corner_uvs,
+        welded_influences,
+        skeleton,
+        synth.and_then(|s| s.keypoints.clone()),
+        shape_targets,
+        doc.as_json().asset.copyright.clone().unwrap_or_default(),
+    )
 }
 
 fn read_targets(

@@ -151,7 +151,8 @@ fn parse_obj(text: &str) -> Result<ObjData, String> {
     let mut group = String::from("default");
     for (n, line) in text.lines().enumerate() {
         let mut it = line.split_whitespace();
-        let nums = |it: std::str::SplitWhitespace| it.map(str::parse::<f64>).collect::<Result<Vec<_>, _>>().map_err(|e| format!("line {}: {e}", n + 1));
+        let nums =
+            |it: std::str::SplitWhitespace| it.map(str::parse::<f64>).collect::<Result<Vec<_>, _>>().map_err(|e| format!("line {}: {e}", n + 1));
         match it.next() {
             Some("v") => {
                 let v = nums(it)?;

@@ -52,23 +52,53 @@ impl HandSide {
 /// The bones of a hand asset, parents before children, as the MakeHuman
 /// rig names them (without its `.L`/`.R` suffix).
 pub const BONE_NAMES: [&str; 22] = [
-    "lowerarm01", "lowerarm02", "wrist",
-    "metacarpal1", "metacarpal2", "metacarpal3", "metacarpal4",
-    "finger1-1", "finger1-2", "finger1-3",
-    "finger2-1", "finger2-2", "finger2-3",
-    "finger3-1", "finger3-2", "finger3-3",
-    "finger4-1", "finger4-2", "finger4-3",
-    "finger5-1", "finger5-2", "finger5-3",
+    "lowerarm01",
+    "lowerarm02",
+    "wrist",
+    "metacarpal1",
+    "metacarpal2",
+    "metacarpal3",
+    "metacarpal4",
+    "finger1-1",
+    "finger1-2",
+    "finger1-3",
+    "finger2-1",
+    "finger2-2",
+    "finger2-3",
+    "finger3-1",
+    "finger3-2",
+    "finger3-3",
+    "finger4-1",
+    "finger4-2",
+    "finger4-3",
+    "finger5-1",
+    "finger5-2",
+    "finger5-3",
 ];
 
 /// The 21 keypoints in the common order.
 pub const KEYPOINT_NAMES: [&str; 21] = [
     "wrist",
-    "thumb_cmc", "thumb_mcp", "thumb_ip", "thumb_tip",
-    "index_mcp", "index_pip", "index_dip", "index_tip",
-    "middle_mcp", "middle_pip", "middle_dip", "middle_tip",
-    "ring_mcp", "ring_pip", "ring_dip", "ring_tip",
-    "little_mcp", "little_pip", "little_dip", "little_tip",
+    "thumb_cmc",
+    "thumb_mcp",
+    "thumb_ip",
+    "thumb_tip",
+    "index_mcp",
+    "index_pip",
+    "index_dip",
+    "index_tip",
+    "middle_mcp",
+    "middle_pip",
+    "middle_dip",
+    "middle_tip",
+    "ring_mcp",
+    "ring_pip",
+    "ring_dip",
+    "ring_tip",
+    "little_mcp",
+    "little_pip",
+    "little_dip",
+    "little_tip",
 ];
 
 /// The bone whose head each non-tip keypoint is, and for tips the bone whose
@@ -76,11 +106,26 @@ pub const KEYPOINT_NAMES: [&str; 21] = [
 pub fn keypoint_bone(keypoint: usize) -> &'static str {
     const BY_KEYPOINT: [&str; 21] = [
         "wrist",
-        "finger1-1", "finger1-2", "finger1-3", "finger1-3",
-        "finger2-1", "finger2-2", "finger2-3", "finger2-3",
-        "finger3-1", "finger3-2", "finger3-3", "finger3-3",
-        "finger4-1", "finger4-2", "finger4-3", "finger4-3",
-        "finger5-1", "finger5-2", "finger5-3", "finger5-3",
+        "finger1-1",
+        "finger1-2",
+        "finger1-3",
+        "finger1-3",
+        "finger2-1",
+        "finger2-2",
+        "finger2-3",
+        "finger2-3",
+        "finger3-1",
+        "finger3-2",
+        "finger3-3",
+        "finger3-3",
+        "finger4-1",
+        "finger4-2",
+        "finger4-3",
+        "finger4-3",
+        "finger5-1",
+        "finger5-2",
+        "finger5-3",
+        "finger5-3",
     ];
     BY_KEYPOINT[keypoint]
 }
@@ -201,7 +246,10 @@ pub fn load_file(path: &Path) -> Result<HandAsset, AssetError> {
     match ext.as_str() {
         "glb" | "gltf" => gltf_io::read_file(path),
         "obj" => obj_io::read_obj_with_skin(path),
-        _ => Err(AssetError::Invalid { path: path.to_path_buf(), problem: format!("unknown hand file type {ext:?}: expected .glb, .gltf or .obj (with a .skin.json beside it)") }),
+        _ => Err(AssetError::Invalid {
+            path: path.to_path_buf(),
+            problem: format!("unknown hand file type {ext:?}: expected .glb, .gltf or .obj (with a .skin.json beside it)"),
+        }),
     }
 }
 

@@ -54,13 +54,11 @@ pub struct ObjGeometry {
 pub fn read_obj(path: &Path) -> Result<ObjGeometry, AssetError> {
     let invalid = |problem: String| AssetError::Invalid { path: path.to_path_buf(), problem };
     let file = std::fs::File::open(path).map_err(|source| AssetError::Io { path: path.to_path_buf(), source })?;
-    let raw = obj::raw::parse_obj(std::io::BufReader::new(file)).map_err(|e| AssetError::cause(format!("{}: not a readable OBJ", path.display()), e))?;
+    let raw =
+        obj::raw::parse_obj(std::io::BufReader::new(file)).map_err(|e| AssetError::cause(format!("{}: not a readable OBJ", path.display()), e))?;
     let uv = |t: usize| raw.tex_coords.get(t).map_or([0.0, 0.0], |&(u, v, _)| [u, v]);
-    let mut geometry = ObjGeometry {
-        positions: raw.positions.iter().map(|&(x, y, z, _)| [x, y, z]).collect(),
-        triangles: Vec::new(),
-        corner_uvs: Vec::new(),
-    };
+    let mut geometry =
+        ObjGeometry { positions: raw.positions.iter().map(|&(x, y, z, _)| [x, y, z]).collect(), triangles: Vec::new(), corner_uvs: Vec::new() };
     for polygon in &raw.polygons {
         let corners: Vec<(usize, [f32; 2])> = match polygon {
             obj::raw::object::Polygon::P(c) => c.iter().map(|&p| (p, [0.0, 0.0])).collect(),
@@ -108,7 +106,10 @@ pub fn read_obj_with_skin(path: &Path) -> Result<HandAsset, AssetError> {
     for (bone, list) in &skin.weights {
         let b = *names.get(bone.as_str()).ok_or_else(|| invalid(&skin_path, format!("weights name unknown bone {bone}")))?;
         for &(v, w) in list {
-            influences.get_mut(v as usize).ok_or_else(|| invalid(&skin_path, format!("weights of {bone} name vertex {v}, beyond the OBJ's {} vertices", positions.len())))?.push((b as u16, w));
+            influences
+                .get_mut(v as usize)
+                .ok_or_else(|| invalid(&skin_path, format!("weights of {bone} name vertex {v}, beyond the OBJ's {} vertices", positions.len())))?
+                .push((b as u16, w));
         }
     }
     let (welded, remap) = weld_by_position(&positions, &tris, 1e-7);

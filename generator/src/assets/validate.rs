@@ -80,7 +80,8 @@ pub(crate) fn assemble(
                     missing.join(", ")
                 )));
             }
-            super::bake::keypoints(&mesh, &skin, &skeleton).map_err(|e| AssetError::cause(format!("{}: deriving the keypoints", path.display()), e))?
+            super::bake::keypoints(&mesh, &skin, &skeleton)
+                .map_err(|e| AssetError::cause(format!("{}: deriving the keypoints", path.display()), e))?
         }
     };
     for t in &shape_targets {

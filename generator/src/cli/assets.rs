@@ -94,7 +94,10 @@ fn bake_hands(args: BakeArgs) -> Result<()> {
         let path = args.out.join(format!("{}.glb", hand.side.name()));
         dataset_spec::write_atomic(&path, &gltf_io::write_glb(hand)?).with_context(|| format!("writing {}", path.display()))?;
     }
-    let attribution = format!("# Attribution\n\n`left.glb` and `right.glb`: {}\n\nThe CC0 1.0 licence text as shipped with the source:\n\n{}", baked.right.attribution, source.license);
+    let attribution = format!(
+        "# Attribution\n\n`left.glb` and `right.glb`: {}\n\nThe CC0 1.0 licence text as shipped with the source:\n\n{}",
+        baked.right.attribution, source.license
+    );
     dataset_spec::write_atomic(&args.out.join("ATTRIBUTION.md"), attribution.as_bytes())?;
     println!("{}", serde_json::to_string_pretty(&baked.report)?);
     Ok(())
@@ -105,8 +108,14 @@ fn inspect(args: InspectArgs) -> Result<()> {
     let topo = Topology::new(&hand.mesh).report();
     let (lo, hi) = hand.mesh.bounding_box().expect("validated non-empty");
     let rest = gltf_io::rest_keypoints(&hand);
-    let bones: Vec<_> = hand.skeleton.bones.iter().map(|b| json!({"name": b.name, "parent": b.parent.map(|p| &hand.skeleton.bones[p].name), "length_m": (b.tail - b.head).norm()})).collect();
-    let keypoints: Vec<_> = KEYPOINT_NAMES.iter().zip(&hand.keypoints).zip(&rest).map(|((n, k), p)| json!({"name": n, "source": k, "rest_m": p})).collect();
+    let bones: Vec<_> = hand
+        .skeleton
+        .bones
+        .iter()
+        .map(|b| json!({"name": b.name, "parent": b.parent.map(|p| &hand.skeleton.bones[p].name), "length_m": (b.tail - b.head).norm()}))
+        .collect();
+    let keypoints: Vec<_> =
+        KEYPOINT_NAMES.iter().zip(&hand.keypoints).zip(&rest).map(|((n, k), p)| json!({"name": n, "source": k, "rest_m": p})).collect();
     let report = json!({
         "side": hand.side,
         "vertices": topo.vertices,
@@ -138,7 +147,18 @@ fn inspect(args: InspectArgs) -> Result<()> {
         println!("  {n:<11} {:<18} at ({:+.4}, {:+.4}, {:+.4}) m", format!("{k:?}"), p[0], p[1], p[2]);
     }
     println!("shape targets:   {}", hand.shape_targets.iter().map(|t| t.name.as_str()).collect::<Vec<_>>().join(", "));
-    println!("bounding box:    ({:+.4}, {:+.4}, {:+.4}) .. ({:+.4}, {:+.4}, {:+.4}) m  size {:.3} × {:.3} × {:.3} m", lo[0], lo[1], lo[2], hi[0], hi[1], hi[2], hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]);
+    println!(
+        "bounding box:    ({:+.4}, {:+.4}, {:+.4}) .. ({:+.4}, {:+.4}, {:+.4}) m  size {:.3} × {:.3} × {:.3} m",
+        lo[0],
+        lo[1],
+        lo[2],
+        hi[0],
+        hi[1],
+        hi[2],
+        hi[0] - lo[0],
+        hi[1] - lo[1],
+        hi[2] - lo[2]
+    );
     Ok(())
 }
 

@@ -7,8 +7,8 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use dataset_spec::{list_shards, Counts, DatasetManifest, IndexReport, INDEX_FILE};
-use synthgen::dataset::index::{format_ranges, index_shards};
 use synthgen::dataset::default_threads;
+use synthgen::dataset::index::{format_ranges, index_shards};
 
 use super::progress::bytes_bar;
 
@@ -40,12 +40,7 @@ pub fn run(args: IndexArgs) -> Result<()> {
     let frames = report.index.total_samples();
     let bytes: u64 = report.index.shardlist.iter().map(|e| e.filesize).sum();
     println!("wrote {}", root.join(INDEX_FILE).display());
-    println!(
-        "shards: {shards} of {} ({frames} of {} frames, {:.1} MB)",
-        counts.sequences,
-        counts.frames,
-        bytes as f64 / 1e6
-    );
+    println!("shards: {shards} of {} ({frames} of {} frames, {:.1} MB)", counts.sequences, counts.frames, bytes as f64 / 1e6);
     if !report.missing.is_empty() {
         println!("missing sequences ({}): {}", report.missing.len(), format_ranges(&report.missing));
     }

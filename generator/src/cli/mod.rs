@@ -4,18 +4,18 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod assets;
-mod poses;
-mod preview;
 mod blender;
 mod index;
 #[cfg(feature = "model")]
 mod model;
+mod poses;
+mod preview;
 mod progress;
-mod split;
-mod verify;
 mod refine;
 mod render;
 mod rigs;
+mod split;
+mod verify;
 
 /// Synthetic egocentric two-hand dataset generator and its reference model.
 #[derive(Debug, Parser)]

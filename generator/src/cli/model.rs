@@ -12,8 +12,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use synthgen_model::backbone::ResNetDepth;
 use synthgen_model::baselines::{GlobalPooling, MetroConfig, ParametricConfig, PcaModel};
 use synthgen_model::curve::plot_loss_curve;
-use synthgen_model::device::ComputeDevice;
 use synthgen_model::data::{batch, network_view, Loader, LoaderConfig, ShardList};
+use synthgen_model::device::ComputeDevice;
 use synthgen_model::label_models::{LabelModels, MeanMesh};
 use synthgen_model::model::{GraphormerConfig, HandNet, ModelConfig};
 use synthgen_model::norm::NormKind;
@@ -394,9 +394,7 @@ pub fn run(args: ModelArgs) -> Result<()> {
             let templates = TemplateSet::load_or_compute([&meshes[0], &meshes[1]], config.template(), &cache_dir().join("templates"))?;
             let mean_mesh = MeanMesh::of_templates(&templates);
             let pca = match &config {
-                ModelConfig::Parametric(c) => {
-                    Some(PcaModel::zeros(templates.hands[1].positions.iter().flatten().copied().collect(), c.components))
-                }
+                ModelConfig::Parametric(c) => Some(PcaModel::zeros(templates.hands[1].positions.iter().flatten().copied().collect(), c.components)),
                 _ => None,
             };
             let net = HandNet::new(&config, &templates, &LabelModels { mean_mesh, joints: None, pca }, &Device::default())?;
@@ -433,9 +431,8 @@ fn train(device: &Device, args: TrainArgs) -> Result<()> {
         trainer
     } else {
         let templates = templates(&args.data, config.model.template())?;
-        let labels = LabelModels::fit(&list, &config.model, args.joint_samples).context(
-            "fitting the mean mesh, the joint regressor and (parametric) the PCA on the training labels (try a smaller --pca-components)",
-        )?;
+        let labels = LabelModels::fit(&list, &config.model, args.joint_samples)
+            .context("fitting the mean mesh, the joint regressor and (parametric) the PCA on the training labels (try a smaller --pca-components)")?;
         let mut trainer = Trainer::new(config, templates, labels, device)?;
         if let Some(path) = &pretrained {
             let applied = load_torchvision(trainer.model.backbone_mut(), path)?;
@@ -541,15 +538,14 @@ fn infer(device: &Device, args: InferArgs) -> Result<()> {
                 eprint!("before refinement:\n{}after:\n{}", report.before, report.after);
                 hands = refined;
             }
-            None => eprintln!(
-                "warning: not refined: a predicted hand is over {REFINE_MAX_SIZE_RATIO} times its template's size (is the run trained?)"
-            ),
+            None => {
+                eprintln!("warning: not refined: a predicted hand is over {REFINE_MAX_SIZE_RATIO} times its template's size (is the run trained?)")
+            }
         }
     }
     let meshes = run.templates.meshes(hands);
     // The parametric baseline predicts the right hand alone: its left hand is a constant.
-    let predicted: Vec<(&str, &TriMesh)> =
-        run.config.model.hands().indices().map(|h| (["left", "right"][h], &meshes[h])).collect();
+    let predicted: Vec<(&str, &TriMesh)> = run.config.model.hands().indices().map(|h| (["left", "right"][h], &meshes[h])).collect();
     write_meshes(&args.out, &predicted, "predicted by synthgen model infer")?;
     let described: Vec<String> = predicted.iter().map(|(name, mesh)| format!("{name}: {} vertices", mesh.positions.len())).collect();
     println!("wrote {} ({})", args.out.display(), described.join(", "));
@@ -602,11 +598,9 @@ fn fetch_weights(args: FetchWeightsArgs) -> Result<()> {
     bar.finish_and_clear();
     match fetched {
         Fetched::Present => println!("{} is already downloaded and verified", dest.display()),
-        Fetched::Downloaded { bytes, resumed } => println!(
-            "downloaded {} ({bytes} bytes{}), SHA-256 verified",
-            dest.display(),
-            if resumed { ", resumed" } else { "" }
-        ),
+        Fetched::Downloaded { bytes, resumed } => {
+            println!("downloaded {} ({bytes} bytes{}), SHA-256 verified", dest.display(), if resumed { ", resumed" } else { "" })
+        }
     }
     Ok(())
 }

@@ -40,7 +40,8 @@ pub fn run(args: PosesArgs) -> Result<()> {
     match args.command {
         PosesCommand::Generate(a) => {
             let hand = HandAsset::default_hand(HandSide::Right)?;
-            let bar = ProgressBar::new(a.count as u64).with_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} poses {per_sec} eta {eta}")?);
+            let bar =
+                ProgressBar::new(a.count as u64).with_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} poses {per_sec} eta {eta}")?);
             bar.set_message("checking self-penetration");
             let set = generate::generate(&hand, a.count, a.seed, |done, _| bar.set_position(done as u64))?;
             bar.finish_and_clear();

@@ -16,8 +16,7 @@ use synthgen::motion::keyframes::KeyPoseLibrary;
 use synthgen::pipeline::{write_shards, PixelStage};
 use synthgen::poses::default_key_poses;
 use synthgen::render::{
-    CameraSetup, Device, HdriLibrary, MeshSetup, PoolConfig, Provisioner, RenderPool, RenderSettings, SceneSetup,
-    DEFAULT_REPLY_TIMEOUT,
+    CameraSetup, Device, HdriLibrary, MeshSetup, PoolConfig, Provisioner, RenderPool, RenderSettings, SceneSetup, DEFAULT_REPLY_TIMEOUT,
 };
 use synthgen::rig::{self, DEFAULT_PRESET};
 
@@ -174,8 +173,18 @@ pub fn run(args: RenderArgs) -> Result<()> {
     pool_config.reply_timeout = std::time::Duration::from_secs(args.cycles.reply_timeout);
     let pool = RenderPool::new(blender, provisioner.worker_script()?, setup, pool_config);
     let staging = scratch_dir(&args.out, &format!(".render-task{}of{}-", assignment.index(), assignment.count()))?;
-    let pixels = PixelStage { pool: &pool, rig: &rig, hdris: &hdri_paths, plates: &plates, image_format: args.cycles.image_format, staging: staging.path().to_path_buf(), seed: args.seed };
-    bar.suspend(|| eprintln!("rendering with Blender {} ({} workers × {} threads)", info.version, pool.config().workers, pool.config().threads_per_worker()));
+    let pixels = PixelStage {
+        pool: &pool,
+        rig: &rig,
+        hdris: &hdri_paths,
+        plates: &plates,
+        image_format: args.cycles.image_format,
+        staging: staging.path().to_path_buf(),
+        seed: args.seed,
+    };
+    bar.suspend(|| {
+        eprintln!("rendering with Blender {} ({} workers × {} threads)", info.version, pool.config().workers, pool.config().threads_per_worker())
+    });
     write_shards(&args.out, &plan, &work.todo, &generator, &members, Some(&pixels), &bar)?;
     bar.finish();
     index_if_complete(&args.out, &plan.counts())
@@ -187,21 +196,15 @@ pub fn run(args: RenderArgs) -> Result<()> {
 fn index_if_complete(out: &std::path::Path, counts: &Counts) -> Result<()> {
     let present = list_shards(out, counts)?.shards.len();
     if present < counts.sequences as usize {
-        eprintln!(
-            "{present} of {} shards are present; once every task has finished, run `synthgen index {}`",
-            counts.sequences,
-            out.display()
-        );
+        eprintln!("{present} of {} shards are present; once every task has finished, run `synthgen index {}`", counts.sequences, out.display());
         return Ok(());
     }
     let report = super::index::write_index(out, counts, default_threads())?;
     match report.is_complete() {
         true => eprintln!("every shard is present: wrote {}", out.join(INDEX_FILE).display()),
-        false => eprintln!(
-            "wrote {} without {} invalid shards; resume the render to redo them",
-            out.join(INDEX_FILE).display(),
-            report.invalid.len()
-        ),
+        false => {
+            eprintln!("wrote {} without {} invalid shards; resume the render to redo them", out.join(INDEX_FILE).display(), report.invalid.len())
+        }
     }
     Ok(())
 }
@@ -240,5 +243,6 @@ fn scratch_dir(out: &std::path::Path, prefix: &str) -> Result<tempfile::TempDir>
 /// `--image-format`: the dataset's RGB encodings, by name.
 fn rgb_format_parser() -> impl clap::builder::TypedValueParser<Value = RgbFormat> {
     use clap::builder::TypedValueParser;
-    clap::builder::PossibleValuesParser::new(RgbFormat::ALL.map(RgbFormat::name)).map(|name| name.parse::<RgbFormat>().expect("one of the possible values"))
+    clap::builder::PossibleValuesParser::new(RgbFormat::ALL.map(RgbFormat::name))
+        .map(|name| name.parse::<RgbFormat>().expect("one of the possible values"))
 }

@@ -27,7 +27,12 @@ pub enum DatasetError {
     ConfigMismatch { root: PathBuf, fields: Vec<FieldDifference> },
     /// A file or directory could not be read or written.
     #[error("{}: {what}", path.display())]
-    Io { path: PathBuf, what: &'static str, #[source] source: std::io::Error },
+    Io {
+        path: PathBuf,
+        what: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
     /// The dataset format reported an error (it names the file, key and member).
     #[error(transparent)]
     Format(#[from] dataset_spec::Error),

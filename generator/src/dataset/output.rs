@@ -17,8 +17,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use dataset_spec::{
-    remove_temporaries, shard_path, DatasetManifest, GeneratorInfo, Member, RendererInfo, ShardIndex, ShardReader, Templates,
-    INDEX_FILE, MANIFEST_FILE, SPEC_VERSION, TEMPLATE_FACES_FILE, TEMPLATE_VERTS_FILE,
+    remove_temporaries, shard_path, DatasetManifest, GeneratorInfo, Member, RendererInfo, ShardIndex, ShardReader, Templates, INDEX_FILE,
+    MANIFEST_FILE, SPEC_VERSION, TEMPLATE_FACES_FILE, TEMPLATE_VERTS_FILE,
 };
 
 use super::error::FieldDifference;
@@ -116,9 +116,7 @@ fn publish(staged: &Path, target: &Path) -> Result<bool, DatasetError> {
     match std::fs::hard_link(staged, target) {
         Ok(()) => {
             let dir = target.parent().expect("dataset files have a directory");
-            std::fs::File::open(dir)
-                .and_then(|d| d.sync_all())
-                .map_err(|e| DatasetError::io(dir, "cannot sync the directory", e))?;
+            std::fs::File::open(dir).and_then(|d| d.sync_all()).map_err(|e| DatasetError::io(dir, "cannot sync the directory", e))?;
             Ok(true)
         }
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
@@ -241,12 +239,7 @@ pub struct WorkPlan {
 /// Sorts `assignment`'s sequences of `plan` under `root` into done and to-do, checking
 /// each present shard with `check`, and deletes the task's leftover temporary files.
 /// Call it after [`open_output`], which guarantees `plan` is the dataset's.
-pub fn plan_work(
-    root: &Path,
-    plan: &DatasetPlan,
-    assignment: &TaskAssignment,
-    check: ResumeCheck,
-) -> Result<WorkPlan, DatasetError> {
+pub fn plan_work(root: &Path, plan: &DatasetPlan, assignment: &TaskAssignment, check: ResumeCheck) -> Result<WorkPlan, DatasetError> {
     let recorded = recorded_shards(root)?;
     let mut work = WorkPlan::default();
     for sequence in assignment.sequences(plan) {
@@ -279,20 +272,10 @@ fn recorded_shards(root: &Path) -> Result<BTreeMap<u32, (u64, String)>, DatasetE
         return Ok(BTreeMap::new());
     }
     let index = ShardIndex::read(&path)?;
-    index
-        .shardlist
-        .iter()
-        .map(|entry| -> Result<_, DatasetError> { Ok((entry.sequence()?, (entry.filesize, entry.md5sum.clone()))) })
-        .collect()
+    index.shardlist.iter().map(|entry| -> Result<_, DatasetError> { Ok((entry.sequence()?, (entry.filesize, entry.md5sum.clone()))) }).collect()
 }
 
-fn check_shard(
-    path: &Path,
-    size: u64,
-    frames: u32,
-    recorded: Option<&(u64, String)>,
-    check: ResumeCheck,
-) -> Result<(), DatasetError> {
+fn check_shard(path: &Path, size: u64, frames: u32, recorded: Option<&(u64, String)>, check: ResumeCheck) -> Result<(), DatasetError> {
     use dataset_spec::ErrorKind;
     let fail = |kind: ErrorKind| Err(DatasetError::Format(dataset_spec::Error::from(kind).in_file(path)));
     if let Some(&(filesize, _)) = recorded {
@@ -305,11 +288,7 @@ fn check_shard(
     }
     let info = ShardReader::open(path).and_then(ShardReader::finish)?;
     if info.nsamples != u64::from(frames) {
-        return fail(ErrorKind::SampleCount {
-            expected: frames.into(),
-            found: info.nsamples,
-            source_of_truth: "dataset.json counts",
-        });
+        return fail(ErrorKind::SampleCount { expected: frames.into(), found: info.nsamples, source_of_truth: "dataset.json counts" });
     }
     if let Some((_, md5)) = recorded {
         if *md5 != info.md5 {

@@ -178,9 +178,9 @@ impl TaskAssignment {
         let number = |name: &str| -> Result<Option<u32>, DatasetError> {
             var(name)
                 .map(|text| {
-                    text.trim().parse::<u32>().map_err(|_| DatasetError::BadTask {
-                        detail: format!("environment variable {name}={text:?} is not a non-negative integer"),
-                    })
+                    text.trim()
+                        .parse::<u32>()
+                        .map_err(|_| DatasetError::BadTask { detail: format!("environment variable {name}={text:?} is not a non-negative integer") })
                 })
                 .transpose()
         };
@@ -207,11 +207,7 @@ impl TaskAssignment {
         Ok(Self::single())
     }
 
-    fn from_slurm(
-        id: u32,
-        count_flag: Option<u32>,
-        number: &dyn Fn(&str) -> Result<Option<u32>, DatasetError>,
-    ) -> Result<Self, DatasetError> {
+    fn from_slurm(id: u32, count_flag: Option<u32>, number: &dyn Fn(&str) -> Result<Option<u32>, DatasetError>) -> Result<Self, DatasetError> {
         let bad = |detail: String| DatasetError::BadTask { detail };
         let min = number(env::SLURM_ARRAY_TASK_MIN)?.unwrap_or(0);
         let step = number(env::SLURM_ARRAY_TASK_STEP)?.unwrap_or(1);
@@ -244,11 +240,9 @@ impl TaskAssignment {
             (None, None) => match count_flag {
                 Some(count) => count,
                 None => {
-                    return Err(bad(
-                        "SLURM_ARRAY_TASK_ID is set but neither SLURM_ARRAY_TASK_COUNT nor SLURM_ARRAY_TASK_MAX is; \
+                    return Err(bad("SLURM_ARRAY_TASK_ID is set but neither SLURM_ARRAY_TASK_COUNT nor SLURM_ARRAY_TASK_MAX is; \
                          pass --shard-count"
-                            .to_owned(),
-                    ))
+                        .to_owned()))
                 }
             },
         };

@@ -36,9 +36,7 @@ impl FromStr for TestSize {
             }
             Ok(TestSize::Fraction(fraction))
         } else {
-            let count: u32 = trimmed.parse().map_err(|_| {
-                bad("expected a fraction such as 0.25 or a whole number of sequences such as 3")
-            })?;
+            let count: u32 = trimmed.parse().map_err(|_| bad("expected a fraction such as 0.25 or a whole number of sequences such as 3"))?;
             if count == 0 {
                 return Err(bad("the test split needs at least one sequence"));
             }
@@ -94,13 +92,10 @@ fn rank(seed: u64, sequence: u32) -> u64 {
 /// of them to test, chosen from `seed` (see the module docs).
 pub fn split_shards(entries: &[ShardEntry], size: TestSize, seed: u64) -> Result<Split, DatasetError> {
     let count = size.sequences_of(entries.len())?;
-    let mut ranked = entries
-        .iter()
-        .map(|entry| Ok((rank(seed, entry.sequence()?), entry.sequence()?)))
-        .collect::<Result<Vec<_>, dataset_spec::Error>>()?;
+    let mut ranked =
+        entries.iter().map(|entry| Ok((rank(seed, entry.sequence()?), entry.sequence()?))).collect::<Result<Vec<_>, dataset_spec::Error>>()?;
     ranked.sort_unstable();
     let chosen: std::collections::BTreeSet<u32> = ranked[..count].iter().map(|&(_, s)| s).collect();
-    let (test, train): (Vec<ShardEntry>, Vec<ShardEntry>) =
-        entries.iter().cloned().partition(|e| e.sequence().is_ok_and(|s| chosen.contains(&s)));
+    let (test, train): (Vec<ShardEntry>, Vec<ShardEntry>) = entries.iter().cloned().partition(|e| e.sequence().is_ok_and(|s| chosen.contains(&s)));
     Ok(Split { train, test })
 }

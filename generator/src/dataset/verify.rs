@@ -13,12 +13,11 @@ use std::collections::BTreeSet;
 use std::path::Path;
 
 use dataset_spec::verify::verify_shard;
+use dataset_spec::{
+    list_shards, shard_file_name, DatasetManifest, HandPoints, Sample, SampleKey, ShardIndex, ShardReader, Templates, HANDS, INDEX_FILE,
+};
 use handmesh::metrics::EdgeLengths;
 use handmesh::TriMesh;
-use dataset_spec::{
-    list_shards, shard_file_name, DatasetManifest, HandPoints, Sample, SampleKey, ShardIndex, ShardReader, Templates, HANDS,
-    INDEX_FILE,
-};
 
 use super::{map_parallel, DatasetError};
 

@@ -251,7 +251,13 @@ pub struct LabelGenerator<'a> {
 
 impl<'a> LabelGenerator<'a> {
     /// `assets` are `[left, right]`; `library` is made from the key pose set with [`KeyPoseLibrary::new`].
-    pub fn new(seed: u64, config: &'a LabelConfig, rig: &'a Rig, assets: [&'a HandAsset; 2], library: &'a KeyPoseLibrary) -> Result<Self, LabelError> {
+    pub fn new(
+        seed: u64,
+        config: &'a LabelConfig,
+        rig: &'a Rig,
+        assets: [&'a HandAsset; 2],
+        library: &'a KeyPoseLibrary,
+    ) -> Result<Self, LabelError> {
         if assets[0].side != crate::assets::HandSide::Left || assets[1].side != crate::assets::HandSide::Right {
             return Err(LabelError::Sides);
         }
@@ -313,8 +319,10 @@ impl<'a> LabelGenerator<'a> {
     fn pushes(&self, plan: &SequencePlan) -> Result<Vec<Vector3<f64>>, LabelError> {
         let free = |k: usize| self.posed(plan, u32::try_from(k).expect("frame indices are u32"), &Vector3::zeros()).2;
         let measure = |k: usize| collision::separations(&self.collision_hands(&free(k)));
-        let extra = |k: usize, shift: &Vector3<f64>, direction: &Vector3<f64>| collision::extra_separation(&self.collision_hands(&free(k)), shift, direction);
-        contact::plan(self.config.motion.sequence_length as usize, measure, extra).map_err(|source| LabelError::Collision { sequence: plan.sequence, source })
+        let extra =
+            |k: usize, shift: &Vector3<f64>, direction: &Vector3<f64>| collision::extra_separation(&self.collision_hands(&free(k)), shift, direction);
+        contact::plan(self.config.motion.sequence_length as usize, measure, extra)
+            .map_err(|source| LabelError::Collision { sequence: plan.sequence, source })
     }
 
     fn frame_of(&self, plan: &SequencePlan, pushes: &[Vector3<f64>], scene: &SceneParams, frame: u32) -> Result<FrameLabels, LabelError> {

@@ -156,7 +156,14 @@ impl Prepared {
     fn new(corners: [[f32; 3]; 3], hand: u8, index: u32) -> Self {
         let [a, b, c] = corners;
         let normal = cross(sub(b, a), sub(c, a));
-        Prepared { edge_normals: [cross(a, b), cross(b, c), cross(c, a)], normal, offset: dot(normal, a), min_z: a[2].min(b[2]).min(c[2]), hand, index }
+        Prepared {
+            edge_normals: [cross(a, b), cross(b, c), cross(c, a)],
+            normal,
+            offset: dot(normal, a),
+            min_z: a[2].min(b[2]).min(c[2]),
+            hand,
+            index,
+        }
     }
 
     /// The ray parameter `t` where `t · dir` (from the camera centre) crosses
@@ -233,7 +240,9 @@ impl Grid {
         }
         // Nearest first, so every tile's list is sorted by depth and a ray stops at its target's depth.
         radsort::sort_by_key(&mut binned, |&(z, _, _, _)| z);
-        let tiles = |&[c0, c1, r0, r1]: &[u16; 4]| (usize::from(r0)..=usize::from(r1)).flat_map(move |r| (usize::from(c0)..=usize::from(c1)).map(move |c| r * cols + c));
+        let tiles = |&[c0, c1, r0, r1]: &[u16; 4]| {
+            (usize::from(r0)..=usize::from(r1)).flat_map(move |r| (usize::from(c0)..=usize::from(c1)).map(move |c| r * cols + c))
+        };
         for (_, _, _, rect) in &binned {
             for tile in tiles(rect) {
                 grid.start[tile + 1] += 1;
@@ -250,7 +259,8 @@ impl Grid {
                 fill[tile] += 1;
             }
         }
-        grid.triangles = binned.iter().map(|&(_, h, i, _)| Prepared::new(corners(usize::from(h), &hands[usize::from(h)].triangles[i as usize]), h, i)).collect();
+        grid.triangles =
+            binned.iter().map(|&(_, h, i, _)| Prepared::new(corners(usize::from(h), &hands[usize::from(h)].triangles[i as usize]), h, i)).collect();
         grid.everywhere = everywhere;
         grid
     }
@@ -266,7 +276,13 @@ impl Grid {
     /// frame) that lie more than `epsilon` before it, ignoring triangles `skip`
     /// names: their ray parameters `t` (the target is at `t = 1`), in no
     /// particular order, found lazily so a caller stops at the first it needs.
-    fn crossings<'g>(&'g self, pixel: &Point2<f64>, target: [f32; 3], epsilon: f32, skip: impl Fn(&Prepared) -> bool + 'g) -> impl Iterator<Item = f32> + 'g {
+    fn crossings<'g>(
+        &'g self,
+        pixel: &Point2<f64>,
+        target: [f32; 3],
+        epsilon: f32,
+        skip: impl Fn(&Prepared) -> bool + 'g,
+    ) -> impl Iterator<Item = f32> + 'g {
         let tile = self.tile_of(pixel) as usize;
         let cell = &self.items[self.start[tile] as usize..self.start[tile + 1] as usize];
         let length = dot(target, target).sqrt();
@@ -314,7 +330,8 @@ pub fn camera_view(camera: &Camera, camera_from_world: &Isometry3<f64>, hands: &
         vertex_visible[h][v] = grid.crossings(&px, cam_vertices[h][v], OCCLUSION_EPSILON, own).next().is_none();
     }
 
-    let keypoint_pixels: [[Option<Point2<f64>>; 21]; 2] = std::array::from_fn(|h| std::array::from_fn(|j| project(camera, &to_cam(&keypoints.positions[h][j]))));
+    let keypoint_pixels: [[Option<Point2<f64>>; 21]; 2] =
+        std::array::from_fn(|h| std::array::from_fn(|j| project(camera, &to_cam(&keypoints.positions[h][j]))));
     let keypoint_visible: [[bool; 21]; 2] = std::array::from_fn(|h| {
         std::array::from_fn(|j| match keypoints.vertex[h][j] {
             Some(v) => vertex_visible[h][v as usize],

@@ -20,8 +20,8 @@ use nalgebra::UnitQuaternion;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::random::{stream, Tag};
 use crate::poses::{JointAngles, KeyPose, KeyPoseSet, JOINT_LIMITS};
+use crate::random::{stream, Tag};
 
 /// Which key poses a hand is between and how far along (labels record this).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

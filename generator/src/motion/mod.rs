@@ -41,7 +41,7 @@ use crate::assets::skinning::{Pose, Shape};
 use crate::assets::{HandAsset, HandSide};
 use crate::random::{stream, Tag};
 use arm::{ArmModel, ArmPlan};
-use keyframes::{KeyPoseLibrary, KeyPoseBlend};
+use keyframes::{KeyPoseBlend, KeyPoseLibrary};
 use wave::Wave;
 
 /// The knobs of motion generation; part of the dataset's recorded config.

@@ -32,11 +32,7 @@ impl Wave {
     pub fn sample<R: Rng>(rng: &mut R, terms: usize, periods: (f64, f64)) -> Self {
         let (lo, hi) = (periods.0.ln(), periods.1.ln());
         let mut terms: Vec<Term> = (0..terms)
-            .map(|_| Term {
-                amplitude: rng.random_range(0.2..1.0),
-                omega: TAU / rng.random_range(lo..=hi).exp(),
-                phase: rng.random_range(0.0..TAU),
-            })
+            .map(|_| Term { amplitude: rng.random_range(0.2..1.0), omega: TAU / rng.random_range(lo..=hi).exp(), phase: rng.random_range(0.0..TAU) })
             .collect();
         let total: f64 = terms.iter().map(|t| t.amplitude).sum();
         for t in &mut terms {

@@ -80,7 +80,12 @@ pub fn named_poses() -> Vec<KeyPose> {
             .thumb([10.0, 25.0, 10.0, 15.0, 15.0])
     };
     let open = |n: &str| {
-        Named::new(n).finger(2, [0.0, 0.0, 0.0, 15.0]).finger(3, [0.0, 0.0, 0.0, 3.0]).finger(4, [0.0, 0.0, 0.0, 12.0]).finger(5, [0.0, 0.0, 0.0, 20.0]).thumb([-15.0, 40.0, 0.0, 0.0, 0.0])
+        Named::new(n)
+            .finger(2, [0.0, 0.0, 0.0, 15.0])
+            .finger(3, [0.0, 0.0, 0.0, 3.0])
+            .finger(4, [0.0, 0.0, 0.0, 12.0])
+            .finger(5, [0.0, 0.0, 0.0, 20.0])
+            .thumb([-15.0, 40.0, 0.0, 0.0, 0.0])
     };
     vec![
         Named::new("flat").0,
@@ -122,7 +127,13 @@ pub fn named_poses() -> Vec<KeyPose> {
         Named::new("rock").fingers(FIST).finger(2, STRAIGHT).finger(5, [0.0, 0.0, 0.0, 10.0]).thumb(THUMB_TUCKED).0,
         Named::new("call_me").fingers(FIST).finger(5, [0.0, 0.0, 0.0, 20.0]).thumb([-15.0, 35.0, 0.0, 0.0, 0.0]).0,
         Named::new("three").fingers(FIST).finger(2, [0.0, 0.0, 0.0, 8.0]).finger(3, STRAIGHT).finger(4, [0.0, 0.0, 0.0, 8.0]).thumb(THUMB_TUCKED).0,
-        Named::new("four").finger(2, [0.0, 0.0, 0.0, 8.0]).finger(3, STRAIGHT).finger(4, [0.0, 0.0, 0.0, 8.0]).finger(5, [0.0, 0.0, 0.0, 12.0]).thumb([35.0, 30.0, 25.0, 25.0, 25.0]).0,
+        Named::new("four")
+            .finger(2, [0.0, 0.0, 0.0, 8.0])
+            .finger(3, STRAIGHT)
+            .finger(4, [0.0, 0.0, 0.0, 8.0])
+            .finger(5, [0.0, 0.0, 0.0, 12.0])
+            .thumb([35.0, 30.0, 25.0, 25.0, 25.0])
+            .0,
         Named::new("tripod")
             .finger(2, [40.0, 40.0, 25.0, 0.0])
             .finger(3, [35.0, 45.0, 25.0, 0.0])
@@ -139,7 +150,11 @@ pub fn named_poses() -> Vec<KeyPose> {
 }
 
 fn uniform(rng: &mut ChaCha8Rng, (lo, hi): (f64, f64)) -> f64 {
-    if hi > lo { rng.random_range(lo..=hi) } else { lo }
+    if hi > lo {
+        rng.random_range(lo..=hi)
+    } else {
+        lo
+    }
 }
 
 /// A random pose within the limits. The fingers fan out together (one
@@ -149,7 +164,8 @@ fn uniform(rng: &mut ChaCha8Rng, (lo, hi): (f64, f64)) -> f64 {
 fn sample(rng: &mut ChaCha8Rng, name: String) -> KeyPose {
     let mut pose = KeyPose::flat(&name);
     for (b, limits) in JOINT_LIMITS.iter().enumerate() {
-        pose.joints[b] = JointAngles { flexion: uniform(rng, limits.flexion), abduction: uniform(rng, limits.abduction), twist: uniform(rng, limits.twist) };
+        pose.joints[b] =
+            JointAngles { flexion: uniform(rng, limits.flexion), abduction: uniform(rng, limits.abduction), twist: uniform(rng, limits.twist) };
     }
     let spread = uniform(rng, (-0.2, 1.0));
     for finger in 2..=5 {
@@ -166,7 +182,12 @@ fn sample(rng: &mut ChaCha8Rng, name: String) -> KeyPose {
 }
 
 fn distance(a: &KeyPose, b: &KeyPose) -> f64 {
-    a.joints.iter().zip(&b.joints).map(|(x, y)| (x.flexion - y.flexion).powi(2) + (x.abduction - y.abduction).powi(2) + (x.twist - y.twist).powi(2)).sum::<f64>().sqrt()
+    a.joints
+        .iter()
+        .zip(&b.joints)
+        .map(|(x, y)| (x.flexion - y.flexion).powi(2) + (x.abduction - y.abduction).powi(2) + (x.twist - y.twist).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// Whether the right hand in `pose` is free of self-penetration.
@@ -178,7 +199,10 @@ pub fn penetration_free(hand: &HandAsset, pose: &KeyPose) -> Result<bool, Genera
 
 /// `pose` with every angle scaled by `s` (toward the flat hand).
 fn scaled(pose: &KeyPose, s: f64) -> KeyPose {
-    KeyPose { name: pose.name.clone(), joints: pose.joints.iter().map(|a| JointAngles { flexion: a.flexion * s, abduction: a.abduction * s, twist: a.twist * s }).collect() }
+    KeyPose {
+        name: pose.name.clone(),
+        joints: pose.joints.iter().map(|a| JointAngles { flexion: a.flexion * s, abduction: a.abduction * s, twist: a.twist * s }).collect(),
+    }
 }
 
 /// The tightest version of `pose` free of self-penetration on this mesh,

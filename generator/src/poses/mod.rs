@@ -54,7 +54,11 @@ impl JointAngles {
     /// These angles, each clamped into its range of `limits`.
     pub fn clamped(&self, limits: &JointLimits) -> Self {
         let clamp = |v: f64, (lo, hi): (f64, f64)| v.clamp(lo, hi);
-        JointAngles { flexion: clamp(self.flexion, limits.flexion), abduction: clamp(self.abduction, limits.abduction), twist: clamp(self.twist, limits.twist) }
+        JointAngles {
+            flexion: clamp(self.flexion, limits.flexion),
+            abduction: clamp(self.abduction, limits.abduction),
+            twist: clamp(self.twist, limits.twist),
+        }
     }
 }
 
@@ -103,20 +107,28 @@ const DIP: JointLimits = lim((-5.0, 80.0), (0.0, 0.0), (0.0, 0.0));
 /// the small CMC flexion of the ring and little metacarpals. The forearm bones
 /// are fixed here: the forearm's orientation is global motion.
 pub const JOINT_LIMITS: [JointLimits; 22] = [
-    FIXED,                                             // lowerarm01
-    FIXED,                                             // lowerarm02
-    lim((-70.0, 75.0), (-30.0, 20.0), (0.0, 0.0)),     // wrist: flexion/extension, radial/ulnar deviation
-    lim((0.0, 3.0), (0.0, 0.0), (0.0, 0.0)),           // metacarpal1 (index)
-    lim((0.0, 3.0), (0.0, 0.0), (0.0, 0.0)),           // metacarpal2 (middle)
-    lim((0.0, 10.0), (0.0, 0.0), (0.0, 0.0)),          // metacarpal3 (ring): palm arching
-    lim((0.0, 15.0), (0.0, 0.0), (0.0, 0.0)),          // metacarpal4 (little): palm arching
-    lim((-20.0, 45.0), (-10.0, 50.0), (-20.0, 30.0)),  // finger1-1: thumb CMC
-    lim((-10.0, 60.0), (-5.0, 5.0), (0.0, 0.0)),       // finger1-2: thumb MCP
-    lim((-20.0, 80.0), (0.0, 0.0), (0.0, 0.0)),        // finger1-3: thumb IP
-    MCP, PIP, DIP,                                     // index
-    lim((-25.0, 90.0), (-15.0, 15.0), (-5.0, 5.0)), PIP, DIP, // middle
-    MCP, PIP, DIP,                                     // ring
-    lim((-25.0, 90.0), (-20.0, 30.0), (-5.0, 5.0)), PIP, DIP, // little
+    FIXED,                                            // lowerarm01
+    FIXED,                                            // lowerarm02
+    lim((-70.0, 75.0), (-30.0, 20.0), (0.0, 0.0)),    // wrist: flexion/extension, radial/ulnar deviation
+    lim((0.0, 3.0), (0.0, 0.0), (0.0, 0.0)),          // metacarpal1 (index)
+    lim((0.0, 3.0), (0.0, 0.0), (0.0, 0.0)),          // metacarpal2 (middle)
+    lim((0.0, 10.0), (0.0, 0.0), (0.0, 0.0)),         // metacarpal3 (ring): palm arching
+    lim((0.0, 15.0), (0.0, 0.0), (0.0, 0.0)),         // metacarpal4 (little): palm arching
+    lim((-20.0, 45.0), (-10.0, 50.0), (-20.0, 30.0)), // finger1-1: thumb CMC
+    lim((-10.0, 60.0), (-5.0, 5.0), (0.0, 0.0)),      // finger1-2: thumb MCP
+    lim((-20.0, 80.0), (0.0, 0.0), (0.0, 0.0)),       // finger1-3: thumb IP
+    MCP,
+    PIP,
+    DIP, // index
+    lim((-25.0, 90.0), (-15.0, 15.0), (-5.0, 5.0)),
+    PIP,
+    DIP, // middle
+    MCP,
+    PIP,
+    DIP, // ring
+    lim((-25.0, 90.0), (-20.0, 30.0), (-5.0, 5.0)),
+    PIP,
+    DIP, // little
 ];
 
 /// How each anatomical angle maps onto the bone's local axes in the MakeHuman

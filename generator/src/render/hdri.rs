@@ -162,11 +162,7 @@ fn describe(e: &HdriEntry) -> String {
 /// The files of `dir` with one of `extensions`, sorted by name, as `DIRNAME/STEM`.
 fn directory_entries(dir: &Path, extensions: &'static [&'static str]) -> Result<Vec<HdriEntry>, HdriError> {
     let read_dir = |source| HdriError::ReadDir { dir: dir.to_path_buf(), source };
-    let prefix = dir
-        .canonicalize()
-        .map_err(read_dir)?
-        .file_name()
-        .map_or_else(|| "hdri".to_owned(), |n| n.to_string_lossy().into_owned());
+    let prefix = dir.canonicalize().map_err(read_dir)?.file_name().map_or_else(|| "hdri".to_owned(), |n| n.to_string_lossy().into_owned());
     let mut files = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(read_dir)? {
         let path = entry.map_err(read_dir)?.path();

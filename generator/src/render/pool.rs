@@ -130,11 +130,7 @@ impl RenderPool {
     /// Renders every frame of `frames`, generated lazily as workers become free, calling
     /// `on_event` on this thread for each event. Stops at the first frame that fails
     /// `max_attempts` times (frames in flight on other workers are finished first).
-    pub fn render(
-        &self,
-        frames: impl IntoIterator<Item = FrameRequest>,
-        mut on_event: impl FnMut(&PoolEvent),
-    ) -> Result<PoolSummary, RenderError> {
+    pub fn render(&self, frames: impl IntoIterator<Item = FrameRequest>, mut on_event: impl FnMut(&PoolEvent)) -> Result<PoolSummary, RenderError> {
         if self.config.workers == 0 {
             return Err(RenderError::NoWorkers);
         }

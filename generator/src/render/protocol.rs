@@ -18,8 +18,8 @@
 use std::io::{self, Read, Write};
 use std::path::PathBuf;
 
-use nalgebra::Point2;
 use dataset_spec::RgbFormat;
+use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
 use crate::assets::{HandAsset, HandSide};
@@ -328,14 +328,7 @@ pub struct WorldParams {
 impl WorldParams {
     /// `hdri` unrotated at strength 1 with neutral white balance.
     pub fn neutral(hdri: PathBuf) -> WorldParams {
-        WorldParams {
-            hdri,
-            rotation_euler: [0.0; 3],
-            strength: 1.0,
-            white_balance_temperature: 6500.0,
-            white_balance_tint: 0.0,
-            plate: None,
-        }
+        WorldParams { hdri, rotation_euler: [0.0; 3], strength: 1.0, white_balance_temperature: 6500.0, white_balance_tint: 0.0, plate: None }
     }
 }
 
@@ -399,11 +392,17 @@ pub struct CyclesDevice {
 pub enum Reply {
     Hello(Hello),
     /// The scene is built.
-    Ready { setup_s: f64, rss_bytes: Option<u64> },
+    Ready {
+        setup_s: f64,
+        rss_bytes: Option<u64>,
+    },
     /// A frame is rendered and its files are in place.
     FrameDone(FrameDone),
     /// A Python exception; the traceback is also in the worker's log.
-    Error { message: String, traceback: String },
+    Error {
+        message: String,
+        traceback: String,
+    },
 }
 
 /// What a worker reports about a rendered frame.
@@ -440,10 +439,7 @@ impl Buffer {
 
 /// Writes one framed message: `header` (a JSON object) plus `buffers` as its payload.
 fn write_message(out: &mut impl Write, mut header: serde_json::Value, buffers: &[Buffer]) -> io::Result<()> {
-    let specs: Vec<_> = buffers
-        .iter()
-        .map(|b| serde_json::json!({ "name": b.name, "dtype": b.dtype, "count": b.count }))
-        .collect();
+    let specs: Vec<_> = buffers.iter().map(|b| serde_json::json!({ "name": b.name, "dtype": b.dtype, "count": b.count })).collect();
     let payload_bytes: usize = buffers.iter().map(|b| b.bytes.len()).sum();
     header["buffers"] = serde_json::Value::Array(specs);
     header["payload_bytes"] = payload_bytes.into();
@@ -491,12 +487,8 @@ pub(crate) fn write_setup(out: &mut impl Write, setup: &SceneSetup) -> io::Resul
 
 /// Sends one frame.
 pub(crate) fn write_frame(out: &mut impl Write, frame: &FrameRequest) -> io::Result<()> {
-    let buffers: Vec<Buffer> = frame
-        .positions
-        .iter()
-        .enumerate()
-        .map(|(i, p)| Buffer::f32s(format!("mesh{i}.positions"), p.iter().flatten()))
-        .collect();
+    let buffers: Vec<Buffer> =
+        frame.positions.iter().enumerate().map(|(i, p)| Buffer::f32s(format!("mesh{i}.positions"), p.iter().flatten())).collect();
     let cameras: Vec<_> = frame
         .cameras
         .iter()
@@ -558,9 +550,8 @@ pub(crate) fn read_reply(input: &mut impl Read) -> io::Result<Option<Reply>> {
     }
     let mut body = vec![0u8; len as usize];
     input.read_exact(&mut body)?;
-    let reply = serde_json::from_slice(&body).map_err(|e| {
-        io::Error::new(io::ErrorKind::InvalidData, format!("{e} in reply {}", String::from_utf8_lossy(&body)))
-    })?;
+    let reply = serde_json::from_slice(&body)
+        .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, format!("{e} in reply {}", String::from_utf8_lossy(&body))))?;
     Ok(Some(reply))
 }
 

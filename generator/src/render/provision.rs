@@ -57,10 +57,7 @@ impl Blender {
             }
             Blender::Executable { path } => {
                 let mut command = Command::new(path);
-                command
-                    .args(["-b", "--factory-startup", "--python-exit-code", "1", "--python"])
-                    .arg(script)
-                    .arg("--");
+                command.args(["-b", "--factory-startup", "--python-exit-code", "1", "--python"]).arg(script).arg("--");
                 command
             }
         }
@@ -90,15 +87,10 @@ impl Blender {
             }
         };
         let program = self.program().to_path_buf();
-        let output = command
-            .stdin(Stdio::null())
-            .output()
-            .map_err(|source| ProvisionError::Io { what: "cannot run", path: program.clone(), source })?;
+        let output =
+            command.stdin(Stdio::null()).output().map_err(|source| ProvisionError::Io { what: "cannot run", path: program.clone(), source })?;
         let stdout = String::from_utf8_lossy(&output.stdout);
-        let parsed = stdout
-            .lines()
-            .find_map(|line| line.strip_prefix(PROBE_PREFIX))
-            .and_then(|json| serde_json::from_str::<BlenderInfo>(json).ok());
+        let parsed = stdout.lines().find_map(|line| line.strip_prefix(PROBE_PREFIX)).and_then(|json| serde_json::from_str::<BlenderInfo>(json).ok());
         match parsed {
             Some(info) if output.status.success() => Ok(info),
             _ => Err(ProvisionError::Probe {
@@ -254,11 +246,7 @@ impl Provisioner {
                 return Err(ProvisionError::ExplicitMissing { path: path.clone() });
             }
             let is_python = path.file_name().is_some_and(|n| n.to_string_lossy().starts_with("python"));
-            return Ok(if is_python {
-                Blender::PythonModule { python: path.clone() }
-            } else {
-                Blender::Executable { path: path.clone() }
-            });
+            return Ok(if is_python { Blender::PythonModule { python: path.clone() } } else { Blender::Executable { path: path.clone() } });
         }
         let venv = self.venv_dir();
         if venv.join(READY_MARKER).exists() {
@@ -293,18 +281,13 @@ impl Provisioner {
         let scratch_python = venv_python(&scratch);
         say(&format!("running pip install {BPY_REQUIREMENT} (log: {})", log.display()));
         let status = run_logged(
-            Command::new(&scratch_python)
-                .args(["-m", "pip", "install", "--disable-pip-version-check", "--no-input"])
-                .arg(BPY_REQUIREMENT),
+            Command::new(&scratch_python).args(["-m", "pip", "install", "--disable-pip-version-check", "--no-input"]).arg(BPY_REQUIREMENT),
             &log,
         )?;
         if !status.success() {
             return Err(ProvisionError::Pip { venv: scratch, status: status.to_string(), log });
         }
-        let status = run_logged(
-            Command::new(&scratch_python).args(["-c", "import bpy; print('bpy', bpy.app.version_string)"]),
-            &log,
-        )?;
+        let status = run_logged(Command::new(&scratch_python).args(["-c", "import bpy; print('bpy', bpy.app.version_string)"]), &log)?;
         if !status.success() {
             return Err(ProvisionError::Import { venv: scratch, status: status.to_string(), log });
         }
@@ -374,12 +357,11 @@ fn venv_python(venv: &Path) -> PathBuf {
 fn run_logged(command: &mut Command, log: &Path) -> Result<std::process::ExitStatus, ProvisionError> {
     let file = fs::OpenOptions::new().create(true).append(true).open(log).map_err(io_error("cannot open", log))?;
     let err = file.try_clone().map_err(io_error("cannot open", log))?;
-    command
-        .stdin(Stdio::null())
-        .stdout(file)
-        .stderr(err)
-        .status()
-        .map_err(|source| ProvisionError::Io { what: "cannot run the installer; its log is", path: log.to_path_buf(), source })
+    command.stdin(Stdio::null()).stdout(file).stderr(err).status().map_err(|source| ProvisionError::Io {
+        what: "cannot run the installer; its log is",
+        path: log.to_path_buf(),
+        source,
+    })
 }
 
 #[cfg(test)]
@@ -389,11 +371,8 @@ mod tests {
     #[test]
     fn without_python_311_the_error_says_what_to_install() {
         let cache = tempfile::tempdir().unwrap();
-        let provisioner = Provisioner {
-            explicit: None,
-            cache_dir: cache.path().to_path_buf(),
-            python_candidates: vec!["synthgen-no-such-python".into()],
-        };
+        let provisioner =
+            Provisioner { explicit: None, cache_dir: cache.path().to_path_buf(), python_candidates: vec!["synthgen-no-such-python".into()] };
         let error = provisioner.provide(&mut |_| {}).unwrap_err();
         let message = error.to_string();
         assert!(matches!(error, ProvisionError::NoPython { .. }), "{message}");

@@ -266,11 +266,7 @@ fn open_log(log: &Path) -> Result<File, WorkerError> {
     if let Some(dir) = log.parent() {
         std::fs::create_dir_all(dir).map_err(|source| WorkerError::Log { log: log.to_path_buf(), source })?;
     }
-    OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(log)
-        .map_err(|source| WorkerError::Log { log: log.to_path_buf(), source })
+    OpenOptions::new().create(true).append(true).open(log).map_err(|source| WorkerError::Log { log: log.to_path_buf(), source })
 }
 
 /// "exit status 1", or the signal that killed it ("signal 9 (SIGKILL)") on Unix.

@@ -195,12 +195,7 @@ pub fn blender_camera(camera: &Camera, world_from_camera: &Isometry3<f64>) -> Re
             if fov < MIN_FISHEYE_FOV {
                 return Err(fail(format!("fov_max_deg = {fov_max_deg} is below Blender's minimum fisheye_fov of 10°")));
             }
-            BlenderCameraData::Panoramic {
-                panorama_type: PanoramaType::FisheyeEquidistant,
-                fisheye_fov: fov,
-                shift_x: 0.0,
-                shift_y: 0.0,
-            }
+            BlenderCameraData::Panoramic { panorama_type: PanoramaType::FisheyeEquidistant, fisheye_fov: fov, shift_x: 0.0, shift_y: 0.0 }
         }
     };
     let opencv_to_blender_axes = Matrix4::from_diagonal(&nalgebra::Vector4::new(1.0, -1.0, -1.0, 1.0));
@@ -289,10 +284,7 @@ mod tests {
     }
 
     fn pose() -> Isometry3<f64> {
-        Isometry3::from_parts(
-            Translation3::new(0.3, -1.2, 0.8),
-            UnitQuaternion::from_euler_angles(0.3, -0.7, 2.1),
-        )
+        Isometry3::from_parts(Translation3::new(0.3, -1.2, 0.8), UnitQuaternion::from_euler_angles(0.3, -0.7, 2.1))
     }
 
     fn test_camera(model: CameraModel, intrinsics: Intrinsics) -> Camera {

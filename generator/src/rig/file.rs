@@ -135,9 +135,7 @@ pub fn load_rig_file(path: &Path) -> Result<Rig, RigFileError> {
     let text = std::fs::read_to_string(path).map_err(|source| RigFileError::Read { path: path.to_path_buf(), source })?;
     let spec: RigSpec = match format {
         RigFormat::Toml => toml::from_str(&text).map_err(|source| RigFileError::Toml { path: path.to_path_buf(), source })?,
-        RigFormat::Json => {
-            serde_json::from_str(&text).map_err(|source| RigFileError::Json { path: path.to_path_buf(), source })?
-        }
+        RigFormat::Json => serde_json::from_str(&text).map_err(|source| RigFileError::Json { path: path.to_path_buf(), source })?,
     };
     spec.validate().map_err(|source| RigFileError::Invalid { path: path.to_path_buf(), source })
 }

@@ -98,13 +98,8 @@ impl FromStr for CameraModelKind {
             "pinhole" => Ok(CameraModelKind::Pinhole),
             "fisheye_equidistant" => Ok(CameraModelKind::FisheyeEquidistant),
             other => {
-                let hint = did_you_mean(other, CameraModel::NAMES.iter().copied())
-                    .map(|s| format!(" (did you mean `{s}`?)"))
-                    .unwrap_or_default();
-                Err(format!(
-                    "unknown camera model `{other}`{hint}, expected one of: {}",
-                    CameraModel::NAMES.join(", ")
-                ))
+                let hint = did_you_mean(other, CameraModel::NAMES.iter().copied()).map(|s| format!(" (did you mean `{s}`?)")).unwrap_or_default();
+                Err(format!("unknown camera model `{other}`{hint}, expected one of: {}", CameraModel::NAMES.join(", ")))
             }
         }
     }
@@ -125,22 +120,12 @@ pub struct Intrinsics {
 impl Intrinsics {
     /// Intrinsics with the principal point at the image centre.
     pub fn centred(width: u32, height: u32, fx: f64, fy: f64) -> Intrinsics {
-        Intrinsics {
-            fx,
-            fy,
-            cx: 0.5 * (f64::from(width) - 1.0),
-            cy: 0.5 * (f64::from(height) - 1.0),
-            width,
-            height,
-        }
+        Intrinsics { fx, fy, cx: 0.5 * (f64::from(width) - 1.0), cy: 0.5 * (f64::from(height) - 1.0), width, height }
     }
 
     /// Whether a pixel position lies on the image (inside its outer pixel edges).
     pub fn contains(&self, pixel: &Point2<f64>) -> bool {
-        pixel.x >= -0.5
-            && pixel.x <= f64::from(self.width) - 0.5
-            && pixel.y >= -0.5
-            && pixel.y <= f64::from(self.height) - 0.5
+        pixel.x >= -0.5 && pixel.x <= f64::from(self.width) - 0.5 && pixel.y >= -0.5 && pixel.y <= f64::from(self.height) - 0.5
     }
 }
 
@@ -287,17 +272,12 @@ impl CameraSpec {
     /// Checks every field and builds the camera. `index` is the camera's position in its rig,
     /// used to name it in errors when its name is unusable.
     pub fn validate(self, index: usize) -> Result<Camera, InvalidRig> {
-        let name_ok = !self.name.is_empty()
-            && self.name.len() <= 64
-            && self.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        let name_ok = !self.name.is_empty() && self.name.len() <= 64 && self.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
         if !name_ok {
             return Err(InvalidRig::Field {
                 camera: format!("#{index}"),
                 field: "name",
-                problem: format!(
-                    "`{}` is not a usable camera name; expected 1 to 64 characters from A-Z, a-z, 0-9, `_` and `-`",
-                    self.name
-                ),
+                problem: format!("`{}` is not a usable camera name; expected 1 to 64 characters from A-Z, a-z, 0-9, `_` and `-`", self.name),
             });
         }
         let camera = self.name;
@@ -306,12 +286,7 @@ impl CameraSpec {
         let kind: CameraModelKind = self.model.parse().map_err(|problem| err("model", problem))?;
 
         let i = &self.intrinsics;
-        for (field, value) in [
-            ("intrinsics.fx", i.fx),
-            ("intrinsics.fy", i.fy),
-            ("intrinsics.cx", i.cx),
-            ("intrinsics.cy", i.cy),
-        ] {
+        for (field, value) in [("intrinsics.fx", i.fx), ("intrinsics.fy", i.fy), ("intrinsics.cx", i.cx), ("intrinsics.cy", i.cy)] {
             if !value.is_finite() {
                 return Err(err(field, format!("must be a finite number, got {value}")));
             }
@@ -400,10 +375,7 @@ fn validate_pose(pose: &PoseSpec) -> Result<Isometry3<f64>, (&'static str, Strin
     let (u, v_t) = (svd.u.expect("SVD computed with U"), svd.v_t.expect("SVD computed with Vᵀ"));
     let rotation = Rotation3::from_matrix_unchecked(u * v_t);
     let t = pose.translation;
-    Ok(Isometry3::from_parts(
-        Translation3::new(t[0], t[1], t[2]),
-        UnitQuaternion::from_rotation_matrix(&rotation),
-    ))
+    Ok(Isometry3::from_parts(Translation3::new(t[0], t[1], t[2]), UnitQuaternion::from_rotation_matrix(&rotation)))
 }
 
 impl TryFrom<CameraSpec> for Camera {
@@ -429,19 +401,8 @@ impl From<Camera> for CameraSpec {
         CameraSpec {
             name: camera.name,
             model: camera.model.name().to_string(),
-            intrinsics: IntrinsicsSpec {
-                fx: i.fx,
-                fy: i.fy,
-                cx: i.cx,
-                cy: i.cy,
-                width: i.width,
-                height: i.height,
-                fov_max_deg,
-            },
-            rig_from_camera: PoseSpec {
-                rotation: std::array::from_fn(|row| std::array::from_fn(|col| r[(row, col)])),
-                translation: [t.x, t.y, t.z],
-            },
+            intrinsics: IntrinsicsSpec { fx: i.fx, fy: i.fy, cx: i.cx, cy: i.cy, width: i.width, height: i.height, fov_max_deg },
+            rig_from_camera: PoseSpec { rotation: std::array::from_fn(|row| std::array::from_fn(|col| r[(row, col)])), translation: [t.x, t.y, t.z] },
         }
     }
 }
@@ -455,12 +416,7 @@ impl RigSpec {
         if self.cameras.is_empty() {
             return Err(InvalidRig::NoCameras { rig: self.name });
         }
-        let cameras = self
-            .cameras
-            .into_iter()
-            .enumerate()
-            .map(|(index, spec)| spec.validate(index))
-            .collect::<Result<Vec<_>, _>>()?;
+        let cameras = self.cameras.into_iter().enumerate().map(|(index, spec)| spec.validate(index)).collect::<Result<Vec<_>, _>>()?;
         for (second, camera) in cameras.iter().enumerate() {
             if let Some(first) = cameras[..second].iter().position(|c| c.name == camera.name) {
                 return Err(InvalidRig::DuplicateCamera { name: camera.name.clone(), first, second });

@@ -86,10 +86,7 @@ pub enum RigLookupError {
 pub fn preset(name: &str) -> Result<Rig, RigLookupError> {
     match PRESETS.iter().find(|p| p.name == name) {
         Some(p) => Ok(p.rig()),
-        None => Err(RigLookupError::UnknownPreset {
-            name: name.to_string(),
-            suggestion: did_you_mean(name, PRESETS.iter().map(|p| p.name)),
-        }),
+        None => Err(RigLookupError::UnknownPreset { name: name.to_string(), suggestion: did_you_mean(name, PRESETS.iter().map(|p| p.name)) }),
     }
 }
 

@@ -231,10 +231,7 @@ mod tests {
         assert!((v.to_degrees() - 2.0 * (240f64 / 320.0).atan().to_degrees()).abs() < 1e-9);
         // Fisheye whose circle is inscribed: W = fx·fov → the horizontal span is the full fov.
         let fov = 150f64.to_radians();
-        let cam = camera(
-            CameraModel::FisheyeEquidistant { fov_max_deg: 150.0 },
-            Intrinsics::centred(640, 640, 640.0 / fov, 640.0 / fov),
-        );
+        let cam = camera(CameraModel::FisheyeEquidistant { fov_max_deg: 150.0 }, Intrinsics::centred(640, 640, 640.0 / fov, 640.0 / fov));
         let (h, v) = field_of_view(&cam);
         assert!((h - fov).abs() < 1e-9 && (v - fov).abs() < 1e-9, "{h} {v}");
     }

@@ -120,13 +120,7 @@ fn assert_rigs_equal(a: &Rig, b: &Rig) {
 fn non_finite_values_are_rejected() {
     assert_field_error("fx = 260.0", "fx = nan", "left", "intrinsics.fx", "finite");
     assert_field_error("cy = 239.5", "cy = inf", "left", "intrinsics.cy", "finite");
-    assert_field_error(
-        "translation = [0.04, 0.0, 0.0]",
-        "translation = [0.04, -inf, 0.0]",
-        "right",
-        "rig_from_camera.translation",
-        "finite",
-    );
+    assert_field_error("translation = [0.04, 0.0, 0.0]", "translation = [0.04, -inf, 0.0]", "right", "rig_from_camera.translation", "finite");
     assert_field_error(
         "rotation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]",
         "rotation = [[nan, 0.0, 0.0], [0.0, 1.0, 0.0]",
@@ -361,10 +355,7 @@ fn lookups_suggest_the_closest_preset() {
     for (typo, expected) in [("stereo", "stereo-headset"), ("studio18", "studio-18"), ("quad_headset", "quad-headset")] {
         let err = resolve(typo).unwrap_err();
         let text = err.to_string();
-        assert!(
-            matches!(err, RigLookupError::UnknownPreset { suggestion: Some(s), .. } if s == expected),
-            "{typo}: {text}"
-        );
+        assert!(matches!(err, RigLookupError::UnknownPreset { suggestion: Some(s), .. } if s == expected), "{typo}: {text}");
         assert!(text.contains(&format!("did you mean `{expected}`?")) && text.contains("stereo-headset, quad-headset, studio-18"), "{text}");
     }
     assert!(matches!(preset("xyzzy"), Err(RigLookupError::UnknownPreset { suggestion: None, .. })));

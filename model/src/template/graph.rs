@@ -98,10 +98,8 @@ impl Graph {
     /// Largest eigenvalue of the Laplacian, which the Chebyshev filter needs to rescale the
     /// spectrum into [−1, 1].
     pub fn lambda_max(&self) -> Result<f64, TemplateError> {
-        let eig = self
-            .laplacian()
-            .self_adjoint_eigenvalues(Side::Lower)
-            .map_err(|e| TemplateError::Eigen { size: self.size, reason: format!("{e:?}") })?;
+        let eig =
+            self.laplacian().self_adjoint_eigenvalues(Side::Lower).map_err(|e| TemplateError::Eigen { size: self.size, reason: format!("{e:?}") })?;
         Ok(eig.last().copied().unwrap_or(0.0))
     }
 

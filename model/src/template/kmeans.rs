@@ -37,11 +37,12 @@ impl KMeans {
                 let total: f64 = d2.iter().sum();
                 let pick = if total > 0.0 {
                     let mut r = rng.random::<f64>() * total;
-                    d2.iter().position(|&d| {
-                        r -= d;
-                        r <= 0.0
-                    })
-                    .unwrap_or(n - 1)
+                    d2.iter()
+                        .position(|&d| {
+                            r -= d;
+                            r <= 0.0
+                        })
+                        .unwrap_or(n - 1)
                 } else {
                     rng.random_range(0..n)
                 };
@@ -57,8 +58,7 @@ impl KMeans {
                 for (i, label) in labels.iter_mut().enumerate() {
                     let nearest = (0..self.clusters)
                         .min_by(|&a, &b| {
-                            dist2(row(i), &centres[a * dims..(a + 1) * dims])
-                                .total_cmp(&dist2(row(i), &centres[b * dims..(b + 1) * dims]))
+                            dist2(row(i), &centres[a * dims..(a + 1) * dims]).total_cmp(&dist2(row(i), &centres[b * dims..(b + 1) * dims]))
                         })
                         .unwrap_or(0) as u32;
                     changed |= nearest != *label;
@@ -84,11 +84,7 @@ impl KMeans {
                     break;
                 }
             }
-            let inertia: f64 = labels
-                .iter()
-                .enumerate()
-                .map(|(i, &l)| dist2(row(i), &centres[l as usize * dims..(l as usize + 1) * dims]))
-                .sum();
+            let inertia: f64 = labels.iter().enumerate().map(|(i, &l)| dist2(row(i), &centres[l as usize * dims..(l as usize + 1) * dims])).sum();
             if best.as_ref().is_none_or(|(b, _)| inertia < *b) {
                 best = Some((inertia, labels));
             }

@@ -230,11 +230,8 @@ pub fn interpolation_weights(from: &[[f32; 3]], to: &[[f32; 3]]) -> Vec<Vec<(u32
     let k = INTERPOLATION_NEIGHBOURS.min(from.len());
     to.iter()
         .map(|t| {
-            let mut nearest: Vec<(u32, f64)> = from
-                .iter()
-                .enumerate()
-                .map(|(i, f)| (i as u32, (0..3).map(|c| f64::from(f[c] - t[c]).powi(2)).sum::<f64>().sqrt()))
-                .collect();
+            let mut nearest: Vec<(u32, f64)> =
+                from.iter().enumerate().map(|(i, f)| (i as u32, (0..3).map(|c| f64::from(f[c] - t[c]).powi(2)).sum::<f64>().sqrt())).collect();
             nearest.select_nth_unstable_by(k - 1, |a, b| a.1.total_cmp(&b.1));
             nearest.truncate(k);
             if let Some(&(i, _)) = nearest.iter().find(|(_, d)| *d < 1e-9) {
@@ -328,9 +325,7 @@ impl TemplateSet {
         match config.filter {
             SpectralFilter::Chebyshev { order } if order < 1 => bad("filter.order", order.to_string(), "at least 1".into()),
             SpectralFilter::Gaussian { sigma } if !(sigma > 0.0) => bad("filter.sigma", sigma.to_string(), "> 0".into()),
-            SpectralFilter::Laplacian { tolerance } if !(tolerance > 0.0) => {
-                bad("filter.tolerance", tolerance.to_string(), "> 0".into())
-            }
+            SpectralFilter::Laplacian { tolerance } if !(tolerance > 0.0) => bad("filter.tolerance", tolerance.to_string(), "> 0".into()),
             _ => Ok(()),
         }
     }
@@ -381,8 +376,7 @@ impl TemplateSet {
 
     /// Writes the set to `path` (postcard), atomically: concurrent runs share the cache.
     pub fn save(&self, path: &Path) -> Result<(), TemplateError> {
-        let bytes = postcard::to_stdvec(self)
-            .map_err(|source| TemplateError::Codec { path: path.into(), source })?;
+        let bytes = postcard::to_stdvec(self).map_err(|source| TemplateError::Codec { path: path.into(), source })?;
         dataset_spec::write_atomic(path, &bytes).map_err(TemplateError::Write)
     }
 
@@ -394,11 +388,7 @@ impl TemplateSet {
 
     /// The cached precomputation for these meshes and config from `cache_dir`, computed and
     /// stored there first if it is missing (or stale, i.e. its recorded key differs).
-    pub fn load_or_compute(
-        meshes: [&TriMesh; 2],
-        config: &TemplateConfig,
-        cache_dir: &Path,
-    ) -> Result<Self, TemplateError> {
+    pub fn load_or_compute(meshes: [&TriMesh; 2], config: &TemplateConfig, cache_dir: &Path) -> Result<Self, TemplateError> {
         let key = Self::cache_key(meshes, config);
         let path = cache_dir.join(format!("template-{}.bin", &key[..16]));
         if path.exists() {
@@ -421,10 +411,7 @@ fn spectral_clustering(graph: &Graph, config: &TemplateConfig) -> Result<Vec<u32
     if k == 1 {
         return Ok(vec![0; graph.size]);
     }
-    let eig = graph
-        .laplacian()
-        .self_adjoint_eigen(Side::Lower)
-        .map_err(|e| TemplateError::Eigen { size: graph.size, reason: format!("{e:?}") })?;
+    let eig = graph.laplacian().self_adjoint_eigen(Side::Lower).map_err(|e| TemplateError::Eigen { size: graph.size, reason: format!("{e:?}") })?;
     let u = eig.U();
     let skip = graph.connected_components();
     let dims = (k - 1).min(graph.size.saturating_sub(skip)).max(1);
@@ -454,10 +441,8 @@ fn filter_operator(graph: &Graph, filter: &SpectralFilter) -> Result<FilterOpera
         SpectralFilter::None => FilterOperator::Identity,
         SpectralFilter::Chebyshev { .. } => FilterOperator::Chebyshev { lambda_max: graph.lambda_max()? },
         fixed => {
-            let eig = graph
-                .laplacian()
-                .self_adjoint_eigen(Side::Lower)
-                .map_err(|e| TemplateError::Eigen { size: graph.size, reason: format!("{e:?}") })?;
+            let eig =
+                graph.laplacian().self_adjoint_eigen(Side::Lower).map_err(|e| TemplateError::Eigen { size: graph.size, reason: format!("{e:?}") })?;
             let (u, s) = (eig.U(), eig.S().column_vector());
             let n = graph.size;
             let g: Vec<f64> = (0..n).map(|j| fixed.response(s[j]).unwrap_or(1.0)).collect();
@@ -535,11 +520,7 @@ mod tests {
     #[test]
     fn fixed_filters_equal_their_spectral_definition() {
         let mesh = grid(6, 5);
-        let cfg = TemplateConfig {
-            level_sizes: vec![8, 16],
-            filter: SpectralFilter::Gaussian { sigma: 0.5 },
-            ..small_config()
-        };
+        let cfg = TemplateConfig { level_sizes: vec![8, 16], filter: SpectralFilter::Gaussian { sigma: 0.5 }, ..small_config() };
         let set = TemplateSet::compute([&mesh, &mesh], &cfg).unwrap();
         let level = &set.hands[0].levels[1];
         let FilterOperator::Dense { matrix } = &level.operator else { panic!("dense operator expected") };

@@ -8,9 +8,7 @@ use handmesh::TriMesh;
 /// A planar `nx × ny` vertex grid in the z = 0 plane with 1 cm spacing, two CCW triangles per
 /// cell.
 pub fn grid(nx: usize, ny: usize) -> TriMesh {
-    let positions = (0..ny)
-        .flat_map(|y| (0..nx).map(move |x| [x as f32 * 0.01, y as f32 * 0.01, 0.0]))
-        .collect();
+    let positions = (0..ny).flat_map(|y| (0..nx).map(move |x| [x as f32 * 0.01, y as f32 * 0.01, 0.0])).collect();
     let mut triangles = Vec::new();
     for y in 0..ny - 1 {
         for x in 0..nx - 1 {
@@ -50,8 +48,5 @@ pub fn tube(segments: usize, rings: usize) -> TriMesh {
 /// The mirror image of a mesh through the x = 0 plane, with triangles flipped so that they
 /// stay counter-clockwise seen from outside — how the left hand template relates to the right.
 pub fn mirrored(mesh: &TriMesh) -> TriMesh {
-    TriMesh::new(
-        mesh.positions.iter().map(|p| [-p[0], p[1], p[2]]).collect(),
-        mesh.triangles.iter().map(|t| [t[0], t[2], t[1]]).collect(),
-    )
+    TriMesh::new(mesh.positions.iter().map(|p| [-p[0], p[1], p[2]]).collect(), mesh.triangles.iter().map(|t| [t[0], t[2], t[1]]).collect())
 }

@@ -87,7 +87,12 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
 
     let config = dir.path().join("model.toml");
     std::fs::write(&config, synthgen(&["model", "config", "--batch-size", "2", "--image-size", "64", "--backbone", "resnet18"], &[])).unwrap();
-    let train = |steps: &str, config: &Path| synthgen(&["model", "train", "--checkpoint-every", "1", "--steps", steps, "--data"], &[&data, Path::new("--out"), &run, Path::new("--config"), config]);
+    let train = |steps: &str, config: &Path| {
+        synthgen(
+            &["model", "train", "--checkpoint-every", "1", "--steps", steps, "--data"],
+            &[&data, Path::new("--out"), &run, Path::new("--config"), config],
+        )
+    };
     train("2", &config);
     // A second call continues the run: one more step, logged after the first two.
     train("3", &config);
@@ -101,7 +106,8 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
     let stderr = synthgen_fails(&["model", "train", "--steps", "4", "--data"], &[&data, Path::new("--out"), &run, Path::new("--config"), &other]);
     assert!(stderr.contains("other.toml") && stderr.contains("differs"), "{stderr}");
 
-    let report: serde_json::Value = serde_json::from_str(&synthgen(&["model", "eval", "--batch-size", "3", "--data"], &[&data, Path::new("--run"), &run])).unwrap();
+    let report: serde_json::Value =
+        serde_json::from_str(&synthgen(&["model", "eval", "--batch-size", "3", "--data"], &[&data, Path::new("--run"), &run])).unwrap();
     assert_eq!(report["samples"], 4);
     assert_eq!(report["frame"], "rig", "{report}");
     for metrics in [&report, &report["mean_mesh"]] {
@@ -132,14 +138,22 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
         sample.rgb(c as u8).unwrap().save(path).unwrap();
     }
     let obj = dir.path().join("hands.obj");
-    synthgen(&["model", "infer", "--refine", "--refine-iterations", "5", "--run"], &[&run, Path::new("--images"), &images[0], &images[1], Path::new("--out"), &obj]);
+    synthgen(
+        &["model", "infer", "--refine", "--refine-iterations", "5", "--run"],
+        &[&run, Path::new("--images"), &images[0], &images[1], Path::new("--out"), &obj],
+    );
     let text = std::fs::read_to_string(&obj).unwrap();
     let objects: Vec<&str> = text.lines().filter(|l| l.starts_with("o ")).collect();
     assert_eq!(objects, ["o left", "o right"]);
     assert_eq!(text.lines().filter(|l| l.starts_with("v ")).count(), 2 * 4023);
     assert_eq!(text.lines().filter(|l| l.starts_with("f ")).count(), 2 * 8016);
     // The right hand's faces index its own vertices, after the left hand's 4023.
-    let right_faces: Vec<u32> = text.lines().skip_while(|l| *l != "o right").filter_map(|l| l.strip_prefix("f ")).flat_map(|f| f.split(' ').map(|i| i.parse::<u32>().unwrap())).collect();
+    let right_faces: Vec<u32> = text
+        .lines()
+        .skip_while(|l| *l != "o right")
+        .filter_map(|l| l.strip_prefix("f "))
+        .flat_map(|f| f.split(' ').map(|i| i.parse::<u32>().unwrap()))
+        .collect();
     assert!(right_faces.iter().all(|&i| (4024..=8046).contains(&i)), "right-hand faces outside 4024..=8046");
 
     // A run from before the rig frame (its state.json has no format) is refused, saying why
@@ -162,7 +176,10 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
 fn a_tiny_network_memorises_a_handful_of_frames() {
     let dir = tempfile::tempdir().unwrap();
     let (data, run) = (dir.path().join("data"), dir.path().join("run"));
-    synthgen(&["render", "--frames", "4", "--sequence-length", "1", "--scale", "0.1", "--samples", "1", "--no-denoise", "--seed", "3", "--out"], &[&data]);
+    synthgen(
+        &["render", "--frames", "4", "--sequence-length", "1", "--scale", "0.1", "--samples", "1", "--no-denoise", "--seed", "3", "--out"],
+        &[&data],
+    );
     synthgen(&["index"], &[&data]);
     let steps = 150;
     // The preset is the tiny configuration and the recipe that memorises; the batch here holds
@@ -173,7 +190,10 @@ fn a_tiny_network_memorises_a_handful_of_frames() {
     table["schedule"].as_table_mut().unwrap().insert("decay_steps".into(), steps.into());
     let file = dir.path().join("tiny.toml");
     std::fs::write(&file, toml::to_string(&config).unwrap()).unwrap();
-    synthgen(&["model", "train", "--steps", &steps.to_string(), "--checkpoint-every", "1000", "--data"], &[&data, Path::new("--out"), &run, Path::new("--config"), &file]);
+    synthgen(
+        &["model", "train", "--steps", &steps.to_string(), "--checkpoint-every", "1000", "--data"],
+        &[&data, Path::new("--out"), &run, Path::new("--config"), &file],
+    );
 
     let report: serde_json::Value = serde_json::from_str(&synthgen(&["model", "eval", "--data"], &[&data, Path::new("--run"), &run])).unwrap();
     let (network, mean_mesh) = (report["mpve_mm"].as_f64().unwrap(), report["mean_mesh"]["mpve_mm"].as_f64().unwrap());

@@ -6,7 +6,8 @@ use synthgen::dataset::{parse_frames, DatasetPlan, TaskAssignment, TaskSource};
 
 #[test]
 fn frames_accept_counts_and_suffixes() {
-    for (text, frames) in [("200", 200), ("10k", 10_000), ("10K", 10_000), ("1M", 1_000_000), ("2.5k", 2500), ("1_000", 1000), ("3G", 3_000_000_000)] {
+    for (text, frames) in [("200", 200), ("10k", 10_000), ("10K", 10_000), ("1M", 1_000_000), ("2.5k", 2500), ("1_000", 1000), ("3G", 3_000_000_000)]
+    {
         assert_eq!(parse_frames(text).unwrap(), frames, "{text}");
     }
 }
@@ -54,13 +55,23 @@ fn resolve(index: Option<u32>, count: Option<u32>, vars: &[(&str, &str)]) -> Res
 fn tasks_come_from_flags_slurm_or_kubernetes() {
     let t = resolve(Some(2), Some(4), &[("SLURM_ARRAY_TASK_ID", "0")]).unwrap();
     assert_eq!((t.index(), t.count(), t.source()), (2, 4, TaskSource::Flags));
-    let t = resolve(None, None, &[("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_ARRAY_TASK_COUNT", "4"), ("SLURM_ARRAY_TASK_MIN", "0"), ("SLURM_ARRAY_TASK_MAX", "3")]).unwrap();
+    let t = resolve(
+        None,
+        None,
+        &[("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_ARRAY_TASK_COUNT", "4"), ("SLURM_ARRAY_TASK_MIN", "0"), ("SLURM_ARRAY_TASK_MAX", "3")],
+    )
+    .unwrap();
     assert_eq!((t.index(), t.count(), t.source()), (3, 4, TaskSource::SlurmArray));
     // --array=1-8 without COUNT: the index is relative to MIN.
     let t = resolve(None, None, &[("SLURM_ARRAY_TASK_ID", "8"), ("SLURM_ARRAY_TASK_MIN", "1"), ("SLURM_ARRAY_TASK_MAX", "8")]).unwrap();
     assert_eq!((t.index(), t.count()), (7, 8));
     // --array=0-30:10
-    let t = resolve(None, None, &[("SLURM_ARRAY_TASK_ID", "20"), ("SLURM_ARRAY_TASK_MIN", "0"), ("SLURM_ARRAY_TASK_MAX", "30"), ("SLURM_ARRAY_TASK_STEP", "10")]).unwrap();
+    let t = resolve(
+        None,
+        None,
+        &[("SLURM_ARRAY_TASK_ID", "20"), ("SLURM_ARRAY_TASK_MIN", "0"), ("SLURM_ARRAY_TASK_MAX", "30"), ("SLURM_ARRAY_TASK_STEP", "10")],
+    )
+    .unwrap();
     assert_eq!((t.index(), t.count()), (2, 4));
     let t = resolve(None, Some(5), &[("JOB_COMPLETION_INDEX", "4")]).unwrap();
     assert_eq!((t.index(), t.count(), t.source()), (4, 5, TaskSource::KubernetesIndexedJob));
@@ -79,7 +90,12 @@ fn bad_task_values_are_clear_errors() {
         (None, Some(2), &[("JOB_COMPLETION_INDEX", "2")][..], "not below the task count 2"),
         (None, None, &[("SLURM_ARRAY_TASK_ID", "x1"), ("SLURM_ARRAY_TASK_COUNT", "4")][..], "SLURM_ARRAY_TASK_ID=\"x1\""),
         (None, None, &[("SLURM_ARRAY_TASK_ID", "1")][..], "neither SLURM_ARRAY_TASK_COUNT"),
-        (None, None, &[("SLURM_ARRAY_TASK_ID", "7"), ("SLURM_ARRAY_TASK_COUNT", "3"), ("SLURM_ARRAY_TASK_MIN", "0"), ("SLURM_ARRAY_TASK_MAX", "7")][..], "not a plain range"),
+        (
+            None,
+            None,
+            &[("SLURM_ARRAY_TASK_ID", "7"), ("SLURM_ARRAY_TASK_COUNT", "3"), ("SLURM_ARRAY_TASK_MIN", "0"), ("SLURM_ARRAY_TASK_MAX", "7")][..],
+            "not a plain range",
+        ),
         (None, Some(3), &[("SLURM_ARRAY_TASK_ID", "1"), ("SLURM_ARRAY_TASK_COUNT", "4")][..], "--shard-count is 3"),
     ] {
         let error = resolve(index, count, vars).unwrap_err();

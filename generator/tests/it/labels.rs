@@ -73,7 +73,10 @@ fn joints_stay_within_limits_and_move_smoothly() {
     let p = c.motion.segment_frames;
     let step = (0..p).map(|j| ease(f64::from(j + 1) / f64::from(p)) - ease(f64::from(j) / f64::from(p))).fold(0.0, f64::max);
     let rotations: Vec<_> = set.poses.iter().map(KeyPose::right_hand_rotations).collect();
-    let widest = rotations.iter().flat_map(|a| rotations.iter().map(move |b| a.iter().zip(b).map(|(x, y)| x.angle_to(y)).fold(0.0, f64::max))).fold(0.0, f64::max);
+    let widest = rotations
+        .iter()
+        .flat_map(|a| rotations.iter().map(move |b| a.iter().zip(b).map(|(x, y)| x.angle_to(y)).fold(0.0, f64::max)))
+        .fold(0.0, f64::max);
     let bound = step * widest * 1.02;
     let mut largest = 0f64;
     for pair in all.windows(2) {
@@ -96,7 +99,9 @@ fn joints_stay_within_limits_and_move_smoothly() {
 }
 
 fn aabb(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
-    points.iter().fold(([f32::MAX; 3], [f32::MIN; 3]), |(lo, hi), p| (std::array::from_fn(|i| lo[i].min(p[i])), std::array::from_fn(|i| hi[i].max(p[i]))))
+    points
+        .iter()
+        .fold(([f32::MAX; 3], [f32::MIN; 3]), |(lo, hi), p| (std::array::from_fn(|i| lo[i].min(p[i])), std::array::from_fn(|i| hi[i].max(p[i]))))
 }
 
 #[test]
@@ -150,7 +155,12 @@ fn hands_move_through_their_contacts_as_smoothly_as_without_them() {
     let (free_speed, speed) = (fastest(&free), fastest(&labelled));
     let pushed = all.iter().filter(|l| l.collision_push_m > 0.0).count();
     let change = all.windows(2).map(|w| (w[1].collision_push_m - w[0].collision_push_m).abs()).fold(0.0, f64::max);
-    eprintln!("{pushed} of 300 frames pushed; largest vertex move {:.1} mm, without pushes {:.1} mm; push changes by up to {:.1} mm", 1000.0 * speed, 1000.0 * free_speed, 1000.0 * change);
+    eprintln!(
+        "{pushed} of 300 frames pushed; largest vertex move {:.1} mm, without pushes {:.1} mm; push changes by up to {:.1} mm",
+        1000.0 * speed,
+        1000.0 * free_speed,
+        1000.0 * change
+    );
     assert!(pushed >= 100, "the hands should touch often in this sequence; {pushed} frames pushed");
     assert!(speed <= free_speed + 0.01, "vertices move up to {:.1} mm between frames, {:.1} mm without pushes", 1000.0 * speed, 1000.0 * free_speed);
     // The push is a sum of separations along fixed axes that change by at most PUSH_RATE each;
@@ -194,7 +204,8 @@ fn keypoints_and_hands_are_in_the_stereo_views() {
         let mut keypoints_in = true;
         let mut vertices_in = true;
         for cam in &frame.cameras {
-            let inside = |p: &Option<[f64; 2]>| p.is_some_and(|[x, y]| x >= 0.0 && y >= 0.0 && x <= f64::from(cam.width) && y <= f64::from(cam.height));
+            let inside =
+                |p: &Option<[f64; 2]>| p.is_some_and(|[x, y]| x >= 0.0 && y >= 0.0 && x <= f64::from(cam.width) && y <= f64::from(cam.height));
             keypoints_in &= cam.keypoints_2d.iter().flatten().all(inside);
             for h in 0..2 {
                 let n = cam.verts_2d[h].iter().filter(|p| inside(p)).count();
@@ -208,7 +219,12 @@ fn keypoints_and_hands_are_in_the_stereo_views() {
     let n = all.len() as f64;
     let (kp, mv) = (all_keypoints as f64 / n, most_vertices as f64 / n);
     let vis = visible_keypoints as f64 / (n * 2.0 * 42.0);
-    eprintln!("all 42 keypoints in both views: {:.1}% of frames; over half of each hand's vertices in both views: {:.1}%; keypoints visible: {:.1}%", 100.0 * kp, 100.0 * mv, 100.0 * vis);
+    eprintln!(
+        "all 42 keypoints in both views: {:.1}% of frames; over half of each hand's vertices in both views: {:.1}%; keypoints visible: {:.1}%",
+        100.0 * kp,
+        100.0 * mv,
+        100.0 * vis
+    );
     assert!(kp >= 0.9, "all keypoints in both views in only {:.1}% of frames", 100.0 * kp);
     assert!(mv >= 0.9, "most of both hands in both views in only {:.1}% of frames", 100.0 * mv);
     assert!(vis > 0.3 && vis < 0.95, "visible keypoint fraction {vis:.3} is implausible for two hands with self-occlusion");

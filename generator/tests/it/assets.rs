@@ -263,7 +263,12 @@ mod bad_input {
         for t in &h.mesh.triangles {
             obj += &format!("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1);
         }
-        let bones: Vec<_> = h.skeleton.bones.iter().map(|b| serde_json::json!({"name": b.name, "parent": b.parent.map(|p| &h.skeleton.bones[p].name), "head": b.head, "tail": b.tail})).collect();
+        let bones: Vec<_> = h
+            .skeleton
+            .bones
+            .iter()
+            .map(|b| serde_json::json!({"name": b.name, "parent": b.parent.map(|p| &h.skeleton.bones[p].name), "head": b.head, "tail": b.tail}))
+            .collect();
         let mut weights: std::collections::BTreeMap<String, Vec<(u32, f32)>> = Default::default();
         for (v, s) in h.skin.iter().enumerate() {
             for k in 0..4 {

@@ -43,7 +43,8 @@ fn rendered_shards_line_up_with_their_labels_and_resume_byte_for_byte() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("data");
     render(&out, STEREO);
-    let leftovers: Vec<_> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name()).filter(|n| n.to_string_lossy().starts_with(".render")).collect();
+    let leftovers: Vec<_> =
+        std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name()).filter(|n| n.to_string_lossy().starts_with(".render")).collect();
     assert!(leftovers.is_empty(), "scratch directories left behind: {leftovers:?}");
     // The dataset names the Blender that made its pixels, and its settings as given.
     let renderer = DatasetManifest::read(&out).unwrap().renderer.expect("a rendered dataset records its renderer");
@@ -121,7 +122,8 @@ fn rendered_shards_line_up_with_their_labels_and_resume_byte_for_byte() {
 
     // The contact sheet: both cameras side by side, one row per frame.
     let sheet = dir.path().join("sheet.png");
-    let status = Command::new(env!("CARGO_BIN_EXE_synthgen")).arg("preview").arg(&out).arg("--out").arg(&sheet).args(["--frames", "3"]).status().unwrap();
+    let status =
+        Command::new(env!("CARGO_BIN_EXE_synthgen")).arg("preview").arg(&out).arg("--out").arg(&sheet).args(["--frames", "3"]).status().unwrap();
     assert!(status.success());
     let (w, h) = image::image_dimensions(&sheet).unwrap();
     let labels: FrameLabels = ShardReader::open(&shard(&out, 0)).unwrap().next().unwrap().unwrap().labels().unwrap();
@@ -369,8 +371,13 @@ fn a_render_killed_midway_resumes_to_the_same_dataset_as_a_clean_run() {
     for sequence in 0..4 {
         assert!(std::fs::read(shard(&clean, sequence)).unwrap() == std::fs::read(shard(&killed, sequence)).unwrap(), "shard {sequence} differs");
     }
-    let leftovers: Vec<_> = std::fs::read_dir(&killed).unwrap().map(|e| e.unwrap().file_name()).filter(|n| n.to_string_lossy().starts_with(".render")).collect();
+    let leftovers: Vec<_> =
+        std::fs::read_dir(&killed).unwrap().map(|e| e.unwrap().file_name()).filter(|n| n.to_string_lossy().starts_with(".render")).collect();
     assert!(leftovers.is_empty(), "scratch directories left behind: {leftovers:?}");
-    let temporaries: Vec<_> = std::fs::read_dir(killed.join("shards")).unwrap().map(|e| e.unwrap().file_name()).filter(|n| !n.to_string_lossy().ends_with(".tar")).collect();
+    let temporaries: Vec<_> = std::fs::read_dir(killed.join("shards"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .filter(|n| !n.to_string_lossy().ends_with(".tar"))
+        .collect();
     assert!(temporaries.is_empty(), "temporary shards left behind: {temporaries:?}");
 }

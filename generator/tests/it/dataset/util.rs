@@ -5,9 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use dataset_spec::{
-    HandPoints, HandTriangles, Member, RgbFormat, Sample, SampleKey, ShardInfo, ShardWriter, Templates, VERTS_PER_HAND,
-};
+use dataset_spec::{HandPoints, HandTriangles, Member, RgbFormat, Sample, SampleKey, ShardInfo, ShardWriter, Templates, VERTS_PER_HAND};
 use image::{GrayImage, RgbImage};
 use synthgen::dataset::{open_output, DatasetDescription, DatasetPlan, OutputState};
 
@@ -76,8 +74,7 @@ pub fn sample(key: SampleKey, members: &[Member]) -> Sample {
     let shade = (key.frame() * 7 + key.sequence() * 13) as u8;
     let full = {
         let mut s = Sample::new(key);
-        s.set_rgb(0, RgbFormat::Png, &RgbImage::from_fn(WIDTH, HEIGHT, |x, y| image::Rgb([x as u8 * 30, y as u8 * 40, shade])))
-            .unwrap();
+        s.set_rgb(0, RgbFormat::Png, &RgbImage::from_fn(WIDTH, HEIGHT, |x, y| image::Rgb([x as u8 * 30, y as u8 * 40, shade]))).unwrap();
         s.set_mask(0, &GrayImage::from_fn(WIDTH, HEIGHT, |x, _| image::Luma([(x % 3) as u8]))).unwrap();
         let metres = (0..WIDTH * HEIGHT).map(|i| 0.3 + i as f32 * 0.01).collect();
         s.set_depth(0, &dataset_spec::DepthMap { width: WIDTH, height: HEIGHT, metres }).unwrap();

@@ -11,9 +11,8 @@ use handmesh::shapes::icosphere;
 use handmesh::TriMesh;
 use nalgebra::{Isometry3, Point2};
 use synthgen::render::{
-    Blender, CameraFrame, CameraSetup, FrameRequest, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner,
-    RenderError, RenderPool, RenderSettings, DEFAULT_REPLY_TIMEOUT, SceneSetup, SkinParams, SleeveParams, Worker, WorkerError, WorldParams, MASK_LEFT,
-    MASK_RIGHT,
+    Blender, CameraFrame, CameraSetup, FrameRequest, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner, RenderError, RenderPool,
+    RenderSettings, SceneSetup, SkinParams, SleeveParams, Worker, WorkerError, WorldParams, DEFAULT_REPLY_TIMEOUT, MASK_LEFT, MASK_RIGHT,
 };
 use synthgen::rig::blender::blender_camera;
 use synthgen::rig::{unproject, Camera, CameraSpec, IntrinsicsSpec, PoseSpec};
@@ -471,7 +470,9 @@ fn a_worker_that_never_answers_is_stopped_after_the_reply_timeout() {
     let blender = Blender::Executable { path: program };
     let log = dir.path().join("worker.log");
     let start = std::time::Instant::now();
-    let error = Worker::spawn(&blender, Path::new("worker.py"), "test", &log, std::time::Duration::from_secs(2)).err().expect("a silent worker must not start");
+    let error = Worker::spawn(&blender, Path::new("worker.py"), "test", &log, std::time::Duration::from_secs(2))
+        .err()
+        .expect("a silent worker must not start");
     assert!(matches!(error, WorkerError::Hung { during: "while starting", .. }), "{error}");
     let message = error.to_string();
     assert!(message.contains("within 2 s") && message.contains(&log.display().to_string()), "{message}");

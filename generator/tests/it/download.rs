@@ -93,7 +93,12 @@ fn a_download_is_verified_resumed_retried_and_never_lands_corrupt() {
     let server = serve(vec![("/w.pth", bytes.clone())]);
     let dir = tempfile::tempdir().unwrap();
     let dest = dir.path().join("weights").join("w.pth");
-    let download = Download { url: format!("{}/w.pth", server.base), dest: dest.clone(), checksum: Checksum::Sha256Prefix(prefix.clone()), size: Some(bytes.len() as u64) };
+    let download = Download {
+        url: format!("{}/w.pth", server.base),
+        dest: dest.clone(),
+        checksum: Checksum::Sha256Prefix(prefix.clone()),
+        size: Some(bytes.len() as u64),
+    };
     let bar = ProgressBar::hidden();
 
     // Two 503s, then a connection dropped half way: retried, and resumed from the half.
@@ -158,7 +163,8 @@ fn fetch_weights_refuses_a_corrupt_file_and_train_says_how_to_fetch() {
     assert!(std::fs::read_dir(&weights).map_or(true, |d| d.count() == 0), "nothing may land in {}", weights.display());
 
     // `--pretrained imagenet` without the file names the command that fetches it.
-    let output = synthgen(&["model", "train", "--data", "unused", "--out", "unused", "--pretrained", "imagenet", "--backbone", "resnet18"], cache.path());
+    let output =
+        synthgen(&["model", "train", "--data", "unused", "--out", "unused", "--pretrained", "imagenet", "--backbone", "resnet18"], cache.path());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success());
     assert!(stderr.contains("synthgen model fetch-weights resnet18"), "{stderr}");
@@ -166,7 +172,8 @@ fn fetch_weights_refuses_a_corrupt_file_and_train_says_how_to_fetch() {
     // A damaged file in the cache is refused, not loaded.
     std::fs::create_dir_all(&weights).unwrap();
     std::fs::write(weights.join("resnet18-f37072fd.pth"), b"not a checkpoint").unwrap();
-    let output = synthgen(&["model", "train", "--data", "unused", "--out", "unused", "--pretrained", "imagenet", "--backbone", "resnet18"], cache.path());
+    let output =
+        synthgen(&["model", "train", "--data", "unused", "--out", "unused", "--pretrained", "imagenet", "--backbone", "resnet18"], cache.path());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success());
     assert!(stderr.contains("damaged") && stderr.contains("fetch-weights resnet18"), "{stderr}");

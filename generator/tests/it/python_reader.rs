@@ -23,7 +23,23 @@ fn a_rendered_dataset_reads_with_the_python_webdataset_package() {
     // PNG for the pinhole rig, the worker's own JPEGs for the fisheye one.
     for (rig, scale, format) in [("stereo-headset", "0.1", "png"), ("quad-headset", "0.08", "jpeg")] {
         let out = dir.path().join(rig);
-        let render = ["render", "--rig", rig, "--scale", scale, "--image-format", format, "--frames", "3", "--sequence-length", "2", "--samples", "1", "--no-denoise", "--out"];
+        let render = [
+            "render",
+            "--rig",
+            rig,
+            "--scale",
+            scale,
+            "--image-format",
+            format,
+            "--frames",
+            "3",
+            "--sequence-length",
+            "2",
+            "--samples",
+            "1",
+            "--no-denoise",
+            "--out",
+        ];
         synthgen(&render, &out);
         synthgen(&["index"], &out);
         synthgen(&["split", "--test", "0.5"], &out);

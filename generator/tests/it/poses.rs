@@ -78,7 +78,7 @@ fn a_pose_past_its_joint_limit_penetrates_and_is_rejected_from_files() {
 fn regenerating_with_the_same_seed_gives_the_committed_file() {
     let hand = HandAsset::default_hand(HandSide::Right).unwrap();
     let set = generate::generate(&hand, 100, 0, |_, _| {}).unwrap();
-    assert!(set.to_json() == include_str!("../poses/key_poses.json"), "regenerated key poses differ from poses/key_poses.json");
+    assert!(set.to_json() == include_str!("../../poses/key_poses.json"), "regenerated key poses differ from poses/key_poses.json");
 }
 
 #[test]

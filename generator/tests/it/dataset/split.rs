@@ -6,9 +6,7 @@ use dataset_spec::ShardEntry;
 use synthgen::dataset::{split_shards, TestSize};
 
 fn entries(n: u32) -> Vec<ShardEntry> {
-    (0..n)
-        .map(|s| ShardEntry { url: format!("shards/seq-{s:06}.tar"), nsamples: 1000, filesize: 1, md5sum: "0".repeat(32) })
-        .collect()
+    (0..n).map(|s| ShardEntry { url: format!("shards/seq-{s:06}.tar"), nsamples: 1000, filesize: 1, md5sum: "0".repeat(32) }).collect()
 }
 
 fn sequences(entries: &[ShardEntry]) -> BTreeSet<u32> {

@@ -18,11 +18,8 @@ fn a_slurm_job_array_writes_the_same_dataset_as_one_process() {
         return;
     }
     let repo = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
-    let output = Command::new("bash")
-        .arg(repo.join("tests/slurm/run_array_test.sh"))
-        .env("SYNTHGEN", env!("CARGO_BIN_EXE_synthgen"))
-        .output()
-        .unwrap();
+    let output =
+        Command::new("bash").arg(repo.join("tests/slurm/run_array_test.sh")).env("SYNTHGEN", env!("CARGO_BIN_EXE_synthgen")).output().unwrap();
     let log = format!("{}{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
     assert!(output.status.success(), "the Slurm array test failed:\n{log}");
     assert!(log.contains("made identical datasets"), "{log}");
