@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use dataset_spec::{list_shards, Counts, DatasetManifest, IndexReport, INDEX_FILE};
+use dataset_spec::{list_shards, Counts, DatasetManifest, IndexReport, ShardListing, INDEX_FILE};
 use synthgen::dataset::default_threads;
 use synthgen::dataset::index::{format_ranges, index_shards};
 
@@ -34,7 +34,7 @@ pub fn run(args: IndexArgs) -> Result<()> {
     let root = &args.dir;
     let manifest = DatasetManifest::read(root).with_context(|| format!("{} is not a synthgen dataset", root.display()))?;
     let counts = manifest.counts;
-    let report = write_index(root, &counts, args.threads.unwrap_or_else(default_threads))?;
+    let report = write_index(root, &counts, list_shards(root, &counts)?, args.threads.unwrap_or_else(default_threads))?;
 
     let shards = report.index.shardlist.len();
     let frames = report.index.total_samples();
@@ -59,10 +59,9 @@ pub fn run(args: IndexArgs) -> Result<()> {
     Ok(())
 }
 
-/// Reads every shard present under `root` (with a progress bar) and writes `shardindex.json`
-/// of the valid ones.
-pub(super) fn write_index(root: &Path, counts: &Counts, threads: usize) -> Result<IndexReport> {
-    let listing = list_shards(root, counts)?;
+/// Reads every shard of `listing` (with a progress bar) and writes `shardindex.json` of the
+/// valid ones.
+pub(super) fn write_index(root: &Path, counts: &Counts, listing: ShardListing, threads: usize) -> Result<IndexReport> {
     let bar = bytes_bar(listing.bytes(), "indexing");
     let report = index_shards(root, counts, listing, threads, &|bytes: u64| bar.inc(bytes))?;
     bar.finish_and_clear();

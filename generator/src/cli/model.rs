@@ -386,12 +386,7 @@ pub fn run(args: ModelArgs) -> Result<()> {
     match args.command {
         ModelCommand::Summary { data, config } => {
             let config = config.resolve()?.model;
-            let meshes = match &data {
-                Some(data) => template_meshes(data)?,
-                // What `render` writes as a dataset's templates.
-                None => [HandAsset::default_hand(HandSide::Left)?.mesh, HandAsset::default_hand(HandSide::Right)?.mesh],
-            };
-            let templates = TemplateSet::load_or_compute([&meshes[0], &meshes[1]], config.template(), &cache_dir().join("templates"))?;
+            let templates = templates_of(&meshes_or_embedded(data.as_deref())?, config.template())?;
             let mean_mesh = MeanMesh::of_templates(&templates);
             let pca = match &config {
                 ModelConfig::Parametric(c) => Some(PcaModel::zeros(templates.hands[1].positions.iter().flatten().copied().collect(), c.components)),
@@ -614,8 +609,21 @@ fn template_meshes(data: &Path) -> Result<[TriMesh; 2]> {
 
 /// The precomputed templates of a dataset's two template meshes, cached in the user cache.
 fn templates(data: &Path, config: &TemplateConfig) -> Result<TemplateSet> {
-    let [left, right] = template_meshes(data)?;
-    Ok(TemplateSet::load_or_compute([&left, &right], config, &cache_dir().join("templates"))?)
+    templates_of(&template_meshes(data)?, config)
+}
+
+/// The precomputed templates of two meshes, cached in the user cache.
+fn templates_of([left, right]: &[TriMesh; 2], config: &TemplateConfig) -> Result<TemplateSet> {
+    Ok(TemplateSet::load_or_compute([left, right], config, &cache_dir().join("templates"))?)
+}
+
+/// A dataset's template meshes, or without one the embedded hands (what `render` writes as
+/// a dataset's templates).
+fn meshes_or_embedded(data: Option<&Path>) -> Result<[TriMesh; 2]> {
+    match data {
+        Some(data) => template_meshes(data),
+        None => Ok([HandAsset::default_hand(HandSide::Left)?.mesh, HandAsset::default_hand(HandSide::Right)?.mesh]),
+    }
 }
 
 /// A run's network is tied to its template meshes (vertex count and order): refuse a dataset

@@ -194,12 +194,13 @@ pub fn run(args: RenderArgs) -> Result<()> {
 /// finishes a dataset (the only one, or the last task of a sharded run) leaves it ready for
 /// `wids`, `verify` and `split`. Any other task says what is left to do.
 fn index_if_complete(out: &std::path::Path, counts: &Counts) -> Result<()> {
-    let present = list_shards(out, counts)?.shards.len();
+    let listing = list_shards(out, counts)?;
+    let present = listing.shards.len();
     if present < counts.sequences as usize {
         eprintln!("{present} of {} shards are present; once every task has finished, run `synthgen index {}`", counts.sequences, out.display());
         return Ok(());
     }
-    let report = super::index::write_index(out, counts, default_threads())?;
+    let report = super::index::write_index(out, counts, listing, default_threads())?;
     match report.is_complete() {
         true => eprintln!("every shard is present: wrote {}", out.join(INDEX_FILE).display()),
         false => {
