@@ -2,7 +2,10 @@
 //! memory, trains on random batches of it and reports, every `--eval-every` steps, the split's
 //! MPVE in inference mode beside the mean mesh's on the same frames:
 //!
-//! `cargo run --release -p synthgen-model --example overfit -- DATASET --split train --steps 300 [--config model.toml]`
+//! `cargo run --release -p synthgen-model --example overfit -- DATASET --split train --steps 300 [--config model.toml] [--test test]`
+//!
+//! With `--test SPLIT`, each report also scores that split (held-out frames) against the
+//! training split's mean mesh: whether what the network learnt generalises.
 //!
 //! The configuration file is `synthgen model config`'s TOML (default: a small CPU network).
 
@@ -21,6 +24,7 @@ use synthgen_model::train::{evaluate, StepMetrics, TrainConfig, Trainer};
 struct Args {
     data: PathBuf,
     split: Option<String>,
+    test: Option<String>,
     steps: u64,
     eval_every: u64,
     config: Option<PathBuf>,
@@ -28,12 +32,13 @@ struct Args {
 }
 
 fn args() -> Args {
-    let mut args = Args { data: PathBuf::new(), split: None, steps: 300, eval_every: 50, config: None, seed: 0 };
+    let mut args = Args { data: PathBuf::new(), split: None, test: None, steps: 300, eval_every: 50, config: None, seed: 0 };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         let mut value = || it.next().unwrap_or_else(|| panic!("{a} needs a value"));
         match a.as_str() {
             "--split" => args.split = Some(value()),
+            "--test" => args.test = Some(value()),
             "--steps" => args.steps = value().parse().expect("--steps N"),
             "--eval-every" => args.eval_every = value().parse().expect("--eval-every N"),
             "--config" => args.config = Some(value().into()),
@@ -52,7 +57,9 @@ fn main() {
     };
     let device = Device::default();
     let list = ShardList::open(&args.data, args.split.as_deref()).expect("dataset split");
-    let examples: Vec<Example> = list.samples().map(|s| Example::from_sample(&s.unwrap(), config.image_size).unwrap()).collect();
+    let load = |list: &ShardList| -> Vec<Example> { list.samples().map(|s| Example::from_sample(&s.unwrap(), config.image_size).unwrap()).collect() };
+    let examples = load(&list);
+    let held_out = args.test.as_deref().map(|split| load(&ShardList::open(&args.data, Some(split)).expect("test split")));
     let manifest = dataset_spec::DatasetManifest::read(&args.data).expect("dataset.json");
     let meshes = dataset_spec::Templates::read(&args.data, &manifest.templates).expect("templates");
     let meshes: [handmesh::TriMesh; 2] = std::array::from_fn(|h| handmesh::TriMesh::new(meshes.verts[h].clone(), meshes.faces[h].clone()));
@@ -61,13 +68,18 @@ fn main() {
     let batch_size = config.batch_size;
     let mut trainer = Trainer::new(config, templates, labels, &device).expect("model");
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
-    println!("{} samples", examples.len());
+    println!("{} samples, {} held out", examples.len(), held_out.as_ref().map_or(0, Vec::len));
     let started = std::time::Instant::now();
     let report = |trainer: &Trainer, m: &StepMetrics| {
         let run = trainer.to_run();
-        let r = evaluate(&run, examples.chunks(8).map(<[Example]>::to_vec), None, &device, |_| {}).expect("evaluation");
+        let score = |examples: &[Example]| evaluate(&run, examples.chunks(8).map(<[Example]>::to_vec), None, &device, |_| {}).expect("evaluation");
+        let r = score(&examples);
+        let test = held_out.as_deref().map(|examples| {
+            let t = score(examples);
+            format!("  test MPVE {:.1} mm (PA {:.1}) mean mesh {:.1} mm", t.network.mpve_mm, t.network.pa_mpvpe_mm, t.mean_mesh.mpve_mm)
+        });
         println!(
-            "step {:4}: loss {:.4} (3D {:.4}, 2D {:.4}, edge {:.2e})  MPVE {:.1} mm (PA {:.1})  mean mesh {:.1} mm (PA {:.1})  {:.0} s",
+            "step {:4}: loss {:.4} (3D {:.4}, 2D {:.4}, edge {:.2e})  MPVE {:.1} mm (PA {:.1})  mean mesh {:.1} mm (PA {:.1}){}  {:.0} s",
             trainer.step,
             m.loss,
             m.vertices,
@@ -77,6 +89,7 @@ fn main() {
             r.network.pa_mpvpe_mm,
             r.mean_mesh.mpve_mm,
             r.mean_mesh.pa_mpvpe_mm,
+            test.unwrap_or_default(),
             started.elapsed().as_secs_f64()
         );
     };

@@ -3,11 +3,15 @@
 //! Each block (as in METRO's `METRO_Encoder`) embeds its input with a linear layer, adds a
 //! learned position embedding per token, runs post-LN BERT layers (burn's
 //! `TransformerEncoder` with `norm_first = false`, GELU, feed-forward 4 × hidden), and maps to
-//! the next width with a linear head plus a linear residual of its input.
+//! the next width with a linear head plus a linear residual of its input. Every weight starts
+//! as METRO's does (its `BertPreTrainedModel.init_weights`): normal with standard deviation
+//! 0.02. burn's defaults (a unit-normal position table, Kaiming-uniform linears) start the
+//! position embedding of each token some fifty times the size of the image features it is
+//! added to.
 
 use burn::module::Param;
 use burn::nn::transformer::{TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput};
-use burn::nn::{Dropout, DropoutConfig, Embedding, EmbeddingConfig, Linear, LinearConfig};
+use burn::nn::{Dropout, DropoutConfig, Embedding, EmbeddingConfig, Initializer, Linear, LinearConfig};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -50,6 +54,9 @@ impl Default for EncoderConfig {
         Self::with_widths(&[259, 130, 65], &[7, 5, 5], &[130, 65, 3], 4)
     }
 }
+
+/// BERT's `initializer_range`, which METRO keeps.
+const BERT_INIT: Initializer = Initializer::Normal { mean: 0.0, std: 0.02 };
 
 /// One METRO block.
 #[derive(Module, Debug)]
@@ -99,15 +106,16 @@ impl Encoder {
                 return Err(HeadsError { block: i, hidden: b.hidden, heads: b.heads });
             }
             blocks.push(EncoderBlock {
-                embedding: LinearConfig::new(width, b.hidden).init(device),
-                position: EmbeddingConfig::new(tokens, b.hidden).init(device),
+                embedding: bert_linear(width, b.hidden, device),
+                position: EmbeddingConfig::new(tokens, b.hidden).with_initializer(BERT_INIT).init(device),
                 dropout: DropoutConfig::new(config.dropout).init(),
                 encoder: TransformerEncoderConfig::new(b.hidden, 4 * b.hidden, b.heads, b.layers)
                     .with_dropout(config.dropout)
                     .with_norm_first(false)
+                    .with_initializer(BERT_INIT)
                     .init(device),
-                head: LinearConfig::new(b.hidden, b.out).init(device),
-                residual: LinearConfig::new(width, b.out).init(device),
+                head: bert_linear(b.hidden, b.out, device),
+                residual: bert_linear(width, b.out, device),
             });
             width = b.out;
         }
@@ -131,6 +139,14 @@ impl Encoder {
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
         self.blocks.iter().fold(x, |x, b| b.forward(x))
     }
+}
+
+/// A linear layer with BERT's initialisation: normal weights, zero bias. (burn's own layers
+/// inside the transformer draw their biases from the same normal, which at 0.02 is as good as
+/// zero.)
+fn bert_linear(input: usize, output: usize, device: &Device) -> Linear {
+    let linear = LinearConfig::new(input, output).with_initializer(BERT_INIT).init(device);
+    Linear { bias: linear.bias.as_ref().map(|b| Param::from_tensor(Tensor::zeros(b.dims(), device))), ..linear }
 }
 
 /// A linear layer of the same shape with zero weights and bias.
