@@ -20,7 +20,7 @@ use crate::dataset::DatasetPlan;
 use crate::labels::{FrameLabels, LabelGenerator};
 use crate::random::{stream, Tag};
 use crate::render::look::{skin_params, world_params};
-use crate::render::{CameraFrame, FrameRequest, OutputPaths, PoolEvent, RenderPool};
+use crate::render::{CameraFrame, FrameRequest, OutputPaths, PoolEvent, PoolSummary, RenderPool};
 use crate::rig::blender::blender_camera;
 use crate::rig::Rig;
 
@@ -176,8 +176,8 @@ impl ShardSink<'_> {
     }
 }
 
-/// Writes the shards of `sequences`: labels only when `pixels` is `None`, else rendered.
-/// `progress` counts frames.
+/// Writes the shards of `sequences`: labels only when `pixels` is `None`, else rendered (and
+/// then returns the pool's totals). `progress` counts frames.
 pub fn write_shards(
     out: &Path,
     plan: &DatasetPlan,
@@ -186,7 +186,7 @@ pub fn write_shards(
     members: &[Member],
     pixels: Option<&PixelStage>,
     progress: &ProgressBar,
-) -> Result<()> {
+) -> Result<Option<PoolSummary>> {
     let mut sink = ShardSink { out, plan, members, open: None };
     let frames = sequences.iter().flat_map(|&s| {
         let n = plan.frames_in(s).expect("planned sequences have frames") as usize;
@@ -197,7 +197,7 @@ pub fn write_shards(
             sink.write(&label_sample(&labels?)?)?;
             progress.inc(1);
         }
-        return Ok(());
+        return Ok(None);
     };
 
     // Pool thread only: the frame source and the event handler share these.
@@ -260,9 +260,9 @@ pub fn write_shards(
     if let Some(error) = state.into_inner().error {
         return Err(error);
     }
-    rendered?;
+    let summary = rendered?;
     anyhow::ensure!(sink.open.is_none(), "internal: the last shard was left incomplete");
-    Ok(())
+    Ok(Some(summary))
 }
 
 #[cfg(test)]

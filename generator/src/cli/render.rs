@@ -2,7 +2,8 @@
 //! workers, one WebDataset shard per sequence. With `--labels-only` it writes the label
 //! stream (verts.npy, joints.npy, json per frame) without Blender.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::Args;
@@ -10,15 +11,16 @@ use dataset_spec::{list_shards, Counts, Member, RgbFormat, Templates, INDEX_FILE
 use indicatif::{ProgressBar, ProgressStyle};
 
 use synthgen::assets::{HandAsset, HandSide};
-use synthgen::dataset::{default_threads, open_output, plan_work, DatasetArgs, DatasetDescription};
+use synthgen::dataset::{default_threads, open_output, plan_work, DatasetArgs, DatasetDescription, DatasetPlan, TaskAssignment};
 use synthgen::labels::{LabelConfig, LabelGenerator};
 use synthgen::motion::keyframes::KeyPoseLibrary;
 use synthgen::pipeline::{write_shards, PixelStage};
 use synthgen::poses::default_key_poses;
 use synthgen::render::{
-    CameraSetup, Device, HdriLibrary, MeshSetup, PoolConfig, Provisioner, RenderPool, RenderSettings, SceneSetup, DEFAULT_REPLY_TIMEOUT,
+    Blender, BlenderInfo, CameraSetup, Device, HdriLibrary, MeshSetup, PoolConfig, PoolSummary, Provisioner, RenderPool, RenderSettings, SceneSetup,
+    DEFAULT_REPLY_TIMEOUT,
 };
-use synthgen::rig::{self, DEFAULT_PRESET};
+use synthgen::rig::{self, Rig, DEFAULT_PRESET};
 
 /// Generate the dataset into a directory (resumable; safe to run as many tasks).
 #[derive(Debug, Args)]
@@ -53,6 +55,11 @@ pub struct RenderArgs {
     /// Write only the labels (verts.npy, joints.npy, json), no images; needs no Blender.
     #[arg(long)]
     labels_only: bool,
+    /// Print what the run will cost and exit, writing nothing under --out: sequences and
+    /// shards, and disk and time measured on a warm-up sequence of a few frames made by the
+    /// same code, in a scratch directory.
+    #[arg(long)]
+    plan: bool,
     #[command(flatten)]
     cycles: CyclesArgs,
 }
@@ -142,6 +149,20 @@ pub fn run(args: RenderArgs) -> Result<()> {
             faces: [assets[0].mesh.triangles.clone(), assets[1].mesh.triangles.clone()],
         },
     };
+    let job = Job {
+        args: &args,
+        assignment: &assignment,
+        rig: &rig,
+        generator: &generator,
+        members: &members,
+        assets: &assets,
+        hdris: &hdris,
+        plates: &plates,
+        blender: blender.as_ref(),
+    };
+    if args.plan {
+        return print_plan(&job, &plan, description);
+    }
     open_output(&args.out, &description).with_context(|| format!("opening {}", args.out.display()))?;
     let work = plan_work(&args.out, &plan, &assignment, args.dataset.resume_check())?;
     for rejected in &work.rejected {
@@ -155,39 +176,131 @@ pub fn run(args: RenderArgs) -> Result<()> {
             .progress_chars("=> "),
     );
     bar.set_message(format!("{assignment}, {} shards done", work.done.len()));
-    let Some((provisioner, blender, info)) = blender.filter(|_| !work.todo.is_empty()) else {
-        write_shards(&args.out, &plan, &work.todo, &generator, &members, None, &bar)?;
-        bar.finish();
-        return index_if_complete(&args.out, &plan.counts());
-    };
-    let hdri_paths = hdris.resolve(&info)?;
-    let setup = SceneSetup {
-        render,
-        meshes: assets.iter().map(MeshSetup::from_hand).collect(),
-        cameras: rig.cameras().iter().map(CameraSetup::for_camera).collect(),
-    };
-    let mut pool_config = PoolConfig::for_machine(args.out.join("logs"));
-    pool_config.total_threads = args.cycles.threads.unwrap_or(pool_config.total_threads);
-    pool_config.workers = args.cycles.workers.unwrap_or(pool_config.total_threads.div_ceil(4));
-    pool_config.frames_per_worker = args.cycles.frames_per_worker;
-    pool_config.reply_timeout = std::time::Duration::from_secs(args.cycles.reply_timeout);
-    let pool = RenderPool::new(blender, provisioner.worker_script()?, setup, pool_config);
-    let staging = scratch_dir(&args.out, &format!(".render-task{}of{}-", assignment.index(), assignment.count()))?;
-    let pixels = PixelStage {
-        pool: &pool,
-        rig: &rig,
-        hdris: &hdri_paths,
-        plates: &plates,
-        image_format: args.cycles.image_format,
-        staging: staging.path().to_path_buf(),
-        seed: args.seed,
-    };
-    bar.suspend(|| {
-        eprintln!("rendering with Blender {} ({} workers × {} threads)", info.version, pool.config().workers, pool.config().threads_per_worker())
-    });
-    write_shards(&args.out, &plan, &work.todo, &generator, &members, Some(&pixels), &bar)?;
+    job.write(&args.out, &plan, &work.todo, &bar)?;
     bar.finish();
     index_if_complete(&args.out, &plan.counts())
+}
+
+/// Everything a render needs besides where it writes and which sequences.
+struct Job<'a> {
+    args: &'a RenderArgs,
+    assignment: &'a TaskAssignment,
+    rig: &'a Rig,
+    generator: &'a LabelGenerator<'a>,
+    members: &'a [Member],
+    assets: &'a [HandAsset; 2],
+    hdris: &'a HdriLibrary,
+    plates: &'a std::collections::BTreeMap<String, PathBuf>,
+    /// None with --labels-only.
+    blender: Option<&'a (Provisioner, Blender, BlenderInfo)>,
+}
+
+impl Job<'_> {
+    /// Writes the shards of `sequences` of `plan` under `out`: the labels alone, or rendered
+    /// by a pool of Blender workers (its totals returned).
+    fn write(&self, out: &Path, plan: &DatasetPlan, sequences: &[u32], bar: &ProgressBar) -> Result<Option<PoolSummary>> {
+        let Some((provisioner, blender, info)) = self.blender.filter(|_| !sequences.is_empty()) else {
+            write_shards(out, plan, sequences, self.generator, self.members, None, bar)?;
+            return Ok(None);
+        };
+        let cycles = &self.args.cycles;
+        let hdri_paths = self.hdris.resolve(info)?;
+        let setup = SceneSetup {
+            render: cycles.settings()?,
+            meshes: self.assets.iter().map(MeshSetup::from_hand).collect(),
+            cameras: self.rig.cameras().iter().map(CameraSetup::for_camera).collect(),
+        };
+        let pool = RenderPool::new(blender.clone(), provisioner.worker_script()?, setup, cycles.pool_config(out));
+        let staging = scratch_dir(out, &format!(".render-task{}of{}-", self.assignment.index(), self.assignment.count()))?;
+        let pixels = PixelStage {
+            pool: &pool,
+            rig: self.rig,
+            hdris: &hdri_paths,
+            plates: self.plates,
+            image_format: cycles.image_format,
+            staging: staging.path().to_path_buf(),
+            seed: self.args.seed,
+        };
+        bar.suspend(|| {
+            eprintln!("rendering with Blender {} ({} workers × {} threads)", info.version, pool.config().workers, pool.config().threads_per_worker())
+        });
+        write_shards(out, plan, sequences, self.generator, self.members, Some(&pixels), bar)
+    }
+}
+
+/// Frames of the longer warm-up `--plan` measures: rendered, and labels only (a few
+/// milliseconds each, so that their sum stands well above the timing's noise).
+const WARM_UP_FRAMES: [u32; 2] = [3, 200];
+
+/// `--plan`: writes the first frame of sequence 0, then its first few frames, into scratch
+/// directories with the run's settings. The difference splits the time into a cost per
+/// frame and one per sequence (a sequence's motion is planned, and its scene set up, once);
+/// bytes come from the longer warm-up.
+fn print_plan(job: &Job, plan: &DatasetPlan, description: DatasetDescription) -> Result<()> {
+    let counts = plan.counts();
+    let long = WARM_UP_FRAMES[usize::from(job.blender.is_none())].min(counts.frames_per_sequence);
+    eprintln!("measuring warm-ups of 1 and {long} frames");
+    let short_run = warm_up(job, &description, 1)?;
+    let long_run = if long > 1 { warm_up(job, &description, long)? } else { short_run.clone() };
+    let per_frame = match long {
+        1 => short_run.seconds,
+        _ => ((long_run.seconds - short_run.seconds) / f64::from(long - 1)).max(0.0),
+    };
+    let per_sequence = (short_run.seconds - per_frame).max(0.0);
+    let bytes_per_frame = long_run.bytes as f64 / f64::from(long);
+    let what = if job.blender.is_some() { "rendering" } else { "labels" };
+    let workers = job.args.cycles.pool_config(&job.args.out).workers;
+    let total = per_frame * counts.frames as f64 + per_sequence * f64::from(counts.sequences);
+    println!("{} frames in {} sequences of {}: {} shards", counts.frames, counts.sequences, counts.frames_per_sequence, counts.sequences);
+    println!("members of every frame: {}", job.members.iter().map(|m| m.name()).collect::<Vec<_>>().join(" "));
+    println!("disk: {} ({} a frame)", bytes(bytes_per_frame * counts.frames as f64), bytes(bytes_per_frame));
+    println!("time: {per_frame:.4} s a frame and {per_sequence:.2} s a sequence of {what} on this machine");
+    match job.blender {
+        Some(_) => println!(
+            "      {} of one Blender worker's time; {} for one task with this machine's {workers} workers (tasks divide it: --shard-count)",
+            duration(total),
+            duration(total / workers as f64)
+        ),
+        None => println!("      {} for one task (tasks divide it: --shard-count)", duration(total)),
+    }
+    Ok(())
+}
+
+/// What one warm-up took: seconds of work (the workers' own time when rendering, so that
+/// starting Blender is left out) and the shard's bytes.
+#[derive(Clone)]
+struct WarmUp {
+    seconds: f64,
+    bytes: u64,
+}
+
+/// Writes the first `frames` frames of sequence 0 into a scratch directory.
+fn warm_up(job: &Job, description: &DatasetDescription, frames: u32) -> Result<WarmUp> {
+    let plan = DatasetPlan::new(u64::from(frames), description.plan.frames_per_sequence())?;
+    let scratch = tempfile::tempdir().context("creating the warm-up directory")?;
+    open_output(scratch.path(), &DatasetDescription { plan, ..description.clone() })?;
+    let started = Instant::now();
+    let summary = job.write(scratch.path(), &plan, &[0], &ProgressBar::hidden())?;
+    let seconds = summary.map_or_else(|| started.elapsed().as_secs_f64(), |s| s.busy_s);
+    Ok(WarmUp { seconds, bytes: list_shards(scratch.path(), &plan.counts())?.bytes() })
+}
+
+/// A byte count with a decimal unit.
+fn bytes(n: f64) -> String {
+    let units = ["B", "kB", "MB", "GB", "TB", "PB"];
+    let power = if n < 1.0 { 0 } else { ((n.log10() / 3.0).floor() as usize).min(units.len() - 1) };
+    format!("{:.1} {}", n / 1000f64.powi(power as i32), units[power])
+}
+
+/// Seconds as days, hours and minutes.
+fn duration(seconds: f64) -> String {
+    let minutes = (seconds / 60.0).round() as u64;
+    match minutes {
+        0 => format!("{seconds:.0} s"),
+        m if m < 60 => format!("{m} min"),
+        m if m < 48 * 60 => format!("{} h {} min", m / 60, m % 60),
+        m => format!("{:.1} days", m as f64 / 1440.0),
+    }
 }
 
 /// Writes `shardindex.json` when every planned sequence has its shard: the process that
@@ -211,6 +324,16 @@ fn index_if_complete(out: &std::path::Path, counts: &Counts) -> Result<()> {
 }
 
 impl CyclesArgs {
+    /// The worker pool of these flags for a dataset under `out` (worker logs in `out/logs`).
+    fn pool_config(&self, out: &Path) -> PoolConfig {
+        let mut config = PoolConfig::for_machine(out.join("logs"));
+        config.total_threads = self.threads.unwrap_or(config.total_threads);
+        config.workers = self.workers.unwrap_or(config.total_threads.div_ceil(4));
+        config.frames_per_worker = self.frames_per_worker;
+        config.reply_timeout = std::time::Duration::from_secs(self.reply_timeout);
+        config
+    }
+
     /// The Cycles settings of these flags, checked before anything is written.
     fn settings(&self) -> Result<RenderSettings> {
         let settings = RenderSettings {

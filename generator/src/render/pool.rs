@@ -93,6 +93,8 @@ pub struct PoolSummary {
     pub frames: u64,
     /// Sum over frames and cameras of the workers' `render()` times, seconds.
     pub render_s: f64,
+    /// Sum over frames of the workers' time from reading a frame to replying, seconds.
+    pub busy_s: f64,
     /// Wall-clock seconds of the whole call, worker start-up included.
     pub wall_s: f64,
     /// Worker processes started (first starts, recycling and retries).
@@ -200,6 +202,7 @@ impl PoolSummary {
             PoolEvent::FrameRendered { done, .. } => {
                 self.frames += 1;
                 self.render_s += done.render_s.iter().sum::<f64>();
+                self.busy_s += done.total_s;
                 self.max_rss_bytes = self.max_rss_bytes.max(done.rss_bytes);
             }
             PoolEvent::FrameFailed { .. } => {}

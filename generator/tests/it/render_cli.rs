@@ -2,7 +2,8 @@
 //! same self-provisioned `bpy` as the other render tests), at tiny sizes: the shards hold
 //! every member, masks and depth line up with the labels, every camera of every preset rig
 //! (and cameras turned 180°) renders the view of its labels, keypoints labelled visible are
-//! seen in the rendered depth, and a resumed run rewrites a lost shard byte for byte.
+//! seen in the rendered depth, a resumed run rewrites a lost shard byte for byte, and
+//! `--plan` measures what a run will take without writing it.
 
 use std::path::Path;
 use std::process::Command;
@@ -380,4 +381,48 @@ fn a_render_killed_midway_resumes_to_the_same_dataset_as_a_clean_run() {
         .filter(|n| !n.to_string_lossy().ends_with(".tar"))
         .collect();
     assert!(temporaries.is_empty(), "temporary shards left behind: {temporaries:?}");
+}
+
+/// The disk estimate `--plan` prints, bytes ("disk: 1.2 GB (…)").
+fn planned_bytes(stdout: &str) -> f64 {
+    let line = stdout.lines().find_map(|l| l.strip_prefix("disk: ")).unwrap_or_else(|| panic!("no disk line: {stdout}"));
+    let mut words = line.split_whitespace();
+    let value: f64 = words.next().unwrap().parse().unwrap();
+    let unit = words.next();
+    let unit = ["B", "kB", "MB", "GB", "TB", "PB"].iter().position(|u| Some(*u) == unit).expect("a unit");
+    value * 1000f64.powi(unit as i32)
+}
+
+fn dataset_bytes(out: &Path) -> f64 {
+    std::fs::read_dir(out.join("shards")).unwrap().map(|e| e.unwrap().metadata().unwrap().len() as f64).sum()
+}
+
+#[test]
+fn a_plan_measures_a_warm_up_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d");
+    let plan = |frames: u32, extra: &[&str]| {
+        let output = render_command(&out, frames, &[extra, &["--plan"]].concat()).output().unwrap();
+        assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+        assert!(!out.exists(), "--plan wrote {}", out.display());
+        String::from_utf8(output.stdout).unwrap()
+    };
+    let tiny = ["--scale", "0.05"];
+    let rendered = plan(1_000_000, &tiny);
+    assert!(rendered.contains("1000000 frames in 500000 sequences of 2: 500000 shards"), "{rendered}");
+    assert!(rendered.contains("cam1.png") && rendered.contains("of rendering"), "{rendered}");
+
+    // Labels are the same few arrays every frame: the estimate is the dataset's size.
+    let labels_only = [&tiny[..], &["--labels-only"]].concat();
+    let estimate = planned_bytes(&plan(40, &labels_only));
+    let output = render_command(&out, 40, &labels_only).output().unwrap();
+    assert!(output.status.success());
+    let actual = dataset_bytes(&out);
+    assert!((estimate / actual - 1.0).abs() < 0.05, "planned {estimate} bytes, wrote {actual}");
+    // Rendered frames differ in what their images compress to, not in kind.
+    std::fs::remove_dir_all(&out).unwrap();
+    let estimate = planned_bytes(&plan(6, &tiny));
+    render(&out, &tiny);
+    let actual = dataset_bytes(&out) * 6.0 / 4.0;
+    assert!((0.5..2.0).contains(&(estimate / actual)), "planned {estimate} bytes for 6 frames, 4 took {actual} × 4/6");
 }
