@@ -7,6 +7,11 @@
 //! With `--test SPLIT`, each report also scores that split (held-out frames) against the
 //! training split's mean mesh: whether what the network learnt generalises.
 //!
+//! Each report also gives the 3D loss in training mode (batch statistics), averaged over the
+//! steps since the last report, beside the mean mesh's on the training frames (the same L1):
+//! a network that beats the mean mesh there but not in inference mode has learnt what only
+//! its batches' statistics tell it.
+//!
 //! The configuration file is `synthgen model config`'s TOML (default: a small CPU network).
 
 use std::path::PathBuf;
@@ -66,11 +71,15 @@ fn main() {
     let templates = TemplateSet::compute([&meshes[0], &meshes[1]], config.model.template()).expect("templates");
     let labels = LabelModels::fit(&list, &config.model, 256).expect("label models");
     let batch_size = config.batch_size;
+    // Both-hand L1 of the mean mesh on the training frames, what the 3D loss starts at.
+    let mean = labels.mean_mesh.flat();
+    let mean_l1 = examples.iter().flat_map(|e| e.vertices.iter().zip(&mean).map(|(v, m)| f64::from((v - m).abs()))).sum::<f64>()
+        / (examples.len() * mean.len()) as f64;
     let mut trainer = Trainer::new(config, templates, labels, &device).expect("model");
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     println!("{} samples, {} held out", examples.len(), held_out.as_ref().map_or(0, Vec::len));
     let started = std::time::Instant::now();
-    let report = |trainer: &Trainer, m: &StepMetrics| {
+    let report = |trainer: &Trainer, m: &StepMetrics, train_l1: f64| {
         let run = trainer.to_run();
         let score = |examples: &[Example]| evaluate(&run, examples.chunks(8).map(<[Example]>::to_vec), None, &device, |_| {}).expect("evaluation");
         let r = score(&examples);
@@ -79,12 +88,14 @@ fn main() {
             format!("  test MPVE {:.1} mm (PA {:.1}) mean mesh {:.1} mm", t.network.mpve_mm, t.network.pa_mpvpe_mm, t.mean_mesh.mpve_mm)
         });
         println!(
-            "step {:4}: loss {:.4} (3D {:.4}, 2D {:.4}, edge {:.2e})  MPVE {:.1} mm (PA {:.1})  mean mesh {:.1} mm (PA {:.1}){}  {:.0} s",
+            "step {:4}: loss {:.4} (3D {:.4}, 2D {:.4}, edge {:.2e})  3D in training mode {:.4} vs the mean mesh's {:.4}  MPVE {:.1} mm (PA {:.1})  mean mesh {:.1} mm (PA {:.1}){}  {:.0} s",
             trainer.step,
             m.loss,
             m.vertices,
             m.reprojection,
             m.edge,
+            train_l1,
+            mean_l1,
             r.network.mpve_mm,
             r.network.pa_mpvpe_mm,
             r.mean_mesh.mpve_mm,
@@ -96,7 +107,9 @@ fn main() {
     report(
         &trainer,
         &StepMetrics { step: 0, loss: f32::NAN, vertices: f32::NAN, reprojection: f32::NAN, edge: f32::NAN, seconds: 0.0, learning_rate: 0.0 },
+        f64::NAN,
     );
+    let mut since_report = Vec::new();
     // Epochs of the examples in a new order each, as the training loader reads them.
     let mut order: Vec<usize> = Vec::new();
     while trainer.step < args.steps {
@@ -107,8 +120,10 @@ fn main() {
         }
         let picked: Vec<Example> = order.drain(..batch_size.min(examples.len())).map(|i| examples[i].clone()).collect();
         let metrics = trainer.step(&batch(&picked, &device));
+        since_report.push(f64::from(metrics.vertices));
         if trainer.step % args.eval_every == 0 {
-            report(&trainer, &metrics);
+            report(&trainer, &metrics, since_report.iter().sum::<f64>() / since_report.len() as f64);
+            since_report.clear();
         }
     }
 }
