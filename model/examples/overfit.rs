@@ -75,7 +75,7 @@ fn main() {
     let mean = labels.mean_mesh.flat();
     let mean_l1 = examples.iter().flat_map(|e| e.vertices.iter().zip(&mean).map(|(v, m)| f64::from((v - m).abs()))).sum::<f64>()
         / (examples.len() * mean.len()) as f64;
-    let mut trainer = Trainer::new(config, templates, labels, &device).expect("model");
+    let mut trainer = Trainer::new(config, templates, labels, args.seed, &device).expect("model");
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     println!("{} samples, {} held out", examples.len(), held_out.as_ref().map_or(0, Vec::len));
     let started = std::time::Instant::now();

@@ -235,10 +235,14 @@ pub struct Trainer {
 
 impl Trainer {
     /// A fresh model on `device` (made autodiff here), built on the label models fitted on
-    /// the training split ([`LabelModels::fit`]).
-    pub fn new(config: TrainConfig, templates: TemplateSet, labels: LabelModels, device: &Device) -> Result<Self, ModelError> {
+    /// the training split ([`LabelModels::fit`]), its initial weights drawn from `seed`.
+    /// (burn draws them from the backend's generator, which is otherwise seeded from the
+    /// system: two runs with one `--seed` started from different weights. On the CPU that
+    /// generator is one per process, so trainers built at once on several threads share it.)
+    pub fn new(config: TrainConfig, templates: TemplateSet, labels: LabelModels, seed: u64, device: &Device) -> Result<Self, ModelError> {
         config.check()?;
         let device = device.clone().autodiff();
+        device.seed(seed);
         let model = HandNet::new(&config.model, &templates, &labels, &device)?.frozen(config.freeze);
         Ok(Self {
             model,
@@ -317,7 +321,8 @@ impl Trainer {
         let state = check_format(dir)?;
         let config: TrainConfig = read_json(&dir.join(RunFiles::CONFIG))?;
         let templates = TemplateSet::load(&dir.join(RunFiles::TEMPLATES))?;
-        let mut trainer = Self::new(config, templates, read_label_models(dir)?, device)?;
+        // The seed only draws weights that the checkpoint's then replace.
+        let mut trainer = Self::new(config, templates, read_label_models(dir)?, 0, device)?;
         trainer.model = load_weights(trainer.model, dir)?;
         let optim_path = dir.join(RunFiles::OPTIMIZER);
         trainer.optimizer = trainer.optimizer.load(&optim_path).map_err(|e| ModelError::Record { path: optim_path, source: e.into() })?;

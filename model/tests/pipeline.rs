@@ -13,6 +13,13 @@ use synthgen_model::template::{SpectralFilter, TemplateConfig, TemplateSet};
 use synthgen_model::train::{MetricsLog, RunFiles, TrainConfig, TrainedRun, Trainer};
 use synthgen_model::transformer::EncoderConfig;
 
+/// burn's CPU generator, which draws initial weights and dropout masks, is one per process:
+/// tests that build networks take turns, so that a seeded test draws only its own numbers.
+fn generator_turn() -> std::sync::MutexGuard<'static, ()> {
+    static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    TURN.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn template_config(filter: SpectralFilter) -> TemplateConfig {
     TemplateConfig { clusters: 3, subsample_stride: 4, level_sizes: vec![16, 36, 72], filter, ..Default::default() }
 }
@@ -80,6 +87,7 @@ fn pca(set: &TemplateSet, count: usize) -> PcaModel {
 
 #[test]
 fn every_architecture_maps_views_to_both_hands_vertices() {
+    let _turn = generator_turn();
     let device = Device::default();
     let set = templates(SpectralFilter::default());
     let b = batch(&set, &device);
@@ -124,12 +132,13 @@ fn every_architecture_maps_views_to_both_hands_vertices() {
 
 #[test]
 fn training_on_a_fixed_batch_drives_the_loss_down_tenfold() {
+    let _turn = generator_turn();
     let device = Device::default();
     let set = templates(SpectralFilter::default());
     let b = batch(&set, &device);
     let config =
         TrainConfig { model: ModelConfig::SpectralGraphormer(graphormer(SpectralFilter::default())), learning_rate: 1e-3, ..Default::default() };
-    let mut trainer = Trainer::new(config, set.clone(), labels(&set, None), &device).unwrap();
+    let mut trainer = Trainer::new(config, set.clone(), labels(&set, None), 0, &device).unwrap();
     let first = trainer.step(&b).loss;
     let mut best = first;
     for _ in 0..300 {
@@ -141,8 +150,30 @@ fn training_on_a_fixed_batch_drives_the_loss_down_tenfold() {
     assert!(best < first / 10.0, "loss went from {first} to {best} in {} steps", trainer.step);
 }
 
+/// The initial weights are a function of the seed: two trainers of one seed take the same
+/// steps, another seed starts elsewhere.
+#[test]
+fn a_seed_fixes_the_initial_weights_and_so_the_steps() {
+    let _turn = generator_turn();
+    let device = Device::default();
+    let set = templates(SpectralFilter::default());
+    let b = batch(&set, &device);
+    let config = TrainConfig { model: ModelConfig::SpectralGraphormer(graphormer(SpectralFilter::default())), ..Default::default() };
+    let run = |seed: u64| {
+        let mut trainer = Trainer::new(config.clone(), set.clone(), labels(&set, None), seed, &device).unwrap();
+        let losses: Vec<f32> = (0..2).map(|_| trainer.step(&b).loss).collect();
+        (losses, trainer.predict(b.images.clone()).into_data().try_into_vec::<f32>().unwrap())
+    };
+    let first = run(7);
+    let again = run(7);
+    assert_eq!(again.0, first.0, "same seed, same losses");
+    assert_eq!(again.1, first.1, "same seed, same weights and steps");
+    assert_ne!(run(8).1, first.1, "another seed, other weights");
+}
+
 #[test]
 fn checkpoint_save_then_load_gives_identical_outputs() {
+    let _turn = generator_turn();
     let device = Device::default();
     let set = templates(SpectralFilter::default());
     let b = batch(&set, &device);
@@ -157,7 +188,7 @@ fn checkpoint_save_then_load_gives_identical_outputs() {
         ..Default::default()
     };
     for model in [ModelConfig::SpectralGraphormer(graphormer(SpectralFilter::default())), config.model.clone()] {
-        let mut trainer = Trainer::new(TrainConfig { model, ..config.clone() }, set.clone(), labels(&set, Some(pca(&set, 4))), &device).unwrap();
+        let mut trainer = Trainer::new(TrainConfig { model, ..config.clone() }, set.clone(), labels(&set, Some(pca(&set, 4))), 0, &device).unwrap();
         let mut log = MetricsLog::open(dir.path()).unwrap();
         for _ in 0..2 {
             log.append(&trainer.step(&b)).unwrap();
@@ -196,6 +227,7 @@ fn checkpoint_save_then_load_gives_identical_outputs() {
 /// prediction far larger than its template is left alone.
 #[test]
 fn refining_a_prediction_separates_overlapping_hands_and_skips_non_hands() {
+    let _turn = generator_turn();
     use handmesh::shapes::icosphere;
     use synthgen_model::train::refine_prediction;
     let sphere = icosphere([0.0; 3], 0.02, 3);

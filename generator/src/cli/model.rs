@@ -227,7 +227,7 @@ struct TrainArgs {
     /// 0 reads the shards in index order.
     #[arg(long, default_value_t = 256)]
     shuffle_buffer: usize,
-    /// Seed of the data order.
+    /// Seed of the initial weights and of the data order.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// ImageNet weights for the backbone, loaded before the first step of a new run:
@@ -428,7 +428,7 @@ fn train(device: &Device, args: TrainArgs) -> Result<()> {
         let templates = templates(&args.data, config.model.template())?;
         let labels = LabelModels::fit(&list, &config.model, args.joint_samples)
             .context("fitting the mean mesh, the joint regressor and (parametric) the PCA on the training labels (try a smaller --pca-components)")?;
-        let mut trainer = Trainer::new(config, templates, labels, device)?;
+        let mut trainer = Trainer::new(config, templates, labels, args.seed, device)?;
         if let Some(path) = &pretrained {
             let applied = load_torchvision(trainer.model.backbone_mut(), path)?;
             eprintln!("loaded {applied} backbone tensors from {}", path.display());
