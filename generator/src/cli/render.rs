@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 use dataset_spec::{list_shards, Counts, Member, RgbFormat, Templates, INDEX_FILE};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{DecimalBytes, HumanDuration, ProgressBar, ProgressStyle};
 
 use synthgen::assets::{HandAsset, HandSide};
 use synthgen::dataset::{default_threads, open_output, plan_work, DatasetArgs, DatasetDescription, DatasetPlan, TaskAssignment};
@@ -253,8 +253,10 @@ fn print_plan(job: &Job, plan: &DatasetPlan, description: DatasetDescription) ->
     let total = per_frame * counts.frames as f64 + per_sequence * f64::from(counts.sequences);
     println!("{} frames in {} sequences of {}: {} shards", counts.frames, counts.sequences, counts.frames_per_sequence, counts.sequences);
     println!("members of every frame: {}", job.members.iter().map(|m| m.name()).collect::<Vec<_>>().join(" "));
+    let bytes = |n: f64| DecimalBytes(n as u64);
     println!("disk: {} ({} a frame)", bytes(bytes_per_frame * counts.frames as f64), bytes(bytes_per_frame));
     println!("time: {per_frame:.4} s a frame and {per_sequence:.2} s a sequence of {what} on this machine");
+    let duration = |seconds: f64| HumanDuration(std::time::Duration::from_secs_f64(seconds));
     match job.blender {
         Some(_) => println!(
             "      {} of one Blender worker's time; {} for one task with this machine's {workers} workers (tasks divide it: --shard-count)",
@@ -283,24 +285,6 @@ fn warm_up(job: &Job, description: &DatasetDescription, frames: u32) -> Result<W
     let summary = job.write(scratch.path(), &plan, &[0], &ProgressBar::hidden())?;
     let seconds = summary.map_or_else(|| started.elapsed().as_secs_f64(), |s| s.busy_s);
     Ok(WarmUp { seconds, bytes: list_shards(scratch.path(), &plan.counts())?.bytes() })
-}
-
-/// A byte count with a decimal unit.
-fn bytes(n: f64) -> String {
-    let units = ["B", "kB", "MB", "GB", "TB", "PB"];
-    let power = if n < 1.0 { 0 } else { ((n.log10() / 3.0).floor() as usize).min(units.len() - 1) };
-    format!("{:.1} {}", n / 1000f64.powi(power as i32), units[power])
-}
-
-/// Seconds as days, hours and minutes.
-fn duration(seconds: f64) -> String {
-    let minutes = (seconds / 60.0).round() as u64;
-    match minutes {
-        0 => format!("{seconds:.0} s"),
-        m if m < 60 => format!("{m} min"),
-        m if m < 48 * 60 => format!("{} h {} min", m / 60, m % 60),
-        m => format!("{:.1} days", m as f64 / 1440.0),
-    }
 }
 
 /// Writes `shardindex.json` when every planned sequence has its shard: the process that
