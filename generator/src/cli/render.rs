@@ -153,6 +153,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         args: &args,
         assignment: &assignment,
         rig: &rig,
+        render: &render,
         generator: &generator,
         members: &members,
         assets: &assets,
@@ -161,7 +162,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         blender: blender.as_ref(),
     };
     if args.plan {
-        return print_plan(&job, &plan, description);
+        return print_plan(&job, &description);
     }
     open_output(&args.out, &description).with_context(|| format!("opening {}", args.out.display()))?;
     let work = plan_work(&args.out, &plan, &assignment, args.dataset.resume_check())?;
@@ -186,6 +187,7 @@ struct Job<'a> {
     args: &'a RenderArgs,
     assignment: &'a TaskAssignment,
     rig: &'a Rig,
+    render: &'a RenderSettings,
     generator: &'a LabelGenerator<'a>,
     members: &'a [Member],
     assets: &'a [HandAsset; 2],
@@ -206,7 +208,7 @@ impl Job<'_> {
         let cycles = &self.args.cycles;
         let hdri_paths = self.hdris.resolve(info)?;
         let setup = SceneSetup {
-            render: cycles.settings()?,
+            render: self.render.clone(),
             meshes: self.assets.iter().map(MeshSetup::from_hand).collect(),
             cameras: self.rig.cameras().iter().map(CameraSetup::for_camera).collect(),
         };
@@ -236,12 +238,12 @@ const WARM_UP_FRAMES: [u32; 2] = [3, 200];
 /// directories with the run's settings. The difference splits the time into a cost per
 /// frame and one per sequence (a sequence's motion is planned, and its scene set up, once);
 /// bytes come from the longer warm-up.
-fn print_plan(job: &Job, plan: &DatasetPlan, description: DatasetDescription) -> Result<()> {
-    let counts = plan.counts();
+fn print_plan(job: &Job, description: &DatasetDescription) -> Result<()> {
+    let counts = description.plan.counts();
     let long = WARM_UP_FRAMES[usize::from(job.blender.is_none())].min(counts.frames_per_sequence);
     eprintln!("measuring warm-ups of 1 and {long} frames");
-    let short_run = warm_up(job, &description, 1)?;
-    let long_run = if long > 1 { warm_up(job, &description, long)? } else { short_run.clone() };
+    let short_run = warm_up(job, description, 1)?;
+    let long_run = if long > 1 { warm_up(job, description, long)? } else { short_run.clone() };
     let per_frame = match long {
         1 => short_run.seconds,
         _ => ((long_run.seconds - short_run.seconds) / f64::from(long - 1)).max(0.0),
