@@ -12,6 +12,12 @@
 //! a network that beats the mean mesh there but not in inference mode has learnt what only
 //! its batches' statistics tell it.
 //!
+//! With `--probe` (Spectral Graphormer only), each report also measures, in inference mode on
+//! the training frames (the first 32), how much every stage's output differs between frames:
+//! the across-frame standard deviation averaged over the output's elements, and its share of
+//! the output's size (the rest is what every frame gets alike). A stage whose share collapses
+//! passes nothing on that could tell the frames apart, and so nothing after it can.
+//!
 //! The configuration file is `synthgen model config`'s TOML (default: a small CPU network).
 
 use std::path::PathBuf;
@@ -23,8 +29,9 @@ use rand_chacha::ChaCha8Rng;
 
 use synthgen_model::data::{batch, Example, ShardList};
 use synthgen_model::label_models::LabelModels;
+use synthgen_model::model::{HandNet, ModelConfig};
 use synthgen_model::template::TemplateSet;
-use synthgen_model::train::{evaluate, StepMetrics, TrainConfig, Trainer};
+use synthgen_model::train::{evaluate, StepMetrics, TrainConfig, TrainedRun, Trainer};
 
 struct Args {
     data: PathBuf,
@@ -34,10 +41,11 @@ struct Args {
     eval_every: u64,
     config: Option<PathBuf>,
     seed: u64,
+    probe: bool,
 }
 
 fn args() -> Args {
-    let mut args = Args { data: PathBuf::new(), split: None, test: None, steps: 300, eval_every: 50, config: None, seed: 0 };
+    let mut args = Args { data: PathBuf::new(), split: None, test: None, steps: 300, eval_every: 50, config: None, seed: 0, probe: false };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         let mut value = || it.next().unwrap_or_else(|| panic!("{a} needs a value"));
@@ -48,6 +56,7 @@ fn args() -> Args {
             "--eval-every" => args.eval_every = value().parse().expect("--eval-every N"),
             "--config" => args.config = Some(value().into()),
             "--seed" => args.seed = value().parse().expect("--seed N"),
+            "--probe" => args.probe = true,
             _ => args.data = a.into(),
         }
     }
@@ -103,6 +112,9 @@ fn main() {
             test.unwrap_or_default(),
             started.elapsed().as_secs_f64()
         );
+        if args.probe {
+            probe(&run, &examples[..examples.len().min(32)], &mean, &device);
+        }
     };
     report(
         &trainer,
@@ -125,5 +137,52 @@ fn main() {
             report(&trainer, &metrics, since_report.iter().sum::<f64>() / since_report.len() as f64);
             since_report.clear();
         }
+    }
+}
+
+/// Across-frame standard deviation of `x` (frames along its first axis), averaged over the
+/// elements of a frame, and its share of the root mean square of the whole output.
+fn spread<const D: usize>(x: Tensor<D>, frames: usize) -> (f64, f64) {
+    let v: Vec<f32> = x.into_data().convert::<f32>().try_into_vec().expect("f32 data");
+    let per_frame = v.len() / frames;
+    let (mut across, mut alike) = (0f64, 0f64);
+    for j in 0..per_frame {
+        let column = (0..frames).map(|i| f64::from(v[i * per_frame + j]));
+        let mean = column.clone().sum::<f64>() / frames as f64;
+        across += column.map(|x| (x - mean).powi(2)).sum::<f64>() / frames as f64;
+        alike += mean * mean;
+    }
+    let (across, alike) = ((across / per_frame as f64).sqrt(), (alike / per_frame as f64).sqrt());
+    (across, across / across.hypot(alike).max(f64::MIN_POSITIVE))
+}
+
+/// Prints every stage's [`spread`] over `examples`, and the targets' offsets from the mean
+/// mesh (what the last stage would have to reproduce).
+fn probe(run: &TrainedRun, examples: &[Example], mean: &[f32], device: &Device) {
+    let (HandNet::SpectralGraphormer(network), ModelConfig::SpectralGraphormer(config)) = (&run.model, &run.config.model) else {
+        println!("  --probe measures the Spectral Graphormer's stages only");
+        return;
+    };
+    let batch = batch(examples, device);
+    let frames = examples.len();
+    let stages = network.stages(batch.images);
+    let [b, k, c] = stages.regions.dims();
+    let features = config.fusion.channels;
+    let mut rows = vec![
+        ("backbone", spread(stages.backbone.clone().reshape([frames, stages.backbone.dims().iter().product::<usize>() / frames]), frames)),
+        ("region features", spread(stages.regions.clone().slice([0..b, 0..k, 0..features]), frames)),
+    ];
+    if c > features {
+        rows.push(("region positions", spread(stages.regions.slice([0..b, 0..k, features..c]), frames)));
+    }
+    rows.push(("masks", spread(stages.masks, frames)));
+    let blocks: Vec<String> = (0..stages.blocks.len()).map(|i| format!("encoder block {i}")).collect();
+    rows.extend(blocks.iter().map(String::as_str).zip(stages.blocks.into_iter().map(|t| spread(t, frames))));
+    let v = mean.len() / 3;
+    let targets = batch.vertices - Tensor::<3>::from_data(TensorData::new(mean.to_vec(), [1, v, 3]), device);
+    rows.push(("offsets (m)", spread(stages.offsets, frames)));
+    rows.push(("target offsets (m)", spread(targets, frames)));
+    for (stage, (across, share)) in rows {
+        println!("    {stage:<20} across frames {across:9.3e}  share {share:.3}");
     }
 }

@@ -256,17 +256,45 @@ impl SpectralGraphormer {
         self.encoder.forward(self.tokens.tokens(regions)) // [B, V', 3]
     }
 
+    /// Every stage's output for `images`, to find where what tells frames apart is lost.
+    pub fn stages(&self, images: Tensor<5>) -> Stages {
+        let views = images.dims()[1];
+        let backbone = self.backbone.forward(fold_views(images));
+        let (regions, masks) = self.fusion.forward(backbone.clone(), views);
+        let blocks = self.encoder.forward_blocks(self.tokens.tokens(regions.clone()));
+        let offsets = self.decode(blocks.last().expect("the encoder has blocks").clone());
+        Stages { backbone, regions, masks, blocks, offsets }
+    }
+
     /// # Shapes
     /// `images`: `[B, N, 3, H, W]` → vertices of both hands `[B, V_left + V_right, 3]`
     pub fn forward(&self, images: Tensor<5>) -> Tensor<3> {
-        let coarse = self.coarse(images);
+        self.decode(self.coarse(images)) + self.base.clone()
+    }
+
+    /// Both decoders on the coarse offsets: `[B, V', 3]` → `[B, V_left + V_right, 3]`.
+    fn decode(&self, coarse: Tensor<3>) -> Tensor<3> {
         let [b, v, f] = coarse.dims();
         let split = self.tokens.split;
         let left = coarse.clone().slice([0..b, 0..split, 0..f]);
         let right = coarse.slice([0..b, split..v, 0..f]);
         let decoder = |hand: usize| &self.decoders[hand.min(self.decoders.len() - 1)];
-        Tensor::cat(vec![decoder(0).forward(left), decoder(1).forward(right)], 1) + self.base.clone()
+        Tensor::cat(vec![decoder(0).forward(left), decoder(1).forward(right)], 1)
     }
+}
+
+/// The intermediate outputs of [`SpectralGraphormer::stages`].
+pub struct Stages {
+    /// Volumetric features `[B·N, C_backbone, h, w]`.
+    pub backbone: Tensor<4>,
+    /// Region features `[B, K, C]` (the last two channels the image position, where on).
+    pub regions: Tensor<3>,
+    /// Attention masks `[B, N, K, H'·W']`.
+    pub masks: Tensor<4>,
+    /// Each encoder block's output `[B, V', width]`; the last is the coarse offsets.
+    pub blocks: Vec<Tensor<3>>,
+    /// Both hands' offsets from the base mesh `[B, V_left + V_right, 3]`.
+    pub offsets: Tensor<3>,
 }
 
 pub(crate) fn check_templates(expected: &TemplateConfig, templates: &TemplateSet) -> Result<(), ModelError> {

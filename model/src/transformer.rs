@@ -139,6 +139,18 @@ impl Encoder {
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
         self.blocks.iter().fold(x, |x, b| b.forward(x))
     }
+
+    /// The output of every block in turn (the last is [`Encoder::forward`]'s), to see what
+    /// each passes on.
+    pub fn forward_blocks(&self, x: Tensor<3>) -> Vec<Tensor<3>> {
+        self.blocks
+            .iter()
+            .scan(x, |x, b| {
+                *x = b.forward(x.clone());
+                Some(x.clone())
+            })
+            .collect()
+    }
 }
 
 /// A linear layer with BERT's initialisation: normal weights, zero bias. (burn's own layers
@@ -167,8 +179,12 @@ mod tests {
         let device = Device::default();
         let cfg = EncoderConfig::with_widths(&[16, 8], &[2, 2], &[6, 3], 1);
         let enc = Encoder::new(&cfg, 10, 5, &device).unwrap();
-        let y = enc.forward(Tensor::zeros([2, 5, 10], &device));
+        let x = Tensor::random([2, 5, 10], burn::tensor::Distribution::Default, &device);
+        let y = enc.forward(x.clone());
         assert_eq!(y.dims(), [2, 5, 3]);
+        let blocks = enc.forward_blocks(x);
+        assert_eq!(blocks.iter().map(|b| b.dims()).collect::<Vec<_>>(), [[2, 5, 6], [2, 5, 3]]);
+        assert_eq!(blocks[1].to_data(), y.to_data(), "the last block's output is the encoder's");
         let bad = EncoderConfig::with_widths(&[259], &[3], &[3], 1);
         assert!(Encoder::new(&bad, 10, 5, &device).unwrap_err().to_string().contains("259"));
     }
