@@ -101,15 +101,17 @@ pub enum Freeze {
 impl TrainConfig {
     /// A network that trains on two CPU cores: ResNet-18 at 64 × 64, a 64-channel fusion, one
     /// transformer layer of 2 heads per block (hidden 64 → 32 → 16), no dropout, batch 8, and
-    /// the rate that memorises (model/README.md): a 1e-3 peak after 20 warm-up steps, cosine
-    /// decay to 1 % at step 500, the results table's budget.
+    /// the paper's rate as the peak (1e-4 after 20 warm-up steps, cosine decay to 1 % at step
+    /// 500, the results table's budget): from 3e-4 up, batches that change from step to step
+    /// collapse the fusion's output to the same for every frame and the network to the mean
+    /// mesh (model/README.md).
     pub fn cpu_small() -> Self {
         let mut graphormer = GraphormerConfig { backbone: ResNetDepth::ResNet18, ..GraphormerConfig::default() };
         graphormer.fusion.channels = 64;
         graphormer.encoder = EncoderConfig { dropout: 0.0, ..EncoderConfig::with_widths(&[64, 32, 16], &[2, 2, 2], &[32, 16, 3], 1) };
         Self {
             model: ModelConfig::SpectralGraphormer(graphormer),
-            learning_rate: 1e-3,
+            learning_rate: 1e-4,
             schedule: Schedule { warmup_steps: 20, decay_steps: 500, final_fraction: 0.01 },
             batch_size: 8,
             image_size: 64,

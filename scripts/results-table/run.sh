@@ -2,8 +2,9 @@
 # The comparison of the paper's Table "main_syn" at laptop scale: the Spectral Graphormer,
 # the same without spectral filtering, the parametric baseline and multi-view METRO, trained
 # on the same rendered dataset under the same budget (steps × batch), then evaluated on its
-# test split. Every model trains with the recipe that memorises (model/README.md): Adam at a
-# 1e-3 peak, 20 warm-up steps, a cosine decay to 1 % at the last step, batch 8, ResNet-18 at
+# test split. Every model trains with the cpu-small recipe (model/README.md): Adam at the
+# paper's 1e-4 as the peak (from 3e-4 up, random batches collapse the network to the mean
+# mesh), 20 warm-up steps, a cosine decay to 1 % at the last step, batch 8, ResNet-18 at
 # 64 × 64. Ours is the tiny configuration of the CI memorisation test (fusion 64 channels, one
 # transformer layer per block, 2 heads); METRO keeps its own widths and the parametric baseline
 # 50 PCA components of the right hand.
