@@ -169,19 +169,22 @@ fn probe(run: &TrainedRun, examples: &[Example], mean: &[f32], device: &Device) 
     let [b, k, c] = stages.regions.dims();
     let features = config.fusion.channels;
     let mut rows = vec![
-        ("backbone", spread(stages.backbone.clone().reshape([frames, stages.backbone.dims().iter().product::<usize>() / frames]), frames)),
-        ("region features", spread(stages.regions.clone().slice([0..b, 0..k, 0..features]), frames)),
+        (
+            "backbone".to_string(),
+            spread(stages.backbone.clone().reshape([frames, stages.backbone.dims().iter().product::<usize>() / frames]), frames),
+        ),
+        ("region features".to_string(), spread(stages.regions.clone().slice([0..b, 0..k, 0..features]), frames)),
     ];
     if c > features {
-        rows.push(("region positions", spread(stages.regions.slice([0..b, 0..k, features..c]), frames)));
+        rows.push(("region positions".to_string(), spread(stages.regions.slice([0..b, 0..k, features..c]), frames)));
     }
-    rows.push(("masks", spread(stages.masks, frames)));
-    let blocks: Vec<String> = (0..stages.blocks.len()).map(|i| format!("encoder block {i}")).collect();
-    rows.extend(blocks.iter().map(String::as_str).zip(stages.blocks.into_iter().map(|t| spread(t, frames))));
+    rows.push(("masks".to_string(), spread(stages.masks, frames)));
+    let offsets = network.decode(stages.blocks.last().expect("the encoder has blocks").clone());
+    rows.extend(stages.blocks.into_iter().enumerate().map(|(i, t)| (format!("encoder block {i}"), spread(t, frames))));
     let v = mean.len() / 3;
     let targets = batch.vertices - Tensor::<3>::from_data(TensorData::new(mean.to_vec(), [1, v, 3]), device);
-    rows.push(("offsets (m)", spread(stages.offsets, frames)));
-    rows.push(("target offsets (m)", spread(targets, frames)));
+    rows.push(("offsets (m)".to_string(), spread(offsets, frames)));
+    rows.push(("target offsets (m)".to_string(), spread(targets, frames)));
     for (stage, (across, share)) in rows {
         println!("    {stage:<20} across frames {across:9.3e}  share {share:.3}");
     }

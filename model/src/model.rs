@@ -250,20 +250,17 @@ impl SpectralGraphormer {
     /// # Shapes
     /// `[B, N, 3, H, W]` → `[B, V', 3]`
     pub fn coarse(&self, images: Tensor<5>) -> Tensor<3> {
-        let views = images.dims()[1];
-        let volumetric = self.backbone.forward(fold_views(images)); // [B·N, 2048, h, w]
-        let (regions, _masks) = self.fusion.forward(volumetric, views); // [B, K, C]
-        self.encoder.forward(self.tokens.tokens(regions)) // [B, V', 3]
+        self.stages(images).blocks.pop().expect("the encoder has blocks")
     }
 
-    /// Every stage's output for `images`, to find where what tells frames apart is lost.
+    /// Every stage's output up to the coarse mesh, to find where what tells frames apart is
+    /// lost; [`SpectralGraphormer::forward`] computes through it.
     pub fn stages(&self, images: Tensor<5>) -> Stages {
         let views = images.dims()[1];
-        let backbone = self.backbone.forward(fold_views(images));
-        let (regions, masks) = self.fusion.forward(backbone.clone(), views);
-        let blocks = self.encoder.forward_blocks(self.tokens.tokens(regions.clone()));
-        let offsets = self.decode(blocks.last().expect("the encoder has blocks").clone());
-        Stages { backbone, regions, masks, blocks, offsets }
+        let backbone = self.backbone.forward(fold_views(images)); // [B·N, 2048, h, w]
+        let (regions, masks) = self.fusion.forward(backbone.clone(), views); // [B, K, C]
+        let blocks = self.encoder.forward_blocks(self.tokens.tokens(regions.clone())); // last [B, V', 3]
+        Stages { backbone, regions, masks, blocks }
     }
 
     /// # Shapes
@@ -272,8 +269,9 @@ impl SpectralGraphormer {
         self.decode(self.coarse(images)) + self.base.clone()
     }
 
-    /// Both decoders on the coarse offsets: `[B, V', 3]` → `[B, V_left + V_right, 3]`.
-    fn decode(&self, coarse: Tensor<3>) -> Tensor<3> {
+    /// Both decoders on the coarse offsets: `[B, V', 3]` → offsets from the base mesh
+    /// `[B, V_left + V_right, 3]`.
+    pub fn decode(&self, coarse: Tensor<3>) -> Tensor<3> {
         let [b, v, f] = coarse.dims();
         let split = self.tokens.split;
         let left = coarse.clone().slice([0..b, 0..split, 0..f]);
@@ -291,10 +289,9 @@ pub struct Stages {
     pub regions: Tensor<3>,
     /// Attention masks `[B, N, K, H'·W']`.
     pub masks: Tensor<4>,
-    /// Each encoder block's output `[B, V', width]`; the last is the coarse offsets.
+    /// Each encoder block's output `[B, V', width]`; the last is the coarse offsets
+    /// ([`SpectralGraphormer::decode`] takes them to both hands' meshes).
     pub blocks: Vec<Tensor<3>>,
-    /// Both hands' offsets from the base mesh `[B, V_left + V_right, 3]`.
-    pub offsets: Tensor<3>,
 }
 
 pub(crate) fn check_templates(expected: &TemplateConfig, templates: &TemplateSet) -> Result<(), ModelError> {

@@ -168,8 +168,8 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
     assert!(stderr.contains("--features cuda"), "{stderr}");
 }
 
-/// The network learns: a tiny configuration trained on six rendered frames of six sequences
-/// (so that the hands lie in six different places) memorises them, its MPVE on them a small
+/// The network learns: a tiny configuration trained on four rendered frames of four sequences
+/// (so that the hands lie in four different places) memorises them, its MPVE on them a small
 /// fraction of the mean mesh's. Before the rig-frame targets, the offsets from the mean mesh
 /// and the decoder initialised as up-sampling, the network could not beat the mean mesh.
 #[test]
