@@ -302,6 +302,8 @@ def load_image(current, path, colorspace):
     if current is not None and current.filepath == path:
         return current
     image = bpy.data.images.load(path, check_existing=True)
+    if image.size[0] * image.size[1] == 0:  # else Cycles renders it magenta and carries on
+        raise ValueError("%s: Blender loaded no pixels from this image" % path)
     image.colorspace_settings.name = colorspace
     if current is not None and current.users <= 1:
         bpy.data.images.remove(current)

@@ -43,6 +43,8 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 10)]
     segment_frames: u32,
     /// Add every .hdr/.exr in this directory to the environment maps (id DIRNAME/STEM; repeatable).
+    /// Every map and plate is decoded before the first frame: one that does not decode stops
+    /// the run, named.
     #[arg(long = "hdri-dir", value_name = "DIR")]
     hdri_dirs: Vec<PathBuf>,
     /// Leave out the eight HDRIs Blender ships (hdri/manifest.toml); needs --hdri-dir.
@@ -136,6 +138,11 @@ pub fn run(args: RenderArgs) -> Result<()> {
             Some((provisioner, blender, info))
         }
     };
+    // Every map and plate is found and decoded before anything is written.
+    let hdri_paths = match &blender {
+        Some((_, _, info)) => hdris.resolve(info)?,
+        None => Default::default(),
+    };
     let description = DatasetDescription {
         generator: DatasetDescription::this_generator(),
         seed: args.seed,
@@ -157,7 +164,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         generator: &generator,
         members: &members,
         assets: &assets,
-        hdris: &hdris,
+        hdris: &hdri_paths,
         plates: &plates,
         blender: blender.as_ref(),
     };
@@ -191,7 +198,8 @@ struct Job<'a> {
     generator: &'a LabelGenerator<'a>,
     members: &'a [Member],
     assets: &'a [HandAsset; 2],
-    hdris: &'a HdriLibrary,
+    /// The environment maps' files (none with --labels-only).
+    hdris: &'a std::collections::BTreeMap<String, PathBuf>,
     plates: &'a std::collections::BTreeMap<String, PathBuf>,
     /// None with --labels-only.
     blender: Option<&'a (Provisioner, Blender, BlenderInfo)>,
@@ -206,7 +214,6 @@ impl Job<'_> {
             return Ok(None);
         };
         let cycles = &self.args.cycles;
-        let hdri_paths = self.hdris.resolve(info)?;
         let setup = SceneSetup {
             render: self.render.clone(),
             meshes: self.assets.iter().map(MeshSetup::from_hand).collect(),
@@ -217,7 +224,7 @@ impl Job<'_> {
         let pixels = PixelStage {
             pool: &pool,
             rig: self.rig,
-            hdris: &hdri_paths,
+            hdris: self.hdris,
             plates: self.plates,
             image_format: cycles.image_format,
             staging: staging.path().to_path_buf(),

@@ -10,6 +10,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use rayon::prelude::*;
 use serde::Deserialize;
 
 use super::BlenderInfo;
@@ -53,6 +54,14 @@ pub enum HdriError {
     None,
     #[error("environment map `{id}`: {} does not exist{hint}", path.display())]
     Missing { id: String, path: PathBuf, hint: &'static str },
+    #[error("{what} `{id}`: {} does not decode as an image; replace or remove the file", path.display())]
+    Undecodable {
+        what: &'static str,
+        id: String,
+        path: PathBuf,
+        #[source]
+        source: image::ImageError,
+    },
 }
 
 #[derive(Deserialize)]
@@ -104,10 +113,12 @@ impl HdriLibrary {
         self.entries.iter().map(|e| e.id.clone()).collect()
     }
 
-    /// The file of every map, checked to exist, with Blender's maps found in `blender`.
+    /// The file of every map, checked to exist and to decode, with Blender's maps found in
+    /// `blender`.
     pub fn resolve(&self, blender: &BlenderInfo) -> Result<BTreeMap<String, PathBuf>, HdriError> {
         let world = blender.datafiles.join("studiolights").join("world");
-        self.entries
+        let files = self
+            .entries
             .iter()
             .map(|e| {
                 let (path, hint) = match &e.source {
@@ -119,24 +130,40 @@ impl HdriLibrary {
                 }
                 Ok((e.id.clone(), path))
             })
-            .collect()
+            .collect::<Result<_, _>>()?;
+        check_decode("environment map", &files)?;
+        Ok(files)
     }
 }
 
-/// Background plates: every `.png`/`.jpg`/`.jpeg` of `dirs`, by id `DIRNAME/STEM`.
+/// Background plates: every `.png`/`.jpg`/`.jpeg` of `dirs`, by id `DIRNAME/STEM`, checked
+/// to decode.
 pub fn plates(dirs: &[PathBuf]) -> Result<BTreeMap<String, PathBuf>, HdriError> {
     let mut entries = Vec::new();
     for dir in dirs {
         entries.extend(directory_entries(dir, PLATE_EXTENSIONS)?);
     }
     unique_ids(&entries)?;
-    Ok(entries
+    let files = entries
         .into_iter()
         .filter_map(|e| match e.source {
             HdriSource::File(path) => Some((e.id, path)),
             HdriSource::Blender { .. } => None,
         })
-        .collect())
+        .collect();
+    check_decode("background plate", &files)?;
+    Ok(files)
+}
+
+/// Decodes every file in full (in parallel) and names the first, by id, that does not: Blender
+/// renders an image it cannot read as its magenta "missing texture" and carries on, so a
+/// damaged file would otherwise reach the shards unnoticed.
+fn check_decode(what: &'static str, files: &BTreeMap<String, PathBuf>) -> Result<(), HdriError> {
+    let results: Vec<_> = files.par_iter().map(|(id, path)| image::open(path).map(drop).map_err(|source| (id, path, source))).collect();
+    match results.into_iter().find_map(Result::err) {
+        Some((id, path, source)) => Err(HdriError::Undecodable { what, id: id.clone(), path: path.clone(), source }),
+        None => Ok(()),
+    }
 }
 
 const HDRI_EXTENSIONS: &[&str] = &["hdr", "exr"];
@@ -212,7 +239,29 @@ mod tests {
         let error = HdriLibrary::new(true, &[maps.clone(), maps]).unwrap_err().to_string();
         assert!(error.contains("`mine/a` is given twice"), "{error}");
         assert!(matches!(HdriLibrary::new(false, &[]), Err(HdriError::None)));
-        std::fs::write(empty.join("wall.JPG"), b"").unwrap();
+        image::RgbImage::new(4, 3).save_with_format(empty.join("wall.JPG"), image::ImageFormat::Jpeg).unwrap();
         assert_eq!(plates(&[empty]).unwrap().keys().collect::<Vec<_>>(), ["empty/wall"]);
+    }
+
+    /// A map or plate that does not decode stops the run before any frame, naming its file.
+    #[test]
+    fn a_damaged_file_is_refused_by_its_path() {
+        let dir = tempfile::tempdir().unwrap();
+        let good = dir.path().join("good.hdr");
+        let pixels = vec![image::Rgb([0.5f32, 1.0, 2.0]); 8 * 4];
+        image::codecs::hdr::HdrEncoder::new(std::fs::File::create(&good).unwrap()).encode(&pixels, 8, 4).unwrap();
+        let bytes = std::fs::read(&good).unwrap();
+        let damaged = dir.path().join("damaged.hdr");
+        std::fs::write(&damaged, &bytes[..bytes.len() / 2]).unwrap();
+        let files = |paths: &[&Path]| paths.iter().map(|p| (p.file_stem().unwrap().to_string_lossy().into_owned(), p.to_path_buf())).collect();
+        check_decode("environment map", &files(&[&good])).unwrap();
+        let error = check_decode("environment map", &files(&[&good, &damaged])).unwrap_err().to_string();
+        assert!(error.contains("environment map `damaged`") && error.contains(&damaged.display().to_string()), "{error}");
+
+        let plates_dir = dir.path().join("plates");
+        std::fs::create_dir(&plates_dir).unwrap();
+        std::fs::write(plates_dir.join("wall.png"), b"not a png").unwrap();
+        let error = plates(&[plates_dir]).unwrap_err().to_string();
+        assert!(error.contains("background plate `plates/wall`") && error.contains("does not decode"), "{error}");
     }
 }

@@ -161,6 +161,25 @@ fn render_settings_out_of_range_are_refused_before_anything_is_written() {
     }
 }
 
+/// A damaged environment map in `--hdri-dir` stops the run before its first frame (Blender
+/// would render it magenta and exit 0), naming the file, and writes nothing.
+#[test]
+fn a_damaged_environment_map_is_refused_before_anything_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let maps = dir.path().join("maps");
+    std::fs::create_dir(&maps).unwrap();
+    let pixels = vec![image::Rgb([0.2f32, 0.3, 0.4]); 16 * 8];
+    image::codecs::hdr::HdrEncoder::new(std::fs::File::create(maps.join("fine.hdr")).unwrap()).encode(&pixels, 16, 8).unwrap();
+    let damaged = maps.join("damaged.exr");
+    std::fs::write(&damaged, b"v/1\x01 this is not an OpenEXR file").unwrap();
+    let out = dir.path().join("data");
+    let output = render_command(&out, 2, &["--scale", "0.05", "--hdri-dir", maps.to_str().unwrap()]).output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "{stderr}");
+    assert!(stderr.contains("environment map `maps/damaged`") && stderr.contains(&damaged.display().to_string()), "{stderr}");
+    assert!(!out.exists(), "wrote {}", out.display());
+}
+
 /// Which hand (mask value) the ray through each pixel centre meets first, by ray casting
 /// the labelled meshes with the rig's own unprojection: the mask the labels predict.
 fn rasterise(rig: &Rig, camera: usize, labels: &FrameLabels, verts: &[Vec<[f32; 3]>; 2], faces: &[Vec<[u32; 3]>; 2]) -> Vec<u8> {
