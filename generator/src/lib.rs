@@ -16,6 +16,7 @@ pub mod download;
 pub mod labels;
 pub mod motion;
 pub mod pipeline;
+pub mod polyhaven;
 pub mod poses;
 pub mod preview;
 pub mod random;

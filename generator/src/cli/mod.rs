@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 
 mod assets;
 mod blender;
+mod hdri;
 mod index;
 #[cfg(feature = "model")]
 mod model;
@@ -35,6 +36,8 @@ pub enum Command {
     Rigs(rigs::RigsArgs),
     /// Find or install Blender (bpy 4.5) and show what it ships.
     Blender(blender::BlenderArgs),
+    /// Environment maps: fetch Poly Haven's for `render --hdri-dir`.
+    Hdri(hdri::HdriArgs),
     /// Remove self- and hand–hand penetration from OBJ meshes (ARAP refinement).
     Refine(refine::RefineArgs),
     /// Build shardindex.json from the shards present and report what is missing.
@@ -58,6 +61,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Poses(args) => poses::run(args),
         Command::Rigs(args) => rigs::run(args),
         Command::Blender(args) => blender::run(args),
+        Command::Hdri(args) => hdri::run(args),
         Command::Refine(args) => refine::run(args),
         Command::Index(args) => index::run(args),
         Command::Verify(args) => verify::run(args),

@@ -1,8 +1,9 @@
 //! Verified, resumable downloads against an HTTP server on 127.0.0.1 that the test starts (these
 //! machines cannot reach the real ones): a plain download, a second run that downloads nothing,
 //! a connection dropped half way that resumes with a range request, transient 503s retried, a
-//! corrupt file that never lands under its final name; and `synthgen model fetch-weights` /
-//! `train --pretrained imagenet` through the command line.
+//! corrupt file that never lands under its final name; `synthgen model fetch-weights` /
+//! `train --pretrained imagenet` and `synthgen hdri fetch` (against a fake Poly Haven API)
+//! through the command line.
 
 use std::io::Cursor;
 use std::path::Path;
@@ -31,10 +32,12 @@ struct Server {
     behaviour: Arc<Mutex<Behaviour>>,
 }
 
-/// Serves `files` (`path → bytes`), honouring `Range: bytes=N-`.
-fn serve(files: Vec<(&'static str, Vec<u8>)>) -> Server {
+/// Serves the files `files` makes from the server's address (`path with query → bytes`),
+/// honouring `Range: bytes=N-`.
+fn serve(files: impl FnOnce(&str) -> Vec<(String, Vec<u8>)>) -> Server {
     let server = tiny_http::Server::http("127.0.0.1:0").unwrap();
     let base = format!("http://{}", server.server_addr().to_ip().unwrap());
+    let files = files(&base);
     let behaviour = Arc::new(Mutex::new(Behaviour::default()));
     let state = behaviour.clone();
     std::thread::spawn(move || {
@@ -90,7 +93,7 @@ fn quick() -> Downloader {
 fn a_download_is_verified_resumed_retried_and_never_lands_corrupt() {
     let bytes = file_bytes();
     let prefix = sha256_hex(&bytes)[..8].to_owned();
-    let server = serve(vec![("/w.pth", bytes.clone())]);
+    let server = serve(|_| vec![("/w.pth".into(), bytes.clone())]);
     let dir = tempfile::tempdir().unwrap();
     let dest = dir.path().join("weights").join("w.pth");
     let download = Download {
@@ -152,7 +155,7 @@ fn synthgen(args: &[&str], cache: &Path) -> std::process::Output {
 fn fetch_weights_refuses_a_corrupt_file_and_train_says_how_to_fetch() {
     // The server has torchvision's file name with other bytes: their SHA-256 cannot start with
     // the name's f37072fd, so the command fails and leaves nothing in the cache.
-    let server = serve(vec![("/models/resnet18-f37072fd.pth", file_bytes())]);
+    let server = serve(|_| vec![("/models/resnet18-f37072fd.pth".into(), file_bytes())]);
     let cache = tempfile::tempdir().unwrap();
     let base = format!("{}/models/", server.base);
     let output = synthgen(&["model", "fetch-weights", "resnet18", "--base-url", &base], cache.path());
@@ -177,4 +180,101 @@ fn fetch_weights_refuses_a_corrupt_file_and_train_says_how_to_fetch() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success());
     assert!(stderr.contains("damaged") && stderr.contains("fetch-weights resnet18"), "{stderr}");
+}
+
+/// A small Radiance HDR image whose pixels are `value`.
+fn hdr_bytes(value: f32) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    image::codecs::hdr::HdrEncoder::new(&mut bytes).encode(&vec![image::Rgb([value, value / 2.0, 1.0]); 16 * 8], 16, 8).unwrap();
+    bytes
+}
+
+fn md5_hex(bytes: &[u8]) -> String {
+    use md5::Digest as _;
+    md5::Md5::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Poly Haven's API as the test server plays it: three maps, `gamma` listed with a wrong MD5.
+fn poly_haven() -> (Server, Vec<(&'static str, Vec<u8>)>) {
+    let maps: Vec<(&'static str, Vec<u8>)> = vec![("alpha", hdr_bytes(0.5)), ("beta", hdr_bytes(2.0)), ("gamma", hdr_bytes(8.0))];
+    let served = maps.clone();
+    let server = serve(move |base| {
+        let listing = |only: Option<&str>| {
+            let entries: serde_json::Map<String, serde_json::Value> = served
+                .iter()
+                .map(|(id, _)| (id.to_string(), if *id == "gamma" { "indoor" } else { "outdoor" }))
+                .filter(|(_, category)| only.is_none_or(|o| o == *category))
+                .map(|(id, category)| (id.clone(), serde_json::json!({ "name": id.to_uppercase(), "type": 0, "authors": { "A. Photographer": "All" }, "categories": [category] })))
+                .collect();
+            serde_json::to_vec(&entries).unwrap()
+        };
+        let mut files = vec![("/assets?t=hdris".to_owned(), listing(None)), ("/assets?t=hdris&c=outdoor".to_owned(), listing(Some("outdoor")))];
+        for (id, bytes) in &served {
+            let md5 = if *id == "gamma" { "0".repeat(32) } else { md5_hex(bytes) };
+            let entry = serde_json::json!({ "url": format!("{base}/dl/{id}_1k.hdr"), "md5": md5, "size": bytes.len() });
+            let answer = serde_json::json!({ "hdri": { "1k": { "hdr": entry, "exr": entry } }, "tonemapped": entry });
+            files.push((format!("/files/{id}"), serde_json::to_vec(&answer).unwrap()));
+            files.push((format!("/dl/{id}_1k.hdr"), bytes.clone()));
+        }
+        files
+    });
+    (server, maps)
+}
+
+#[test]
+fn hdri_fetch_verifies_records_resumes_and_names_what_failed() {
+    let (server, maps) = poly_haven();
+    let cache = tempfile::tempdir().unwrap();
+    let out = cache.path().join("maps");
+    let fetch_at = |resolution: &str, extra: &[&str]| {
+        let mut args = vec!["hdri", "fetch", "--resolution", resolution, "--format", "hdr", "--api", &server.base, "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        synthgen(&args, cache.path())
+    };
+    let fetch = |extra: &[&str]| fetch_at("1k", extra);
+    let downloads = || server.behaviour.lock().unwrap().requests.iter().filter(|(path, _)| path.starts_with("/dl/")).count();
+
+    // The API answers 503 once (retried); gamma's file does not match its MD5: the others land,
+    // gamma is named and never lands under its name, and the run fails.
+    server.behaviour.lock().unwrap().unavailable = 1;
+    let output = fetch(&[]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "{stderr}");
+    assert!(stderr.contains("failed: gamma") && stderr.contains("MD5 00000000") && stderr.contains("1 of the maps failed"), "{stderr}");
+    for (id, bytes) in &maps[..2] {
+        assert_eq!(&std::fs::read(out.join(format!("{id}_1k.hdr"))).unwrap(), bytes, "{id}");
+    }
+    let names: Vec<String> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert!(!names.iter().any(|n| n.contains("gamma")), "{names:?}");
+    assert!(server.behaviour.lock().unwrap().user_agents.iter().all(|ua| ua.starts_with("synthgen/")));
+
+    // The record says where each map came from, under which licence.
+    let record: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("polyhaven.json")).unwrap()).unwrap();
+    let alpha = &record["alpha_1k.hdr"];
+    assert_eq!(alpha["id"], "alpha");
+    assert_eq!(alpha["name"], "ALPHA");
+    assert_eq!(alpha["licence"], "CC0-1.0");
+    assert_eq!(alpha["source"], "https://polyhaven.com/a/alpha");
+    assert_eq!(alpha["authors"]["A. Photographer"], "All");
+    assert_eq!(alpha["md5"], md5_hex(&maps[0].1));
+    assert!(record.get("gamma_1k.hdr").is_none(), "{record}");
+
+    // A second run of the maps that landed downloads nothing; a category selects by the API.
+    let before = downloads();
+    let output = fetch(&["--category", "outdoor"]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    assert!(stdout.contains("0 maps downloaded") && stdout.contains("2 already present"), "{stdout}");
+    assert_eq!(downloads(), before);
+    let output = fetch(&["--count", "1"]);
+    assert!(output.status.success() && String::from_utf8_lossy(&output.stdout).contains("1 already present"));
+
+    // The maps are what `render --hdri-dir` takes.
+    let library = synthgen::render::hdri::HdriLibrary::new(false, &[out.clone()]).unwrap();
+    assert_eq!(library.ids(), ["maps/alpha_1k", "maps/beta_1k"]);
+
+    // A resolution the maps do not have is named with what they have.
+    let output = fetch_at("8k", &["--count", "1"]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success() && stderr.contains("has no 8k hdr file (it has: 1k exr, 1k hdr)"), "{stderr}");
 }
