@@ -60,7 +60,7 @@ pub enum HdriError {
         id: String,
         path: PathBuf,
         #[source]
-        source: image::ImageError,
+        source: Box<image::ImageError>,
     },
 }
 
@@ -161,7 +161,7 @@ pub fn plates(dirs: &[PathBuf]) -> Result<BTreeMap<String, PathBuf>, HdriError> 
 fn check_decode(what: &'static str, files: &BTreeMap<String, PathBuf>) -> Result<(), HdriError> {
     let results: Vec<_> = files.par_iter().map(|(id, path)| image::open(path).map(drop).map_err(|source| (id, path, source))).collect();
     match results.into_iter().find_map(Result::err) {
-        Some((id, path, source)) => Err(HdriError::Undecodable { what, id: id.clone(), path: path.clone(), source }),
+        Some((id, path, source)) => Err(HdriError::Undecodable { what, id: id.clone(), path: path.clone(), source: Box::new(source) }),
         None => Ok(()),
     }
 }
