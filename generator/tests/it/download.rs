@@ -270,7 +270,7 @@ fn hdri_fetch_verifies_records_resumes_and_names_what_failed() {
     assert!(output.status.success() && String::from_utf8_lossy(&output.stdout).contains("1 already present"));
 
     // The maps are what `render --hdri-dir` takes.
-    let library = synthgen::render::hdri::HdriLibrary::new(false, &[out.clone()]).unwrap();
+    let library = synthgen::render::hdri::HdriLibrary::new(false, std::slice::from_ref(&out)).unwrap();
     assert_eq!(library.ids(), ["maps/alpha_1k", "maps/beta_1k"]);
 
     // A resolution the maps do not have is named with what they have.
