@@ -20,6 +20,7 @@ use crate::label_models::LabelModels;
 use crate::loss::{losses, Batch, LossWeights, ScoredMesh};
 use crate::metrics::{host_points, EvalReport, MetricSums, PlausibilitySums, RefinedReport, FRAME};
 use crate::model::{GraphormerConfig, HandNet, ModelConfig};
+use crate::norm::NormKind;
 use crate::template::TemplateSet;
 use crate::transformer::EncoderConfig;
 use crate::ModelError;
@@ -99,14 +100,21 @@ pub enum Freeze {
 }
 
 impl TrainConfig {
-    /// A network that trains on two CPU cores: ResNet-18 at 64 × 64, a 64-channel fusion, one
-    /// transformer layer of 2 heads per block (hidden 64 → 32 → 16), no dropout, batch 8, and
-    /// the paper's rate as the peak (1e-4 after 20 warm-up steps, cosine decay to 1 % at step
-    /// 500, the results table's budget): from 3e-4 up, batches that change from step to step
-    /// collapse the fusion's output to the same for every frame and the network to the mean
-    /// mesh (model/README.md).
+    /// A network that trains on two CPU cores: ResNet-18 at 128 × 128 with GroupNorm, a
+    /// 64-channel fusion with K region features per hand, one transformer layer of 2 heads per
+    /// block (hidden 64 → 32 → 16), no dropout, batch 8, and the paper's rate as the peak (1e-4
+    /// after 20 warm-up steps, cosine decay to 1 % at step 500, the results table's budget):
+    /// from 3e-4 up, batches that change from step to step collapse the fusion's output to the
+    /// same for every frame and the network to the mean mesh. Per-hand regions and 128 px
+    /// (a 10 × 10 fusion map instead of 2 × 2) each memorise several times faster
+    /// (model/README.md).
     pub fn cpu_small() -> Self {
-        let mut graphormer = GraphormerConfig { backbone: ResNetDepth::ResNet18, ..GraphormerConfig::default() };
+        let mut graphormer = GraphormerConfig {
+            backbone: ResNetDepth::ResNet18,
+            regions_per_hand: true,
+            norm: NormKind::Group,
+            ..GraphormerConfig::default()
+        };
         graphormer.fusion.channels = 64;
         graphormer.encoder = EncoderConfig { dropout: 0.0, ..EncoderConfig::with_widths(&[64, 32, 16], &[2, 2, 2], &[32, 16, 3], 1) };
         Self {
@@ -114,7 +122,7 @@ impl TrainConfig {
             learning_rate: 1e-4,
             schedule: Schedule { warmup_steps: 20, decay_steps: 500, final_fraction: 0.01 },
             batch_size: 8,
-            image_size: 64,
+            image_size: 128,
             ..Self::default()
         }
     }

@@ -5,9 +5,10 @@
 # test split. Every model trains with the cpu-small recipe (model/README.md): Adam at the
 # paper's 1e-4 as the peak (from 3e-4 up, random batches collapse the network to the mean
 # mesh), 20 warm-up steps, a cosine decay to 1 % at the last step, batch 8, ResNet-18 at
-# 64 × 64. Ours is the tiny configuration of the CI memorisation test (fusion 64 channels, one
-# transformer layer per block, 2 heads); METRO keeps its own widths and the parametric baseline
-# 50 PCA components of the right hand.
+# 128 × 128 (the rendered 64 × 48 upsampled: the fusion's map is then 10 × 10, not 2 × 2).
+# Ours is the cpu-small preset (GroupNorm, fusion 64 channels with K regions per hand, one
+# transformer layer per block, 2 heads); METRO keeps its own widths and the parametric
+# baseline 50 PCA components of the right hand.
 #
 #   scripts/results-table/run.sh OUT [STEPS]
 #

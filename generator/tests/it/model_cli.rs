@@ -182,13 +182,17 @@ fn a_tiny_network_memorises_a_handful_of_frames() {
     );
     synthgen(&["index"], &[&data]);
     let steps = 150;
-    // The preset's tiny network; the batch here holds every frame (batch-norm statistics the
-    // same at every step), which tolerates a peak rate ten times the preset's (random batches
-    // collapse at it, model/README.md) and so memorises in few steps; the decay ends with the run.
+    // The preset's tiny network with BatchNorm at 64 px, the batch holding every frame
+    // (batch statistics the same at every step): that tolerates a peak rate ten times the
+    // preset's (random batches collapse at it, model/README.md) and so memorises in a third of
+    // the preset's time at 128 px (18 mm against 102 at step 100; the preset, 33 mm); the
+    // decay ends with the run.
     let mut config: toml::Value = toml::from_str(&synthgen(&["model", "config", "--preset", "cpu-small"], &[])).unwrap();
     let table = config.as_table_mut().unwrap();
     table.insert("batch_size".into(), 4.into());
     table.insert("learning_rate".into(), 1e-3.into());
+    table.insert("image_size".into(), 64.into());
+    table["model"].as_table_mut().unwrap().insert("norm".into(), "batch".into());
     table["schedule"].as_table_mut().unwrap().insert("decay_steps".into(), steps.into());
     let file = dir.path().join("tiny.toml");
     std::fs::write(&file, toml::to_string(&config).unwrap()).unwrap();
