@@ -61,10 +61,12 @@ fn a_printed_configuration_reads_back_and_bad_fields_are_named() {
     let ours = synthgen(&["model", "config", "--config"], &[&table.join("ours.toml")]);
     assert_eq!(ours, synthgen(&["model", "config", "--preset", "cpu-small"], &[]));
 
-    // GroupNorm trains from scratch: ImageNet weights (batch norm) are refused before any data is read.
+    // GroupNorm (cpu-small's) trains from scratch: ImageNet weights (batch norm) are refused
+    // before any data is read.
     let group = dir.path().join("group.toml");
     let ours = synthgen(&["model", "config", "--preset", "cpu-small"], &[]);
-    std::fs::write(&group, ours.replace("norm = \"batch\"", "norm = \"group\"")).unwrap();
+    assert!(ours.contains("norm = \"group\""), "{ours}");
+    std::fs::write(&group, ours).unwrap();
     let stderr = synthgen_fails(&["model", "train", "--data", "unused", "--out", "unused", "--pretrained", "imagenet", "--config"], &[&group]);
     assert!(stderr.contains("batch norm") && stderr.contains("norm = \"group\""), "{stderr}");
 
