@@ -109,12 +109,8 @@ impl TrainConfig {
     /// (a 10 × 10 fusion map instead of 2 × 2) each memorise several times faster
     /// (model/README.md).
     pub fn cpu_small() -> Self {
-        let mut graphormer = GraphormerConfig {
-            backbone: ResNetDepth::ResNet18,
-            regions_per_hand: true,
-            norm: NormKind::Group,
-            ..GraphormerConfig::default()
-        };
+        let mut graphormer =
+            GraphormerConfig { backbone: ResNetDepth::ResNet18, regions_per_hand: true, norm: NormKind::Group, ..GraphormerConfig::default() };
         graphormer.fusion.channels = 64;
         graphormer.encoder = EncoderConfig { dropout: 0.0, ..EncoderConfig::with_widths(&[64, 32, 16], &[2, 2, 2], &[32, 16, 3], 1) };
         Self {

@@ -101,7 +101,9 @@ fn fetch(args: FetchArgs) -> Result<()> {
 
     let bars = MultiProgress::new();
     let total = bars.add(ProgressBar::new(maps.len() as u64));
-    total.set_style(ProgressStyle::with_template("maps [{bar:40}] {pos}/{len} {per_sec} eta {eta}").expect("the template is valid").progress_chars("=> "));
+    total.set_style(
+        ProgressStyle::with_template("maps [{bar:40}] {pos}/{len} {per_sec} eta {eta}").expect("the template is valid").progress_chars("=> "),
+    );
     let pool = rayon::ThreadPoolBuilder::new().num_threads(args.jobs as usize).build().context("starting the download threads")?;
     let outcomes: Vec<_> = pool.install(|| {
         maps.into_par_iter()
