@@ -30,6 +30,8 @@ pub enum PolyHavenError {
     NoFile { url: String, id: String, resolution: String, format: String, available: String },
     #[error("no map{} is listed by {url}", category.as_ref().map(|c| format!(" of category `{c}`")).unwrap_or_default())]
     NoMaps { url: String, category: Option<String> },
+    #[error("{}: not a record of fetched maps ({problem}); move it away to start a new one", path.display())]
+    Record { path: PathBuf, problem: String },
 }
 
 /// What `GET /assets` says of one map.
@@ -40,8 +42,6 @@ pub struct ListedMap {
     /// Author name → what they did.
     #[serde(default)]
     pub authors: BTreeMap<String, String>,
-    #[serde(default)]
-    pub categories: Vec<String>,
 }
 
 /// One map to fetch: its id, listing and file.
@@ -49,26 +49,18 @@ pub struct ListedMap {
 pub struct MapFile {
     pub id: String,
     pub listed: ListedMap,
+    /// The name in the output directory: `{id}_{resolution}.{format}`, as Poly Haven names
+    /// its files.
+    pub file_name: String,
     pub url: String,
     pub md5: String,
     pub size: u64,
 }
 
 impl MapFile {
-    /// The file's name in the output directory: `{id}_{resolution}.{format}`, as Poly Haven
-    /// names its files.
-    pub fn file_name(&self, resolution: &str, format: &str) -> String {
-        format!("{}_{resolution}.{format}", self.id)
-    }
-
     /// The verified download of this file into `dir`.
-    pub fn download(&self, dir: &Path, resolution: &str, format: &str) -> Download {
-        Download {
-            url: self.url.clone(),
-            dest: dir.join(self.file_name(resolution, format)),
-            checksum: Checksum::Md5(self.md5.clone()),
-            size: Some(self.size),
-        }
+    pub fn download(&self, dir: &Path) -> Download {
+        Download { url: self.url.clone(), dest: dir.join(&self.file_name), checksum: Checksum::Md5(self.md5.clone()), size: Some(self.size) }
     }
 }
 
@@ -108,7 +100,14 @@ pub fn file(downloader: &Downloader, api: &str, id: &str, listed: ListedMap, res
         let available = files.hdri.iter().flat_map(|(r, formats)| formats.keys().map(move |f| format!("{r} {f}"))).collect::<Vec<_>>().join(", ");
         return Err(PolyHavenError::NoFile { url, id: id.to_owned(), resolution: resolution.to_owned(), format: format.to_owned(), available });
     };
-    Ok(MapFile { id: id.to_owned(), listed, url: entry.url.clone(), md5: entry.md5.clone(), size: entry.size })
+    Ok(MapFile {
+        id: id.to_owned(),
+        listed,
+        file_name: format!("{id}_{resolution}.{format}"),
+        url: entry.url.clone(),
+        md5: entry.md5.clone(),
+        size: entry.size,
+    })
 }
 
 fn parse<T: for<'de> Deserialize<'de>>(url: &str, text: &str) -> Result<T, PolyHavenError> {
@@ -159,7 +158,7 @@ impl RecordEntry {
 pub fn read_record(dir: &Path) -> Result<BTreeMap<String, RecordEntry>, PolyHavenError> {
     let path = dir.join(RECORD);
     match std::fs::read_to_string(&path) {
-        Ok(text) => parse(&path.display().to_string(), &text),
+        Ok(text) => serde_json::from_str(&text).map_err(|e| PolyHavenError::Record { path, problem: e.to_string() }),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(BTreeMap::new()),
         Err(source) => Err(DownloadError::Io { path, source }.into()),
     }

@@ -110,7 +110,7 @@ fn fetch(args: FetchArgs) -> Result<()> {
             .map(|(id, listed)| {
                 let bar = bars.insert_before(&total, crate::cli::progress::bytes_bar(0, "")).with_message(id.clone());
                 let outcome = polyhaven::file(&downloader, &args.api, &id, listed, resolution, format)
-                    .and_then(|map| Ok((downloader.fetch(&map.download(&args.out, resolution, format), &bar)?, map)));
+                    .and_then(|map| Ok((downloader.fetch(&map.download(&args.out), &bar)?, map)));
                 bar.finish_and_clear();
                 bars.remove(&bar);
                 total.inc(1);
@@ -128,7 +128,7 @@ fn fetch(args: FetchArgs) -> Result<()> {
                     Fetched::Present => present += 1,
                     Fetched::Downloaded { bytes: b, .. } => (downloaded, bytes) = (downloaded + 1, bytes + b),
                 }
-                record.insert(map.file_name(resolution, format), RecordEntry::new(&map));
+                record.insert(map.file_name.clone(), RecordEntry::new(&map));
             }
             Err(e) => failed.push(format!("{id}: {:#}", anyhow::Error::from(e))),
         }

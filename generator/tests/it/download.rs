@@ -277,4 +277,10 @@ fn hdri_fetch_verifies_records_resumes_and_names_what_failed() {
     let output = fetch_at("8k", &["--count", "1"]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success() && stderr.contains("has no 8k hdr file (it has: 1k exr, 1k hdr)"), "{stderr}");
+
+    // A damaged record is named as the record, not taken for an API answer.
+    std::fs::write(out.join("polyhaven.json"), "{").unwrap();
+    let output = fetch(&["--count", "1"]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success() && stderr.contains("polyhaven.json: not a record of fetched maps"), "{stderr}");
 }
