@@ -106,8 +106,8 @@ impl TrainConfig {
     /// after 20 warm-up steps, cosine decay to 1 % at step 500, the results table's budget):
     /// from 3e-4 up, batches that change from step to step collapse the fusion's output to the
     /// same for every frame and the network to the mean mesh. Per-hand regions and 128 px
-    /// (a 10 × 10 fusion map instead of 2 × 2) each memorise several times faster
-    /// (model/README.md).
+    /// (a 10 × 10 fusion map instead of 2 × 2) make it memorise faster: six frames reach
+    /// 46 mm at step 150 against 83 mm with neither (model/README.md).
     pub fn cpu_small() -> Self {
         let mut graphormer =
             GraphormerConfig { backbone: ResNetDepth::ResNet18, regions_per_hand: true, norm: NormKind::Group, ..GraphormerConfig::default() };
