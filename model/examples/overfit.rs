@@ -97,12 +97,13 @@ fn main() {
             format!("  test MPVE {:.1} mm (PA {:.1}) mean mesh {:.1} mm", t.network.mpve_mm, t.network.pa_mpvpe_mm, t.mean_mesh.mpve_mm)
         });
         println!(
-            "step {:4}: loss {:.4} (3D {:.4}, 2D {:.4}, edge {:.2e})  3D in training mode {:.4} vs the mean mesh's {:.4}  MPVE {:.1} mm (PA {:.1})  mean mesh {:.1} mm (PA {:.1}){}  {:.0} s",
+            "step {:4}: loss {:.4} (3D {:.4}, 2D {:.4}, edge {:.2e}, attention {:.3})  3D in training mode {:.4} vs the mean mesh's {:.4}  MPVE {:.1} mm (PA {:.1})  mean mesh {:.1} mm (PA {:.1}){}  {:.0} s",
             trainer.step,
             m.loss,
             m.vertices,
             m.reprojection,
             m.edge,
+            m.attention,
             train_l1,
             mean_l1,
             r.network.mpve_mm,
@@ -118,7 +119,16 @@ fn main() {
     };
     report(
         &trainer,
-        &StepMetrics { step: 0, loss: f32::NAN, vertices: f32::NAN, reprojection: f32::NAN, edge: f32::NAN, seconds: 0.0, learning_rate: 0.0 },
+        &StepMetrics {
+            step: 0,
+            loss: f32::NAN,
+            vertices: f32::NAN,
+            reprojection: f32::NAN,
+            edge: f32::NAN,
+            attention: f32::NAN,
+            seconds: 0.0,
+            learning_rate: 0.0,
+        },
         f64::NAN,
     );
     let mut since_report = Vec::new();

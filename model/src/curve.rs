@@ -81,7 +81,16 @@ mod tests {
         let metrics: Vec<StepMetrics> = (1..=50)
             .map(|step| {
                 let x = 10.0 / step as f32;
-                StepMetrics { step, loss: 3.0 * x, vertices: x, reprojection: 1.5 * x, edge: 0.5 * x, seconds: 1.0, learning_rate: 1e-4 }
+                StepMetrics {
+                    step,
+                    loss: 3.0 * x,
+                    vertices: x,
+                    reprojection: 1.5 * x,
+                    edge: 0.5 * x,
+                    attention: 0.0,
+                    seconds: 1.0,
+                    learning_rate: 1e-4,
+                }
             })
             .collect();
         let dir = tempfile::tempdir().unwrap();

@@ -109,8 +109,8 @@ impl SoftAttentionFusion {
     /// # Shapes
     /// - `volumetric`: `[B·N, C_backbone, h, w]` (views of a sample consecutive)
     /// - returns region features `[B, K, C]` (`C + 2` with the image position) and masks
-    ///   `[B, N, K, H'·W']`
-    pub fn forward(&self, volumetric: Tensor<4>, views: usize) -> (Tensor<3>, Tensor<4>) {
+    ///   `[B, N, K, H', W']`
+    pub fn forward(&self, volumetric: Tensor<4>, views: usize) -> (Tensor<3>, Tensor<5>) {
         let f = self.features.forward(volumetric.clone());
         let [bn, _, h, w] = f.dims();
         let m_in = match &self.mask_branch {
@@ -126,7 +126,7 @@ impl SoftAttentionFusion {
         let per_view = mask.clone().matmul(f); // Mᵀ f' : [B·N, K, C]
         let b = bn / views;
         let regions = per_view.reshape([b, views, k, c]).max_dim(1).reshape([b, k, c]);
-        (regions, mask.reshape([b, views, k, h * w]))
+        (regions, mask.reshape([b, views, k, h, w]))
     }
 }
 
@@ -135,7 +135,7 @@ impl SoftAttentionFusion {
 ///
 /// # Shapes
 /// returns `[batch, 2, h, w]`
-fn pixel_positions(batch: usize, h: usize, w: usize, device: &Device) -> Tensor<4> {
+pub(crate) fn pixel_positions(batch: usize, h: usize, w: usize, device: &Device) -> Tensor<4> {
     let centre = |i: usize, n: usize| (2 * i + 1) as f32 / n as f32 - 1.0;
     let u = (0..h).flat_map(|_| (0..w).map(|x| centre(x, w)));
     let v = (0..h).flat_map(|y| (0..w).map(move |_| centre(y, h)));
@@ -162,7 +162,8 @@ mod tests {
         );
         let (regions, mask) = small.forward(Tensor::random([4, 16, 7, 7], burn::tensor::Distribution::Default, &device), 2);
         assert_eq!(regions.dims(), [2, 3, 8 + 2], "C features and the image position");
-        assert_eq!(mask.dims(), [2, 2, 3, 22 * 22]);
+        assert_eq!(mask.dims(), [2, 2, 3, 22, 22]);
+        let mask = mask.reshape([2, 2, 3, 22 * 22]);
         let sums = mask.clone().sum_dim(3).into_data().try_into_vec::<f32>().unwrap();
         assert!(sums.iter().all(|s| (s - 1.0).abs() < 1e-4), "spatial softmax sums to one");
         // The position channels are the masks' centres of mass (the max over the two views).

@@ -266,7 +266,14 @@ impl SpectralGraphormer {
     /// # Shapes
     /// `images`: `[B, N, 3, H, W]` → vertices of both hands `[B, V_left + V_right, 3]`
     pub fn forward(&self, images: Tensor<5>) -> Tensor<3> {
-        self.decode(self.coarse(images)) + self.base.clone()
+        self.predict(images).vertices
+    }
+
+    /// Both hands' vertices and the attention masks that made them.
+    pub fn predict(&self, images: Tensor<5>) -> Prediction {
+        let mut stages = self.stages(images);
+        let coarse = stages.blocks.pop().expect("the encoder has blocks");
+        Prediction { vertices: self.decode(coarse) + self.base.clone(), masks: Some(stages.masks) }
     }
 
     /// Both decoders on the coarse offsets: `[B, V', 3]` → offsets from the base mesh
@@ -287,8 +294,8 @@ pub struct Stages {
     pub backbone: Tensor<4>,
     /// Region features `[B, K, C]` (the last two channels the image position, where on).
     pub regions: Tensor<3>,
-    /// Attention masks `[B, N, K, H'·W']`.
-    pub masks: Tensor<4>,
+    /// Attention masks `[B, N, K, H', W']`.
+    pub masks: Tensor<5>,
     /// Each encoder block's output `[B, V', width]`; the last is the coarse offsets
     /// ([`SpectralGraphormer::decode`] takes them to both hands' meshes).
     pub blocks: Vec<Tensor<3>>,
@@ -302,6 +309,14 @@ pub(crate) fn check_templates(expected: &TemplateConfig, templates: &TemplateSet
         });
     }
     Ok(())
+}
+
+/// A network's output for the losses.
+pub struct Prediction {
+    /// `[B, V_left + V_right, 3]`
+    pub vertices: Tensor<3>,
+    /// The soft-attention masks `[B, N, R, H', W']`, for the networks that have them.
+    pub masks: Option<Tensor<5>>,
 }
 
 /// Any of the three networks behind one type, for training and evaluation.
@@ -355,10 +370,15 @@ impl HandNet {
     /// # Shapes
     /// `images`: `[B, N, 3, H, W]` → vertices of both hands `[B, V_left + V_right, 3]`
     pub fn forward(&self, images: Tensor<5>) -> Tensor<3> {
+        self.predict(images).vertices
+    }
+
+    /// The output the losses score.
+    pub fn predict(&self, images: Tensor<5>) -> Prediction {
         match self {
-            HandNet::SpectralGraphormer(m) => m.forward(images),
-            HandNet::Metro(m) => m.forward(images),
-            HandNet::Parametric(m) => m.forward(images),
+            HandNet::SpectralGraphormer(m) => m.predict(images),
+            HandNet::Metro(m) => Prediction { vertices: m.forward(images), masks: None },
+            HandNet::Parametric(m) => Prediction { vertices: m.forward(images), masks: None },
         }
     }
 }

@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use crate::backbone::ResNetDepth;
 use crate::data::{batch, Example};
 use crate::label_models::LabelModels;
-use crate::loss::{losses, Batch, LossWeights, ScoredMesh};
+use crate::loss::{losses, Batch, LossWeights, RegionAnchors, ScoredMesh};
 use crate::metrics::{host_points, EvalReport, MetricSums, PlausibilitySums, RefinedReport, FRAME};
 use crate::model::{GraphormerConfig, HandNet, ModelConfig};
 use crate::norm::NormKind;
@@ -157,6 +157,9 @@ pub struct StepMetrics {
     pub vertices: f32,
     pub reprojection: f32,
     pub edge: f32,
+    /// The attention term, unweighted (0 where it is not weighted).
+    #[serde(default)]
+    pub attention: f32,
     /// Wall time of the step (forward, backward, optimiser; not data loading, which the
     /// loader overlaps), so that a run's log gives its training throughput.
     #[serde(default)]
@@ -229,6 +232,8 @@ pub struct Trainer {
     pub model: HandNet,
     optimizer: ModuleOptimizer,
     scored: ScoredMesh,
+    /// Where the attention masks should look, for networks that have them.
+    anchors: Option<RegionAnchors>,
     pub config: TrainConfig,
     pub templates: TemplateSet,
     pub labels: LabelModels,
@@ -254,6 +259,10 @@ impl Trainer {
             model,
             optimizer: AdamConfig::new().init(),
             scored: ScoredMesh::new(&templates, config.model.hands(), &device),
+            anchors: match &config.model {
+                ModelConfig::SpectralGraphormer(c) => Some(RegionAnchors::new(&templates, c.regions_per_hand, &device)),
+                _ => None,
+            },
             config,
             templates,
             labels,
@@ -267,15 +276,15 @@ impl Trainer {
     pub fn step(&mut self, batch: &Batch) -> StepMetrics {
         let start = std::time::Instant::now();
         let batch = batch.to_device(&self.device);
-        let predicted = self.model.forward(batch.images.clone());
-        let l = losses(predicted, &batch, &self.scored, &self.config.loss);
+        let predicted = self.model.predict(batch.images.clone());
+        let l = losses(predicted, &batch, &self.scored, self.anchors.as_ref(), &self.config.loss);
         let value = |t: &Tensor<1>| t.clone().into_scalar::<f32>();
-        let [loss, vertices, reprojection, edge] = [&l.total, &l.vertices, &l.reprojection, &l.edge].map(value);
+        let [loss, vertices, reprojection, edge, attention] = [&l.total, &l.vertices, &l.reprojection, &l.edge, &l.attention].map(value);
         let grads = GradientsParams::from_grads(l.total.backward(), &self.model);
         let rate = self.config.schedule.rate(self.config.learning_rate, self.step + 1);
         self.model = self.optimizer.step(rate, self.model.clone(), grads);
         self.step += 1;
-        StepMetrics { step: self.step, loss, vertices, reprojection, edge, seconds: start.elapsed().as_secs_f32(), learning_rate: rate }
+        StepMetrics { step: self.step, loss, vertices, reprojection, edge, attention, seconds: start.elapsed().as_secs_f32(), learning_rate: rate }
     }
 
     /// Writes a checkpoint into `dir`: unless this trainer was resumed from or saved to `dir`
