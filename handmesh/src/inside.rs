@@ -331,7 +331,7 @@ fn median<const N: usize>(mut votes: [i32; N]) -> i32 {
 
 /// Two unit vectors that complete `n` to a right-handed orthonormal frame
 /// (Duff et al. 2017, "Building an orthonormal basis, revisited").
-fn orthonormal_basis(n: V3) -> (V3, V3) {
+pub(crate) fn orthonormal_basis(n: V3) -> (V3, V3) {
     let sign = 1.0f64.copysign(n.z);
     let a = -1.0 / (sign + n.z);
     let b = n.x * n.y * a;

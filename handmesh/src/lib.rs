@@ -19,6 +19,7 @@ pub mod inside;
 pub mod metrics;
 pub mod penetration;
 pub mod refine;
+pub mod separate;
 pub mod shapes;
 pub mod volume;
 

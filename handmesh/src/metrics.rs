@@ -121,6 +121,31 @@ pub fn edge_strains(before: &TriMesh, after: &TriMesh) -> Vec<f64> {
     EdgeLengths::new(before).ratios(&after.positions).map(|(ratio, _)| (ratio - 1.0).abs()).collect()
 }
 
+/// How far a deformation took a mesh from a reference pose of it (same vertices).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Distortion {
+    /// Mean relative edge-length change `|l₁ − l₀| / l₀`.
+    pub mean_edge_change: f64,
+    /// Largest relative edge-length change.
+    pub max_edge_change: f64,
+    /// Largest distance (mm) a vertex moved.
+    pub max_displacement_mm: f64,
+}
+
+impl Distortion {
+    /// `after` against `before`, `edges` being [`EdgeLengths::new`] of `before`.
+    pub fn between(edges: &EdgeLengths, before: &[[f32; 3]], after: &[[f32; 3]]) -> Self {
+        let (sum, count, max_edge_change) =
+            edges.ratios(after).map(|(r, _)| (r - 1.0).abs()).fold((0.0, 0usize, 0.0f64), |(s, n, m), e| (s + e, n + 1, m.max(e)));
+        let distance = |(p, q): (&[f32; 3], &[f32; 3])| (0..3).map(|k| f64::from(p[k] - q[k]).powi(2)).sum::<f64>().sqrt();
+        Self {
+            mean_edge_change: sum / count.max(1) as f64,
+            max_edge_change,
+            max_displacement_mm: 1e3 * before.iter().zip(after).map(distance).fold(0.0, f64::max),
+        }
+    }
+}
+
 fn write_volumes(f: &mut fmt::Formatter<'_>, volumes: &[VoxelVolume]) -> fmt::Result {
     for v in volumes {
         write!(f, ", volume {:.3} cm³ @ {} cm", v.volume_cm3, v.voxel_cm)?;

@@ -2,6 +2,18 @@
 //! as-rigid-as-possible term keeps each mesh's shape (the paper's "Mesh
 //! Refinement at Inference", extended to hand–hand interpenetration).
 //!
+//! # Gross overlaps first, rigidly
+//!
+//! Pushing vertices out works for contacts, where the way out is short and
+//! neighbouring vertices agree on it. Two meshes that share much of their
+//! volume (two right hands 1 cm apart share 427 cm³) have no short way out:
+//! the pushes fight, and the run ends with both hands mangled (12 % mean edge
+//! change, vertices moved 75 mm) and still penetrating. So a pair sharing
+//! more than [`SeparationConfig::gross_overlap_cm3`] is first moved apart by
+//! the shortest translation that leaves a small part of that volume
+//! ([`crate::separate`]); the optimiser below then starts from the moved
+//! meshes, which are its rest shapes and anchors.
+//!
 //! # The optimiser
 //!
 //! Each iteration
@@ -53,6 +65,16 @@
 //! [`RefineConfig::max_iterations`]. The pushes need not settle (a contact
 //! can cycle through a few states), so an unconverged run returns the
 //! iterate with the smallest maximum penetration depth, not the last one.
+//!
+//! # Bounded distortion
+//!
+//! A hand that is still a hand but touches the other is a better answer
+//! than one pushed apart into another shape. The iterate returned is the
+//! least penetrating one whose every mesh keeps its mean edge-length change
+//! within [`RefineConfig::max_mean_edge_change`] and every vertex within
+//! [`RefineConfig::max_displacement`] of its rigidly moved input (the input
+//! itself always qualifies); [`RefineReport::bounded`] says when the bound
+//! decided it.
 
 use std::collections::BTreeMap;
 
@@ -60,8 +82,9 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::arap::{Arap, ArapWeights};
-use crate::metrics::{CollisionMetrics, DEFAULT_VOXEL_SIZES};
+use crate::metrics::{CollisionMetrics, Distortion, EdgeLengths, DEFAULT_VOXEL_SIZES};
 use crate::penetration::{solids, CollisionError, Detection};
+use crate::separate::{separate, Separation, SeparationConfig};
 use crate::TriMesh;
 
 type V3 = Vector3<f64>;
@@ -99,6 +122,17 @@ pub struct RefineConfig {
     pub self_collisions: bool,
     /// Voxel sizes (m) for the volumes in the report; empty for none (faster).
     pub voxel_sizes: Vec<f64>,
+    /// When grossly overlapping meshes are first moved apart rigidly.
+    pub separation: SeparationConfig,
+    /// Largest mean relative edge-length change of any mesh in the iterate returned.
+    pub max_mean_edge_change: f64,
+    /// Largest distance (m) a vertex of the iterate returned may have moved,
+    /// beyond its mesh's rigid translation.
+    pub max_displacement: f64,
+    /// Iterates in a row over the distortion bound after which refinement
+    /// stops: pushed vertices keep their targets, so a mesh strained past the
+    /// bound does not come back within it.
+    pub bound_patience: usize,
 }
 
 impl Default for RefineConfig {
@@ -116,6 +150,10 @@ impl Default for RefineConfig {
             margin: 5e-4,
             self_collisions: true,
             voxel_sizes: DEFAULT_VOXEL_SIZES.to_vec(),
+            separation: SeparationConfig::default(),
+            max_mean_edge_change: 0.02,
+            max_displacement: 0.015,
+            bound_patience: 10,
         }
     }
 }
@@ -129,6 +167,15 @@ pub struct RefineReport {
     pub iterations: usize,
     /// No vertex penetrates any more.
     pub converged: bool,
+    /// The pairs moved apart rigidly before the local refinement.
+    pub separations: Vec<Separation>,
+    /// Per mesh, its rigid translation (m).
+    pub translations: Vec<[f64; 3]>,
+    /// Per mesh, the shape change of the iterate returned against the rigidly moved input.
+    pub distortion: Vec<Distortion>,
+    /// The distortion bound decided the result: it turned away an iterate
+    /// that penetrated less than the one returned, or ended the run.
+    pub bounded: bool,
 }
 
 /// A penetrating vertex's soft target and how it got there.
@@ -148,20 +195,34 @@ struct Handle {
 /// docs); returns the metrics before and after.
 pub fn refine(meshes: &mut [TriMesh], config: &RefineConfig) -> Result<RefineReport, CollisionError> {
     let before = CollisionMetrics::measure(meshes, &config.voxel_sizes)?;
+    let (separations, translations) = separate(meshes, &config.separation)?;
+    let moved: Vec<Vec<[f32; 3]>> = meshes.iter().map(|m| m.positions.clone()).collect();
+    let edges: Vec<EdgeLengths> = meshes.iter().map(EdgeLengths::new).collect();
     let arap: Vec<Arap> = meshes.iter().map(|m| Arap::new(m, config.weights)).collect();
     let mut current: Vec<Vec<V3>> = arap.iter().map(|a| a.rest().to_vec()).collect();
     let mut handles: Vec<BTreeMap<u32, Handle>> = vec![BTreeMap::new(); meshes.len()];
-    // The iterate with the smallest maximum depth so far, with that depth (m).
-    let mut best: Option<(f64, Vec<Vec<V3>>)> = None;
+    // The least penetrating iterate within the distortion bound so far.
+    let mut best: Option<Iterate> = None;
+    // The smallest maximum depth (m) of an iterate the bound turned away.
+    let mut refused = f64::INFINITY;
+    // Iterates in a row over the bound.
+    let mut over_bound = 0;
     let mut iterations = 0;
-    let converged = loop {
+    loop {
         let detection = Detection::run(&solids(meshes)?, config.self_collisions);
         let depth = (0..meshes.len()).flat_map(|m| detection.deepest_per_vertex(m)).map(|p| p.depth).fold(0.0, f64::max);
-        if best.as_ref().is_none_or(|(d, _)| depth < *d) {
-            best = Some((depth, current.clone()));
+        let distortion: Vec<Distortion> = (0..meshes.len()).map(|m| Distortion::between(&edges[m], &moved[m], &meshes[m].positions)).collect();
+        let within = iterations == 0 || distortion.iter().all(|d| config.allows(d));
+        over_bound = if within { 0 } else { over_bound + 1 };
+        if best.as_ref().is_none_or(|b| depth < b.depth) {
+            if within {
+                best = Some(Iterate { depth, clean: detection.is_empty(), positions: current.clone(), distortion });
+            } else {
+                refused = refused.min(depth);
+            }
         }
-        if detection.is_empty() || iterations == config.max_iterations {
-            break detection.is_empty();
+        if detection.is_empty() || iterations == config.max_iterations || over_bound > config.bound_patience {
+            break;
         }
         for (m, pos) in current.iter_mut().enumerate() {
             let pushed = detection.deepest_per_vertex(m);
@@ -197,16 +258,39 @@ pub fn refine(meshes: &mut [TriMesh], config: &RefineConfig) -> Result<RefineRep
             write_positions(&mut meshes[m], pos);
         }
         iterations += 1;
-    };
-    if !converged {
-        if let Some((_, positions)) = best {
-            for (mesh, pos) in meshes.iter_mut().zip(&positions) {
-                write_positions(mesh, pos);
-            }
-        }
+    }
+    let best = best.expect("the first iterate is always kept");
+    for (mesh, pos) in meshes.iter_mut().zip(&best.positions) {
+        write_positions(mesh, pos);
     }
     let after = CollisionMetrics::measure(meshes, &config.voxel_sizes)?;
-    Ok(RefineReport { before, after, iterations, converged })
+    Ok(RefineReport {
+        before,
+        after,
+        iterations,
+        converged: best.clean,
+        separations,
+        translations: translations.iter().map(|&t| t.into()).collect(),
+        distortion: best.distortion,
+        bounded: refused < best.depth || over_bound > config.bound_patience,
+    })
+}
+
+impl RefineConfig {
+    /// Whether `d` is within the distortion bound.
+    pub fn allows(&self, d: &Distortion) -> bool {
+        d.mean_edge_change <= self.max_mean_edge_change && d.max_displacement_mm <= 1e3 * self.max_displacement
+    }
+}
+
+/// One iterate of [`refine`], as kept to be returned.
+struct Iterate {
+    /// Largest penetration depth (m).
+    depth: f64,
+    /// No vertex penetrates.
+    clean: bool,
+    positions: Vec<Vec<V3>>,
+    distortion: Vec<Distortion>,
 }
 
 fn write_positions(mesh: &mut TriMesh, positions: &[V3]) {

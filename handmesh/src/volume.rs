@@ -11,6 +11,11 @@
 //! voxels, whose sorted crossings give the winding number at every centre
 //! along it at once. Each voxel gets the median of three scans, along x, y
 //! and z, so a column that grazes an edge is outvoted.
+//!
+//! [`Occupancy`] keeps one solid's inside voxels, so that the volume it
+//! shares with another under many trial translations (whole voxels, as the
+//! lattice is fixed) is a count, without new rays: what the rigid separation
+//! of [`crate::separate`] searches with.
 
 use nalgebra::Vector3;
 
@@ -61,6 +66,11 @@ impl VoxelGrid {
     /// World coordinate of the centres of the `i`-th voxel along `axis`.
     fn centre(&self, axis: usize, i: usize) -> f64 {
         (self.first[axis] + i as i64) as f64 * self.size + 0.5 * self.size
+    }
+
+    /// The centre of voxel `ijk`.
+    fn point(&self, ijk: [usize; 3]) -> V3 {
+        V3::from(std::array::from_fn(|k| self.centre(k, ijk[k])))
     }
 
     fn index(&self, ijk: [usize; 3]) -> usize {
@@ -125,4 +135,75 @@ pub fn intersection_volume(a: &Solid, b: &Solid, size: f64) -> f64 {
         let (wa, wb) = (grid.winding_field(a), grid.winding_field(b));
         wa.iter().zip(&wb).filter(|(&x, &y)| x >= 1 && y >= 1).count() as f64 * grid.voxel_volume()
     })
+}
+
+/// The voxel centres inside one solid (winding number ≥ 1), on the world lattice.
+#[derive(Clone, Debug)]
+pub struct Occupancy {
+    grid: VoxelGrid,
+    /// Per voxel of `grid`, x fastest.
+    inside: Vec<bool>,
+}
+
+impl Occupancy {
+    /// The inside voxels of side `size` (m) of `solid`; `None` when its box holds no voxel centre.
+    pub fn of(solid: &Solid, size: f64) -> Option<Self> {
+        let (lo, hi) = solid.bounds();
+        let grid = VoxelGrid::covering(lo, hi, size)?;
+        let inside = grid.winding_field(solid).iter().map(|&w| w >= 1).collect();
+        Some(Self { grid, inside })
+    }
+
+    /// Side of a voxel (m).
+    pub fn voxel_size(&self) -> f64 {
+        self.grid.size
+    }
+
+    /// Volume (m³) inside `self` and inside `other` moved by `shift` voxels (same voxel size).
+    pub fn shared_volume(&self, other: &Occupancy, shift: [i64; 3]) -> f64 {
+        let mut count = 0usize;
+        self.for_each_shared(other, shift, |_| count += 1);
+        count as f64 * self.grid.voxel_volume()
+    }
+
+    /// The centres of the voxels inside both (no shift): the shared region.
+    pub fn shared_centres(&self, other: &Occupancy) -> Vec<V3> {
+        let mut out = Vec::new();
+        self.for_each_shared(other, [0; 3], |ijk| out.push(self.grid.point(ijk)));
+        out
+    }
+
+    /// The centres of the voxels inside.
+    pub fn centres(&self) -> impl Iterator<Item = V3> + '_ {
+        let [nx, ny, _] = self.grid.dims;
+        self.inside.iter().enumerate().filter(|(_, &b)| b).map(move |(i, _)| self.grid.point([i % nx, (i / nx) % ny, i / (nx * ny)]))
+    }
+
+    /// Calls `f` with the index in `self`'s grid of every voxel inside both.
+    fn for_each_shared(&self, other: &Occupancy, shift: [i64; 3], mut f: impl FnMut([usize; 3])) {
+        debug_assert_eq!(self.grid.size, other.grid.size, "occupancies of different voxel sizes");
+        // Lattice index range (half open) covered by both, `other` moved by `shift`.
+        let mut range = [(0i64, 0i64); 3];
+        for k in 0..3 {
+            let lo = self.grid.first[k].max(other.grid.first[k] + shift[k]);
+            let hi = (self.grid.first[k] + self.grid.dims[k] as i64).min(other.grid.first[k] + shift[k] + other.grid.dims[k] as i64);
+            if hi <= lo {
+                return;
+            }
+            range[k] = (lo, hi);
+        }
+        let local = |g: &VoxelGrid, l: [i64; 3], s: [i64; 3]| g.index(std::array::from_fn(|k| (l[k] - s[k] - g.first[k]) as usize));
+        let width = (range[0].1 - range[0].0) as usize;
+        for z in range[2].0..range[2].1 {
+            for y in range[1].0..range[1].1 {
+                let start = [range[0].0, y, z];
+                let (i, j) = (local(&self.grid, start, [0; 3]), local(&other.grid, start, shift));
+                for (x, (&a, &b)) in self.inside[i..i + width].iter().zip(&other.inside[j..j + width]).enumerate() {
+                    if a && b {
+                        f([(start[0] - self.grid.first[0]) as usize + x, (y - self.grid.first[1]) as usize, (z - self.grid.first[2]) as usize]);
+                    }
+                }
+            }
+        }
+    }
 }

@@ -5,8 +5,9 @@ use std::f64::consts::{PI, TAU};
 
 use handmesh::metrics::{edge_strains, CollisionMetrics};
 use handmesh::penetration::{penetrations_into, self_penetrations};
+use handmesh::separate::separate;
 use handmesh::shapes::{coil, icosphere, lens_area, lens_volume, open_tube};
-use handmesh::volume::{intersection_volume, self_intersection_volume};
+use handmesh::volume::{intersection_volume, self_intersection_volume, Occupancy};
 use handmesh::{refine, RefineConfig, Solid, Topology, TriMesh};
 use nalgebra::Vector3;
 
@@ -189,5 +190,69 @@ fn refinement_separates_two_spheres_pushed_together() {
     assert!(report.after.pairs[0].volumes[0].volume_cm3 < 0.05 * report.before.pairs[0].volumes[0].volume_cm3);
     for (a, b) in input.iter().zip(&meshes) {
         assert_edges_kept(edge_strains(a, b));
+    }
+}
+
+#[test]
+fn occupancy_counts_the_volume_shared_with_a_solid_moved_by_whole_voxels() {
+    let (r, size) = (0.03, 0.002);
+    let [a, b] = two_spheres(r, 0.02);
+    let (sa, sb) = (Solid::new(&a).unwrap(), Solid::new(&b).unwrap());
+    let (oa, ob) = (Occupancy::of(&sa, size).unwrap(), Occupancy::of(&sb, size).unwrap());
+    // The same lattice, the same rays: the same voxels.
+    assert_eq!(oa.shared_volume(&ob, [0; 3]), intersection_volume(&sa, &sb, size));
+    let shift: [i64; 3] = [3, -2, 1];
+    let mut moved = b.clone();
+    for p in &mut moved.positions {
+        for k in 0..3 {
+            p[k] += (shift[k] as f64 * size) as f32;
+        }
+    }
+    let want = intersection_volume(&sa, &Solid::new(&moved).unwrap(), size);
+    assert!(rel_err(oa.shared_volume(&ob, shift), want) < 0.01, "{} vs {want}", oa.shared_volume(&ob, shift));
+    assert_eq!(oa.shared_volume(&ob, [100, 0, 0]), 0.0);
+}
+
+#[test]
+fn grossly_overlapping_spheres_are_moved_apart_rigidly_by_the_shortest_translation() {
+    let (r, d) = (0.03, 0.01);
+    let input = two_spheres(r, d);
+    let mut meshes = input.clone();
+    let config = RefineConfig::default().separation;
+    let (separations, moved) = separate(&mut meshes, &config).unwrap();
+    assert_eq!(separations.len(), 1);
+    let s = &separations[0];
+    assert!(rel_err(s.shared_cm3, lens_volume(r, d) * 1e6) < 0.03, "{s:?}");
+    assert!(s.residual_cm3 <= config.residual_fraction * s.shared_cm3, "{s:?}");
+    // Half each, opposite ways, rigidly.
+    assert_eq!(moved[0], -moved[1]);
+    for ((a, b), t) in input.iter().zip(&meshes).zip(&moved) {
+        let shift = a.positions.iter().zip(&b.positions).map(|(p, q)| (V3::from(q.map(f64::from)) - V3::from(p.map(f64::from)) - t).norm());
+        assert!(shift.fold(0.0, f64::max) < 1e-6);
+    }
+    // The centres end where the lens holds the residual fraction: 2r − 3.0 mm apart.
+    let centre = |m: &TriMesh| m.positions.iter().map(|p| V3::from(p.map(f64::from))).sum::<V3>() / m.positions.len() as f64;
+    let apart = (centre(&meshes[1]) - centre(&meshes[0])).norm();
+    let want = 2.0 * r - (12.0 * config.residual_fraction * lens_volume(r, d) / (PI * (6.0 * r))).sqrt();
+    assert!((apart - want).abs() < config.voxel_size, "centres {apart} m apart, want {want}");
+    // A contact is left to the local refinement.
+    let mut contact = two_spheres(r, 0.05);
+    assert!(separate(&mut contact, &config).unwrap().0.is_empty());
+}
+
+#[test]
+fn refinement_keeps_within_the_distortion_bound_and_says_so() {
+    let input = two_spheres(0.03, 0.05);
+    let mut meshes = input.clone();
+    // Resolving this overlap moves vertices 5 mm. Pushed a fifth of the way at a time, they
+    // creep out, and a 3 mm bound stops them part way.
+    let config = RefineConfig { voxel_sizes: Vec::new(), max_displacement: 0.003, push_fraction: 0.2, ..RefineConfig::default() };
+    let report = refine(&mut meshes, &config).unwrap();
+    assert!(report.bounded && !report.converged, "{report:?}");
+    assert!(report.after.max_depth_mm() < 0.8 * report.before.max_depth_mm(), "{report:?}");
+    for ((a, b), d) in input.iter().zip(&meshes).zip(&report.distortion) {
+        let moved = a.positions.iter().zip(&b.positions).map(|(p, q)| (V3::from(q.map(f64::from)) - V3::from(p.map(f64::from))).norm());
+        let moved = moved.fold(0.0, f64::max);
+        assert!(moved <= config.max_displacement + 1e-6 && (d.max_displacement_mm - 1e3 * moved).abs() < 1e-3, "moved {moved} m, {d:?}");
     }
 }

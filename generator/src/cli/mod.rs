@@ -55,6 +55,15 @@ pub enum Command {
     Model(model::ModelArgs),
 }
 
+/// A failure with an exit status of its own instead of 1, for outcomes a script must tell
+/// apart from an error (e.g. `refine`'s meshes written but still penetrating).
+#[derive(Debug, thiserror::Error)]
+#[error("{message}")]
+pub struct Exit {
+    pub status: u8,
+    pub message: String,
+}
+
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Assets(args) => assets::run(args),

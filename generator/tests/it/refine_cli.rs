@@ -107,3 +107,48 @@ fn refine_errors_name_the_file_and_the_mismatch() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--in names 2 files but --out names 1"));
 }
+
+/// Refines two spheres written as OBJ with `extra` flags; returns the output and the refined meshes.
+fn refine_spheres(b_centre: [f64; 3], extra: &[&str]) -> (std::process::Output, Vec<TriMesh>) {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).display().to_string();
+    write_obj(&icosphere([0.0; 3], 0.03, 3), Path::new(&p("a.obj")));
+    write_obj(&icosphere(b_centre, 0.03, 3), Path::new(&p("b.obj")));
+    let (inputs, outputs) = (format!("{},{}", p("a.obj"), p("b.obj")), format!("{},{}", p("a_ref.obj"), p("b_ref.obj")));
+    let out = synthgen(&[&["refine", "--in", &inputs, "--out", &outputs], extra].concat());
+    (out, ["a_ref.obj", "b_ref.obj"].iter().map(|name| read_obj(Path::new(&p(name)))).collect())
+}
+
+#[test]
+fn refine_exits_with_3_and_still_writes_the_meshes_when_they_still_penetrate() {
+    // Pulling these apart moves vertices millimetres; half a millimetre is allowed.
+    let (out, refined) = refine_spheres([0.045, 0.0, 0.01], &["--max-displacement", "0.0005"]);
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert_eq!(out.status.code(), Some(3), "stdout: {stdout}\nstderr: {stderr}");
+    assert!(stdout.contains("distortion bound reached"), "{stdout}");
+    assert!(stderr.contains("still penetrate") && stderr.contains("--max-displacement"), "{stderr}");
+    let inputs = [icosphere([0.0; 3], 0.03, 3), icosphere([0.045, 0.0, 0.01], 0.03, 3)];
+    for (input, mesh) in inputs.iter().zip(&refined) {
+        assert_eq!(mesh.positions.len(), input.positions.len());
+        let moved = |(p, q): (&[f32; 3], &[f32; 3])| (0..3).map(|k| (p[k] - q[k]).powi(2)).sum::<f32>().sqrt();
+        let worst = input.positions.iter().zip(&mesh.positions).map(moved).fold(0.0, f32::max);
+        assert!(worst <= 0.0005 + 1e-6, "a vertex moved {worst} m");
+    }
+    assert!(CollisionMetrics::measure(&refined, &[]).unwrap().penetrating_vertices() > 0);
+}
+
+#[test]
+fn refine_moves_grossly_overlapping_meshes_apart_rigidly_and_reports_by_how_much() {
+    // Centres 5 mm apart: the spheres share 99 cm³.
+    let (out, refined) = refine_spheres([0.005, 0.0, 0.0], &["--json"]);
+    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let separation = &report["separations"][0];
+    assert!(separation["shared_cm3"].as_f64().unwrap() > 90.0, "{report}");
+    let t: Vec<f64> = separation["translation"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    // Along the centre line, to within a few millimetres of touching (6 cm apart).
+    assert!(t[0] > 0.045 && t[0] < 0.06 && t[1].abs() < 0.01 && t[2].abs() < 0.01, "{report}");
+    assert_eq!(report["translations"][1][0].as_f64().unwrap(), t[0] / 2.0, "{report}");
+    assert!(report["converged"].as_bool().unwrap(), "{report}");
+    assert_eq!(CollisionMetrics::measure(&refined, &[]).unwrap().penetrating_vertices(), 0);
+}
