@@ -48,29 +48,70 @@ pub enum ErrorKind {
     Io(#[source] std::io::Error),
     /// A sample key does not have the form `sNNNNNNfNNNN`.
     #[error("bad sample key {text:?}: {reason} (expected s<6 digits>f<4 digits>, e.g. s000123f0042)")]
-    BadKey { text: String, reason: &'static str },
+    BadKey {
+        /// The text that was parsed as a key.
+        text: String,
+        /// Which part of the form it breaks.
+        reason: &'static str,
+    },
     /// A member name (the part of a tar entry name after the key's dot) is not one the
     /// format defines.
     #[error("bad member name {name:?}: {reason}")]
-    BadMemberName { name: String, reason: String },
+    BadMemberName {
+        /// The member name as found (the whole entry name when it has no dot).
+        name: String,
+        /// Why it is not a member name, and what the format allows there.
+        reason: String,
+    },
     /// A shard file name is not `seq-NNNNNN.tar`.
     #[error("bad shard file name {name:?} (expected seq-<6 digits>.tar)")]
-    BadShardName { name: String },
+    BadShardName {
+        /// The file name (without its directory).
+        name: String,
+    },
     /// A tar header is damaged (bad checksum, unparsable field).
     #[error("corrupt tar header at byte {offset}{}: {detail}", after_text(.after))]
-    CorruptTar { offset: u64, after: Option<String>, detail: String },
+    CorruptTar {
+        /// Byte offset of the damaged 512-byte header block from the start of the shard.
+        offset: u64,
+        /// Name of the last entry read intact before it; `None` when the first header is damaged.
+        after: Option<String>,
+        /// What is wrong with the header.
+        detail: String,
+    },
     /// A tar entry that is not a regular file, or whose name has a directory part.
     #[error("unsupported tar entry {name:?} at byte {offset}: {detail}")]
-    UnsupportedEntry { name: String, offset: u64, detail: String },
+    UnsupportedEntry {
+        /// The entry's name as stored in its header.
+        name: String,
+        /// Byte offset of the entry's header block from the start of the shard.
+        offset: u64,
+        /// Why the entry is not allowed (its type, or the directory part of its name).
+        detail: String,
+    },
     /// The shard ends before its data or its end-of-archive blocks do.
     #[error("truncated shard: {detail} at byte {offset}")]
-    Truncated { offset: u64, detail: String },
+    Truncated {
+        /// Byte offset from the start of the shard where the file ends early (or where
+        /// reading stopped).
+        offset: u64,
+        /// What was being read when the data ran out.
+        detail: String,
+    },
     /// The shard's tar stream continues with non-zero bytes after the end-of-archive marker.
     #[error("non-zero data after the end-of-archive marker at byte {offset}")]
-    TrailingData { offset: u64 },
+    TrailingData {
+        /// Byte offset of the first non-zero byte from the start of the shard.
+        offset: u64,
+    },
     /// Samples are out of order, repeated, or from another sequence.
     #[error("unexpected sample {found}: expected {expected} next (a shard holds frames 0, 1, 2, … of its own sequence, in order)")]
-    UnexpectedKey { expected: SampleKey, found: SampleKey },
+    UnexpectedKey {
+        /// The key the next sample must have: the shard's sequence and the next frame number.
+        expected: SampleKey,
+        /// The key the sample has.
+        found: SampleKey,
+    },
     /// The same member appears twice in one sample.
     #[error("member appears twice in the sample")]
     DuplicateMember,
@@ -79,80 +120,180 @@ pub enum ErrorKind {
     MissingMember,
     /// A member that the dataset's member list does not contain.
     #[error("member is not in the dataset's member list {expected:?}")]
-    UnexpectedMember { expected: Vec<String> },
+    UnexpectedMember {
+        /// The member names every sample of the dataset has (the member list, by name).
+        expected: Vec<String>,
+    },
     /// A `.npy` payload could not be parsed.
     #[error("cannot parse .npy data")]
     Npy(#[source] std::io::Error),
     /// An array has the wrong element type.
     #[error("array dtype is {found:?}, expected {expected:?}")]
-    ArrayDtype { expected: &'static str, found: String },
+    ArrayDtype {
+        /// The NumPy type string the member needs (`<f4` or `<i4`).
+        expected: &'static str,
+        /// The type string in the `.npy` header.
+        found: String,
+    },
     /// An array has the wrong shape.
     #[error("array shape is {found:?}, expected {expected}")]
-    ArrayShape { expected: String, found: Vec<u64> },
+    ArrayShape {
+        /// The shape the array needs, written like `[2, 4023, 3]` (`*` for an axis of any length).
+        expected: String,
+        /// The shape it has (for a depth map: the number of values, as one axis).
+        found: Vec<u64>,
+    },
     /// An array is stored in Fortran order.
     #[error("array is in Fortran order, expected C order")]
     ArrayOrder,
     /// An array holds a NaN or an infinity.
     #[error("array element {index} (flat, C order) is {value}, expected a finite number")]
-    NonFinite { index: usize, value: f32 },
+    NonFinite {
+        /// Position of the first such element in the flattened array (C order).
+        index: usize,
+        /// The element's value.
+        value: f32,
+    },
     /// An index array refers past the end of what it indexes.
     #[error("array element {index} (flat, C order) is {value}, expected 0 <= value < {bound}")]
-    IndexOutOfRange { index: usize, value: i64, bound: usize },
+    IndexOutOfRange {
+        /// Position of the first bad element in the flattened array (C order).
+        index: usize,
+        /// The element's value (negative values are out of range too).
+        value: i64,
+        /// How many items it may index: valid values are `0..bound`.
+        bound: usize,
+    },
     /// Encoding or decoding a PNG/JPEG failed.
     #[error("PNG/JPEG codec error")]
     Image(#[source] image::ImageError),
     /// An image decoded, but with the wrong pixel type.
     #[error("image has pixel type {found}, expected {expected}")]
-    ImageType { expected: &'static str, found: String },
-    /// Images of one camera (RGB, depth, mask) disagree in size, or pixel data does not
-    /// match the stated size.
+    ImageType {
+        /// The pixel type the member needs (`Rgb8` or `L8`).
+        expected: &'static str,
+        /// The pixel type the decoder produced.
+        found: String,
+    },
+    /// Images of one camera (RGB, depth, mask) disagree in size. (A [`DepthMap`](crate::DepthMap)
+    /// whose values do not fill its stated size is an [`ArrayShape`](ErrorKind::ArrayShape) error.)
     #[error("image is {found_width}x{found_height}, expected {width}x{height}")]
-    ImageSize { width: u32, height: u32, found_width: u32, found_height: u32 },
+    ImageSize {
+        /// Width in pixels of the camera's first image (in member name order).
+        width: u32,
+        /// Height in pixels of the camera's first image.
+        height: u32,
+        /// Width in pixels of this image.
+        found_width: u32,
+        /// Height in pixels of this image.
+        found_height: u32,
+    },
     /// A mask pixel other than 0 (background), 1 (left hand), 2 (right hand).
     #[error("mask pixel ({x}, {y}) is {value}, expected 0 (background), 1 (left) or 2 (right)")]
-    MaskValue { x: u32, y: u32, value: u8 },
+    MaskValue {
+        /// Column of the first such pixel, in pixels from the left.
+        x: u32,
+        /// Row of that pixel, in pixels from the top.
+        y: u32,
+        /// Its value.
+        value: u8,
+    },
     /// Encoding or decoding an OpenEXR file failed.
     #[error("OpenEXR codec error")]
     Exr(#[source] exr::error::Error),
     /// A depth EXR does not have exactly one float32 channel named `Z`.
     #[error("depth EXR has channels {found:?}, expected exactly one float32 channel \"Z\"")]
-    DepthChannels { found: Vec<String> },
+    DepthChannels {
+        /// The names of the file's channels.
+        found: Vec<String>,
+    },
     /// A depth pixel that is negative, NaN or infinite.
     #[error("depth pixel ({x}, {y}) is {value}, expected a finite depth >= 0 m (0 = no surface)")]
-    DepthValue { x: u32, y: u32, value: f32 },
+    DepthValue {
+        /// Column of the first such pixel, in pixels from the left.
+        x: u32,
+        /// Row of that pixel, in pixels from the top.
+        y: u32,
+        /// Its depth, in metres.
+        value: f32,
+    },
     /// JSON could not be parsed or produced.
     #[error("JSON error")]
     Json(#[source] serde_json::Error),
     /// The `json` member is valid JSON but not an object.
     #[error("labels are a JSON {found}, expected a JSON object")]
-    LabelsNotObject { found: &'static str },
+    LabelsNotObject {
+        /// The JSON type it has instead (`array`, `string`, …).
+        found: &'static str,
+    },
     /// The shard's MD5 differs from the index.
     #[error("md5 is {found}, the index says {expected}")]
-    Checksum { expected: String, found: String },
+    Checksum {
+        /// The MD5 the index (or the manifest, for a template) records, lowercase hex.
+        expected: String,
+        /// The MD5 of the file's bytes, lowercase hex.
+        found: String,
+    },
     /// The shard's size differs from the index.
     #[error("file size is {found} bytes, the index says {expected}")]
-    FileSize { expected: u64, found: u64 },
+    FileSize {
+        /// The size the index records, in bytes.
+        expected: u64,
+        /// The file's size on disk, in bytes.
+        found: u64,
+    },
     /// A shard holds a different number of samples than the index or the manifest says.
     #[error("shard holds {found} samples, expected {expected} ({source_of_truth})")]
-    SampleCount { expected: u64, found: u64, source_of_truth: &'static str },
+    SampleCount {
+        /// The sample count the index or the manifest gives.
+        expected: u64,
+        /// The number of samples read from the shard.
+        found: u64,
+        /// Which of the two gave `expected` (`"the index"` or `"dataset.json counts"`).
+        source_of_truth: &'static str,
+    },
     /// A JSON index is not a wids shard index.
     #[error("not a wids shard index: {detail}")]
-    NotAShardIndex { detail: String },
+    NotAShardIndex {
+        /// Which field is wrong and what it should be.
+        detail: String,
+    },
     /// A shard list entry whose url is not `shards/seq-NNNNNN.tar` (or `../shards/…` in a split).
     #[error("shard url {url:?} is not {expected}")]
-    BadShardUrl { url: String, expected: String },
+    BadShardUrl {
+        /// The entry's url as found.
+        url: String,
+        /// The forms a url may take.
+        expected: String,
+    },
     /// The two template meshes do not have the same number of triangles.
     #[error("template meshes have {left} (left) and {right} (right) triangles; both hands must have the same count")]
-    TemplateFaces { left: usize, right: usize },
+    TemplateFaces {
+        /// Triangles of the left hand (hand 0).
+        left: usize,
+        /// Triangles of the right hand (hand 1).
+        right: usize,
+    },
     /// The manifest's spec version is not the one this crate implements.
     #[error("dataset spec version is {found}, this reader implements version {expected}")]
-    SpecVersion { expected: u32, found: u32 },
+    SpecVersion {
+        /// [`SPEC_VERSION`](crate::SPEC_VERSION), the version this crate implements.
+        expected: u32,
+        /// The manifest's `spec_version`.
+        found: u32,
+    },
     /// Counts or member list of a manifest that cannot describe a dataset.
     #[error("invalid dataset description: {detail}")]
-    BadManifest { detail: String },
+    BadManifest {
+        /// Which count or list is wrong, and why.
+        detail: String,
+    },
     /// A split name that is not a plain file stem.
     #[error("bad split name {name:?} (expected letters, digits, '_' or '-')")]
-    BadSplitName { name: String },
+    BadSplitName {
+        /// The split name as given.
+        name: String,
+    },
 }
 
 fn after_text(after: &Option<String>) -> String {

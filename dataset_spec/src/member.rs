@@ -47,11 +47,22 @@ impl RgbFormat {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Member {
     /// `camN.png` / `camN.jpg`: the RGB image of camera `N`.
-    Rgb { camera: u8, format: RgbFormat },
+    Rgb {
+        /// The camera index `N`, as numbered in the rig (written in decimal without leading zeros).
+        camera: u8,
+        /// PNG or JPEG; one dataset uses the same for every camera.
+        format: RgbFormat,
+    },
     /// `camN.depth.exr`: float32 depth in metres along camera `N`'s z axis.
-    Depth { camera: u8 },
+    Depth {
+        /// The camera index `N`, as numbered in the rig.
+        camera: u8,
+    },
     /// `camN.mask.png`: 8-bit instance mask of camera `N` (0 background, 1 left, 2 right).
-    Mask { camera: u8 },
+    Mask {
+        /// The camera index `N`, as numbered in the rig.
+        camera: u8,
+    },
     /// `verts.npy`: float32 `[2, 4023, 3]` posed vertices of both hands.
     Verts,
     /// `joints.npy`: float32 `[2, 21, 3]` keypoints of both hands.

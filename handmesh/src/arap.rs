@@ -50,12 +50,23 @@ pub enum ArapWeights {
 /// Floor for cotangent weights (see [`ArapWeights::Cotangent`]).
 pub const MIN_COTANGENT_WEIGHT: f64 = 1e-3;
 
+/// Why [`Arap::deform`] failed.
 #[derive(Debug, Error)]
 pub enum ArapError {
+    /// The sparse Cholesky factorisation of `L + diag c` failed (the text is `faer`'s
+    /// error): some connected component has no vertex with a positive target weight.
     #[error("the ARAP system is not positive definite ({0}); every connected component needs a vertex with a positive target weight")]
     NotPositiveDefinite(String),
+    /// A per-vertex argument does not have one entry per rest vertex.
     #[error("expected {expected} {what}, got {got}")]
-    Length { what: &'static str, expected: usize, got: usize },
+    Length {
+        /// Which argument (`"current positions"`, `"target weights"` or `"targets"`).
+        what: &'static str,
+        /// The number of rest vertices.
+        expected: usize,
+        /// The argument's length.
+        got: usize,
+    },
 }
 
 /// The rest shape and edge weights of an ARAP deformation.

@@ -13,8 +13,11 @@ use std::collections::{BTreeSet, BinaryHeap, HashMap};
 use nalgebra::{Matrix4, Vector3, Vector4};
 use thiserror::Error;
 
+/// What [`decimate`] aims for and the checks every collapse must pass.
 #[derive(Clone, Debug)]
 pub struct DecimateConfig {
+    /// Vertex count of the result: after the boundary phase, interior edges collapse (one
+    /// vertex each) until this many vertices remain.
     pub target_vertices: usize,
     /// Boundary edges to keep; boundary edges are collapsed first until this many remain.
     pub target_boundary_edges: usize,
@@ -32,16 +35,31 @@ impl Default for DecimateConfig {
     }
 }
 
+/// Why [`decimate`] failed.
 #[derive(Debug, Error)]
 pub enum DecimateError {
+    /// Every remaining collapse would break a check of [`DecimateConfig`] (or a feature)
+    /// before the targets were reached.
     #[error("decimation stalled at {vertices} vertices and {boundary_edges} boundary edges (target {target_vertices} and {target_boundary_edges}): no valid collapse is left")]
-    Stalled { vertices: usize, boundary_edges: usize, target_vertices: usize, target_boundary_edges: usize },
+    Stalled {
+        /// Vertices left when it stalled.
+        vertices: usize,
+        /// Boundary edges left when it stalled.
+        boundary_edges: usize,
+        /// [`DecimateConfig::target_vertices`].
+        target_vertices: usize,
+        /// [`DecimateConfig::target_boundary_edges`].
+        target_boundary_edges: usize,
+    },
 }
 
 /// The decimated mesh, compacted, with where each part came from.
 #[derive(Clone, Debug)]
 pub struct Decimated {
+    /// Output vertex positions, in the input's units.
     pub positions: Vec<Vector3<f64>>,
+    /// Output triangles, indices into `positions`; each keeps the corner order of the
+    /// input triangle it came from.
     pub triangles: Vec<[u32; 3]>,
     /// Input index of each output vertex (ascending).
     pub vertex_origin: Vec<u32>,

@@ -55,12 +55,27 @@ type V3 = Vector3<f64>;
 /// Why a mesh cannot become a [`Solid`].
 #[derive(Debug, Error, PartialEq)]
 pub enum SolidError {
+    /// There is no surface to be inside of.
     #[error("the mesh has no triangles")]
     NoTriangles,
+    /// A triangle refers past the end of the vertex list.
     #[error("triangle {triangle} uses vertex {vertex}, but the mesh has only {vertices} vertices")]
-    VertexOutOfRange { triangle: usize, vertex: u32, vertices: usize },
+    VertexOutOfRange {
+        /// Index of the first such triangle.
+        triangle: usize,
+        /// The vertex index it uses.
+        vertex: u32,
+        /// Number of vertices the mesh has.
+        vertices: usize,
+    },
+    /// A vertex position holds a NaN or an infinity, which no BVH box or ray test can use.
     #[error("vertex {vertex} has a non-finite position {position:?}")]
-    NonFinite { vertex: usize, position: [f32; 3] },
+    NonFinite {
+        /// Index of the first such vertex.
+        vertex: usize,
+        /// Its position (metres).
+        position: [f32; 3],
+    },
 }
 
 /// Ray directions for point queries (normalised where used): five
@@ -104,7 +119,9 @@ fn cap(lp: &[u32], position: impl Fn(u32) -> V3) -> (V3, impl Iterator<Item = (u
 /// The nearest point of a [`Solid`] to a query point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Nearest {
+    /// The nearest point on the closed surface (caps included), in the mesh's frame (metres).
     pub point: V3,
+    /// Euclidean distance from the query point to `point` (metres, never negative).
     pub distance: f64,
     /// Index into the capped triangle list ([`Solid::triangle_count`]).
     pub triangle: u32,
@@ -187,6 +204,8 @@ impl Solid {
         self.triangles.len()
     }
 
+    /// Position of vertex `v` of the closed surface (metres); indices from
+    /// [`mesh_vertex_count`](Self::mesh_vertex_count) on are the cap centres.
     pub fn position(&self, v: u32) -> V3 {
         self.positions[v as usize]
     }
@@ -197,6 +216,8 @@ impl Solid {
         self.vertex_normals[v as usize]
     }
 
+    /// The outward unit normal of triangle `t` of the closed surface (caps included);
+    /// zero for a degenerate triangle.
     pub fn face_normal(&self, t: u32) -> V3 {
         self.face_normals[t as usize]
     }
@@ -206,6 +227,8 @@ impl Solid {
         &self.ring[self.ring_start[v as usize] as usize..self.ring_start[v as usize + 1] as usize]
     }
 
+    /// Whether triangle `t` of the closed surface has `v` as a corner, used to leave a
+    /// vertex's own triangles out of a ray or nearest-point query about it.
     pub fn triangle_has_vertex(&self, t: u32, v: u32) -> bool {
         self.triangles[t as usize].contains(&v)
     }
@@ -240,7 +263,7 @@ impl Solid {
     }
 
     /// The winding number of the surface around `p` (median over
-    /// [`POINT_RAYS`]); for a point not on the surface.
+    /// the five fixed ray directions of `POINT_RAYS`); for a point not on the surface.
     pub fn winding_number(&self, p: V3) -> i32 {
         let (lo, hi) = self.bounds();
         if (0..3).any(|k| p[k] < lo[k] || p[k] > hi[k]) {

@@ -7,15 +7,20 @@ use serde::{Deserialize, Serialize};
 /// that `(b - a) × (c - a)` points out of the surface.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct TriMesh {
+    /// Vertex positions in metres.
     pub positions: Vec<[f32; 3]>,
+    /// Vertex-index triples into `positions`, counter-clockwise seen from outside.
     pub triangles: Vec<[u32; 3]>,
 }
 
 impl TriMesh {
+    /// The mesh with these positions (metres) and triangles; nothing is checked (see
+    /// [`Topology`](crate::Topology) for that).
     pub fn new(positions: Vec<[f32; 3]>, triangles: Vec<[u32; 3]>) -> Self {
         Self { positions, triangles }
     }
 
+    /// Position of vertex `i`, widened to f64 for the geometry that builds on it.
     pub fn vertex(&self, i: u32) -> Vector3<f64> {
         let p = self.positions[i as usize];
         Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)

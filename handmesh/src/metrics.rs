@@ -17,26 +17,33 @@ pub const DEFAULT_VOXEL_SIZES: [f64; 2] = [0.005, 0.001];
 /// An intersection volume measured with one voxel size.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct VoxelVolume {
+    /// Side of the voxels, in centimetres.
     pub voxel_cm: f64,
+    /// The volume counted, in cm³.
     pub volume_cm3: f64,
 }
 
 /// One mesh against itself.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct SelfMetrics {
+    /// Vertices of the mesh that penetrate its own surface elsewhere.
     pub penetration: DepthSummary,
+    /// Self-intersection volume (covered twice by the surface), one per voxel size asked for.
     pub volumes: Vec<VoxelVolume>,
 }
 
 /// One pair of meshes.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PairMetrics {
+    /// Index of the first mesh, in input order.
     pub a: usize,
+    /// Index of the second mesh; always greater than `a`.
     pub b: usize,
     /// Vertices of `a` inside `b`.
     pub a_in_b: DepthSummary,
     /// Vertices of `b` inside `a`.
     pub b_in_a: DepthSummary,
+    /// Volume inside both meshes, one per voxel size asked for.
     pub volumes: Vec<VoxelVolume>,
 }
 
@@ -115,7 +122,7 @@ impl EdgeLengths {
 }
 
 /// Relative length change `|l₁ − l₀| / l₀` of every edge between two poses of one mesh
-/// (`after` has `before`'s triangles): how much a deformation such as [`crate::refine`]
+/// (`after` has `before`'s triangles): how much a deformation such as [`crate::refine()`]
 /// changed the shape.
 pub fn edge_strains(before: &TriMesh, after: &TriMesh) -> Vec<f64> {
     EdgeLengths::new(before).ratios(&after.positions).map(|(ratio, _)| (ratio - 1.0).abs()).collect()

@@ -50,6 +50,7 @@ type V3 = Vector3<f64>;
 /// One penetrating vertex.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Penetration {
+    /// Index of the vertex in its own mesh (never a cap centre).
     pub vertex: u32,
     /// Distance (m) to the surface it is inside.
     pub depth: f64,
@@ -114,12 +115,15 @@ fn disagreeing_nearest(mesh: &Solid, v: u32, surface: &Solid) -> Option<Nearest>
 /// Penetration figures of a set of vertices, as reported.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct DepthSummary {
+    /// Number of penetrations summarised; each vertex appears at most once per kind
+    /// (self, or into one other mesh).
     pub penetrating_vertices: usize,
     /// Largest depth, in millimetres (0 when nothing penetrates).
     pub max_depth_mm: f64,
 }
 
 impl DepthSummary {
+    /// The count and largest depth of `penetrations` (depths converted from metres to mm).
     pub fn of(penetrations: &[Penetration]) -> Self {
         Self { penetrating_vertices: penetrations.len(), max_depth_mm: penetrations.iter().map(|p| p.depth * 1e3).fold(0.0, f64::max) }
     }
@@ -128,15 +132,21 @@ impl DepthSummary {
 /// Why collision queries cannot run on a set of meshes.
 #[derive(Debug, Error)]
 pub enum CollisionError {
+    /// A mesh cannot be made a [`Solid`].
     #[error("mesh {index}")]
     Mesh {
+        /// Index of the mesh in the input.
         index: usize,
+        /// Why it cannot.
         #[source]
         source: SolidError,
     },
+    /// Deforming a mesh during [`refine`](crate::refine()) failed.
     #[error("mesh {index}")]
     Arap {
+        /// Index of the mesh in the input.
         index: usize,
+        /// Why the ARAP solve failed.
         #[source]
         source: ArapError,
     },
@@ -178,6 +188,7 @@ impl Detection {
         Self { self_penetrations, into }
     }
 
+    /// Whether no vertex penetrates anything.
     pub fn is_empty(&self) -> bool {
         self.self_penetrations.iter().all(Vec::is_empty) && self.into.iter().all(|(_, p)| p.is_empty())
     }

@@ -97,6 +97,7 @@ pub struct RefineConfig {
     pub max_iterations: usize,
     /// Local/global ARAP rounds per iteration.
     pub arap_rounds: usize,
+    /// Edge weights of the ARAP energy that keeps each mesh's shape.
     pub weights: ArapWeights,
     /// Weight of a penetrating vertex's target, relative to the ARAP edge
     /// weights (which are about 1).
@@ -161,7 +162,9 @@ impl Default for RefineConfig {
 /// What [`refine`] did.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct RefineReport {
+    /// Metrics of the meshes as given, before the rigid separation.
     pub before: CollisionMetrics,
+    /// Metrics of the meshes as returned.
     pub after: CollisionMetrics,
     /// Deform steps taken.
     pub iterations: usize,

@@ -1,4 +1,4 @@
-//! Rigid separation of grossly overlapping meshes, before [`crate::refine`]
+//! Rigid separation of grossly overlapping meshes, before [`crate::refine()`]
 //! deforms them.
 //!
 //! Local refinement pushes each penetrating vertex to the nearest way out.
@@ -70,7 +70,9 @@ impl Default for SeparationConfig {
 /// One pair of meshes moved apart.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Separation {
+    /// Index of the first mesh of the pair, in input order.
     pub a: usize,
+    /// Index of the second mesh; always greater than `a`.
     pub b: usize,
     /// Volume (cm³) the pair shared before.
     pub shared_cm3: f64,

@@ -12,15 +12,19 @@ pub type Stencil = Vec<(u32, f64)>;
 /// A quad mesh with face-varying UVs (one UV per face corner, as UV seams need).
 #[derive(Clone, Debug, Default)]
 pub struct QuadMesh {
+    /// Vertex positions (the caller's units; subdivision is linear in them).
     pub positions: Vec<Vector3<f64>>,
     /// Counter-clockwise quads.
     pub quads: Vec<[u32; 4]>,
+    /// UV of each corner of each quad, in the order of its `quads` entry
+    /// ([`catmull_clark`] reads a missing entry as four (0, 0) corners).
     pub corner_uvs: Vec<[[f64; 2]; 4]>,
 }
 
 /// The result of one subdivision step.
 #[derive(Clone, Debug)]
 pub struct Subdivided {
+    /// The subdivided mesh: four quads per input quad, each with its UVs.
     pub mesh: QuadMesh,
     /// For each output vertex, its combination of input vertices.
     pub stencils: Vec<Stencil>,

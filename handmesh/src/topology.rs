@@ -16,8 +16,11 @@ pub struct Topology {
 /// What [`Topology::report`] finds, in a form that prints and serialises.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct TopologyReport {
+    /// Vertices of the mesh, used or not.
     pub vertices: usize,
+    /// Triangles of the mesh.
     pub triangles: usize,
+    /// Distinct undirected edges.
     pub edges: usize,
     /// Edge count of each boundary loop, longest first.
     pub boundary_loops: Vec<usize>,
@@ -27,10 +30,13 @@ pub struct TopologyReport {
     pub consistently_oriented: bool,
     /// Vertices used by no triangle.
     pub unused_vertices: usize,
+    /// Pieces of the mesh connected through edges, counting used vertices only.
     pub connected_components: usize,
 }
 
 impl Topology {
+    /// Collects the edges of `mesh` and the triangles on each; the mesh is copied, so
+    /// the topology outlives it.
     pub fn new(mesh: &TriMesh) -> Self {
         let mut edge_faces: BTreeMap<(u32, u32), Vec<u32>> = BTreeMap::new();
         for (t, tri) in mesh.triangles.iter().enumerate() {
@@ -42,6 +48,7 @@ impl Topology {
         Self { edge_faces, vertex_count: mesh.positions.len(), triangles: mesh.triangles.clone() }
     }
 
+    /// Whether no edge is shared by more than two triangles (a boundary edge has one).
     pub fn is_edge_manifold(&self) -> bool {
         self.edge_faces.values().all(|f| f.len() <= 2)
     }
@@ -133,6 +140,7 @@ impl Topology {
         components
     }
 
+    /// Every check at once, as a [`TopologyReport`].
     pub fn report(&self) -> TopologyReport {
         let mut used = vec![false; self.vertex_count];
         for tri in &self.triangles {

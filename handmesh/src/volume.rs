@@ -50,10 +50,13 @@ impl VoxelGrid {
         Some(Self { first, dims, size })
     }
 
+    /// Number of voxels in the block.
     pub fn len(&self) -> usize {
         self.dims.iter().product()
     }
 
+    /// Whether the block has no voxels (never true of one made by
+    /// [`covering`](Self::covering), which returns `None` instead).
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
