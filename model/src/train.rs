@@ -107,7 +107,9 @@ impl TrainConfig {
     /// from 3e-4 up, batches that change from step to step collapse the fusion's output to the
     /// same for every frame and the network to the mean mesh. Per-hand regions and 128 px
     /// (a 10 × 10 fusion map instead of 2 × 2) make it memorise faster: six frames reach
-    /// 46 mm at step 150 against 83 mm with neither (model/README.md).
+    /// 46 mm at step 150 against 83 mm with neither (model/README.md). The attention term at
+    /// 0.1 tells the masks where the hands are, which from scratch nothing else does: on 480
+    /// one-frame placements it is what first moved the held-out error off the mean mesh's.
     pub fn cpu_small() -> Self {
         let mut graphormer =
             GraphormerConfig { backbone: ResNetDepth::ResNet18, regions_per_hand: true, norm: NormKind::Group, ..GraphormerConfig::default() };
@@ -119,6 +121,7 @@ impl TrainConfig {
             schedule: Schedule { warmup_steps: 20, decay_steps: 500, final_fraction: 0.01 },
             batch_size: 8,
             image_size: 128,
+            loss: LossWeights { attention: 0.1, ..LossWeights::default() },
             ..Self::default()
         }
     }

@@ -187,8 +187,9 @@ fn a_tiny_network_memorises_a_handful_of_frames() {
     // The preset's tiny network with BatchNorm at 64 px, the batch holding every frame
     // (batch statistics the same at every step): that tolerates a peak rate ten times the
     // preset's (random batches collapse at it, model/README.md) and so memorises faster than
-    // the preset at 128 px (18 mm against the mean mesh's 102 at step 100; the preset, 33 mm);
-    // the decay ends with the run.
+    // the preset at 128 px (16 mm against the mean mesh's 102 at step 100, 13 at step 150;
+    // the preset, 33 mm at step 100, measured without its attention term); the decay ends
+    // with the run.
     let mut config: toml::Value = toml::from_str(&synthgen(&["model", "config", "--preset", "cpu-small"], &[])).unwrap();
     let table = config.as_table_mut().unwrap();
     table.insert("batch_size".into(), 4.into());
