@@ -31,11 +31,12 @@ pub fn plot_loss_curve(metrics: &[StepMetrics], path: &Path) -> Result<(), Model
     for m in metrics {
         by_step.insert(m.step, m);
     }
-    let series: [(&str, fn(&StepMetrics) -> f32, RGBColor); 4] = [
+    let series: [(&str, fn(&StepMetrics) -> f32, RGBColor); 5] = [
         ("total", |m| m.loss, BLACK),
         ("3D vertices", |m| m.vertices, RGBColor(31, 119, 180)),
         ("2D reprojection", |m| m.reprojection, RGBColor(255, 127, 14)),
         ("edge length", |m| m.edge, RGBColor(44, 160, 44)),
+        ("attention", |m| m.attention, RGBColor(148, 103, 189)),
     ];
     let positive = || by_step.values().flat_map(|m| series.iter().map(move |s| s.1(m))).filter(|v| *v > 0.0 && v.is_finite());
     let (lo, hi) = positive().fold((f32::INFINITY, 0f32), |(lo, hi), v| (lo.min(v), hi.max(v)));
@@ -54,7 +55,11 @@ pub fn plot_loss_curve(metrics: &[StepMetrics], path: &Path) -> Result<(), Model
             .build_cartesian_2d(1u64..last, (lo..hi).log_scale())?;
         chart.configure_mesh().x_desc("step").y_desc("loss").label_style(("sans-serif", 14)).draw()?;
         for (name, value, colour) in series {
-            let points = by_step.values().map(|m| (m.step, value(m))).filter(|(_, v)| *v > 0.0 && v.is_finite());
+            let points: Vec<(u64, f32)> = by_step.values().map(|m| (m.step, value(m))).filter(|(_, v)| *v > 0.0 && v.is_finite()).collect();
+            // A term that is not weighted (0 at every step) gets no legend entry either.
+            if points.is_empty() {
+                continue;
+            }
             chart
                 .draw_series(LineSeries::new(points, colour.stroke_width(2)))?
                 .label(name)
