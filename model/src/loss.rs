@@ -5,7 +5,7 @@
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::model::{Hands, Prediction};
+use crate::model::{region, region_count, Hands, Prediction};
 use crate::template::TemplateSet;
 
 /// Pinhole cameras of every view of every sample, as plain tensors (OpenCV convention,
@@ -30,7 +30,11 @@ impl Cameras {
     /// # Shapes
     /// `points`: `[B, P, 3]` (world, metres) → pixels `[B, N, P, 2]`
     pub fn project(&self, points: Tensor<3>) -> Tensor<4> {
-        let cam = self.to_camera(points);
+        self.pixels(self.to_camera(points))
+    }
+
+    /// Pixels of points already in the cameras' frames, `[B, N, P, 3]` → `[B, N, P, 2]`.
+    fn pixels(&self, cam: Tensor<4>) -> Tensor<4> {
         let [b, n, p, _] = cam.dims();
         let xy = cam.clone().slice([0..b, 0..n, 0..p, 0..2]);
         let z = cam.slice([0..b, 0..n, 0..p, 2..3]).clamp_min(MIN_DEPTH);
@@ -164,8 +168,10 @@ impl RegionAnchors {
             }
             offset += hand.vertex_count();
         }
-        let regions = if per_hand { 2 * k } else { k };
-        let membership = (0..regions).flat_map(|r| (0..2 * k).map(move |a| if a == r || (!per_hand && a % k == r) { 1.0f32 } else { 0.0 })).collect();
+        let regions = region_count(k, per_hand);
+        // Anchor a is hand a / K's cluster a % K.
+        let membership =
+            (0..regions).flat_map(|r| (0..2 * k).map(move |a| if region(a / k, a % k, k, per_hand) == r { 1.0f32 } else { 0.0 })).collect();
         Self {
             centroids: Tensor::from_data(TensorData::new(centroids, [2 * k, total]), device),
             membership: Tensor::from_data(TensorData::new(membership, [regions, 2 * k]), device),
@@ -185,8 +191,9 @@ pub fn attention_loss(masks: Tensor<5>, batch: &Batch, anchors: &RegionAnchors) 
     let [.., height, width] = batch.images.dims();
     let a = anchors.centroids.dims()[0];
     let points = anchors.centroids.clone().unsqueeze_dim::<3>(0).repeat_dim(0, b).matmul(batch.vertices.clone()); // [B, 2K, 3]
-    let depth = batch.cameras.to_camera(points.clone()).slice([0..b, 0..n, 0..a, 2..3]); // [B, N, 2K, 1]
-    let pixels = batch.cameras.project(points); // [B, N, 2K, 2]
+    let cam = batch.cameras.to_camera(points); // [B, N, 2K, 3]
+    let depth = cam.clone().slice([0..b, 0..n, 0..a, 2..3]);
+    let pixels = batch.cameras.pixels(cam); // [B, N, 2K, 2]
     let axis = |i: usize, size: usize| pixels.clone().slice([0..b, 0..n, 0..a, i..i + 1]).mul_scalar(2.0 / size as f32).sub_scalar(1.0);
     let (u, v) = (axis(0, width), axis(1, height));
     let inside =

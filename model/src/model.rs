@@ -118,6 +118,26 @@ impl ModelConfig {
     }
 }
 
+/// Region features (and attention masks) of `clusters` clusters: K shared by both hands, or
+/// 2K with `per_hand`.
+pub(crate) fn region_count(clusters: usize, per_hand: bool) -> usize {
+    if per_hand {
+        2 * clusters
+    } else {
+        clusters
+    }
+}
+
+/// The region feature the tokens of `hand`'s cluster `cluster` draw on: with `per_hand`, the
+/// left hand's are 0..K and the right hand's K..2K; otherwise both hands' cluster k is k.
+pub(crate) fn region(hand: usize, cluster: usize, clusters: usize, per_hand: bool) -> usize {
+    if per_hand {
+        hand * clusters + cluster
+    } else {
+        cluster
+    }
+}
+
 /// Constants that turn the K region features into V' tokens.
 #[derive(Module, Debug)]
 pub struct TokenTemplate {
@@ -134,13 +154,13 @@ impl TokenTemplate {
     /// the region features K..2K, the left hand's 0..K.
     pub fn new(templates: &TemplateSet, per_hand: bool, device: &Device) -> Self {
         let k = templates.config.clusters;
-        let regions = if per_hand { 2 * k } else { k };
+        let regions = region_count(k, per_hand);
         let mut onehot = Vec::new();
         let mut positions = Vec::new();
         for (h, hand) in templates.hands.iter().enumerate() {
-            let first = if per_hand { h * k } else { 0 };
             for c in hand.coarse_clusters() {
-                onehot.extend((0..regions).map(|j| if j == first + c as usize { 1.0f32 } else { 0.0 }));
+                let own = region(h, c as usize, k, per_hand);
+                onehot.extend((0..regions).map(|j| if j == own { 1.0f32 } else { 0.0 }));
             }
             positions.extend(hand.coarse_positions().into_iter().flatten());
         }
