@@ -24,7 +24,9 @@ spec:
       restartPolicy: Never
       containers:
         - name: render
-          image: registry.example.com/synthgen:latest   # an image with synthgen and Blender (bpy 4.5)
+          # Built by scripts/container/Containerfile (its `optix` target for GPU nodes, with
+          # resources.limits nvidia.com/gpu: 1) and pushed to your registry.
+          image: registry.example.com/synthgen:latest
           command: ["synthgen", "render", "--out", "/data/dataset", "--frames", "1M"]
           env:
             - name: SYNTHGEN_SHARD_COUNT

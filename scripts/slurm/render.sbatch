@@ -27,8 +27,11 @@ if [[ $# -lt 1 ]]; then
 fi
 out=$1
 shift
-# SYNTHGEN: the synthgen binary (default: the one on PATH).
-synthgen=${SYNTHGEN:-synthgen}
+# SYNTHGEN: the synthgen command (default: the one on PATH), split into words, so that nodes
+# without synthgen can run the container image's (scripts/container/Containerfile), e.g. with
+# SYNTHGEN="apptainer exec --nv /shared/synthgen.sif synthgen" after
+# `apptainer build /shared/synthgen.sif docker-daemon://synthgen:optix`.
+read -ra synthgen <<< "${SYNTHGEN:-synthgen}"
 
 echo "task ${SLURM_ARRAY_TASK_ID:-?} of ${SLURM_ARRAY_TASK_COUNT:-?} on $(hostname), output $out"
-exec "$synthgen" render --out "$out" "$@"
+exec "${synthgen[@]}" render --out "$out" "$@"

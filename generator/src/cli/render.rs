@@ -83,7 +83,7 @@ struct CyclesArgs {
     #[arg(long)]
     no_denoise: bool,
     /// Cycles device; GPU kinds need a GPU the worker can see.
-    #[arg(long, value_enum, default_value_t = Device::Cpu)]
+    #[arg(long, value_enum, default_value_t = Device::Cpu, env = "SYNTHGEN_RENDER_DEVICE")]
     device: Device,
     /// RGB image format.
     #[arg(long, default_value = "png", value_parser = rgb_format_parser())]
