@@ -28,10 +28,12 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use synthgen_model::data::{batch, Example, ShardList};
+use synthgen_model::evaluate::evaluate;
 use synthgen_model::label_models::LabelModels;
 use synthgen_model::model::{HandNet, ModelConfig};
+use synthgen_model::run_dir::TrainedRun;
 use synthgen_model::template::TemplateSet;
-use synthgen_model::train::{evaluate, StepMetrics, TrainConfig, TrainedRun, Trainer};
+use synthgen_model::train::{StepMetrics, TrainConfig, Trainer};
 
 struct Args {
     data: PathBuf,

@@ -9,11 +9,14 @@
 //!   assembled in [`model::SpectralGraphormer`];
 //!   [`baselines`] holds multi-view METRO and the PCA baseline; [`model::HandNet`] is any of
 //!   the three, selected by [`model::ModelConfig`].
-//! - [`loss`] (L1 3D, L1 2D reprojection, edge length), [`train`] (Adam steps, checkpoints,
-//!   JSON-lines log, loss curve, evaluation), [`metrics`] (MPVE, PA-MPVPE, MPJPE in mm),
+//! - [`loss`] (L1 3D, L1 2D reprojection, edge length, attention), [`train`] (the training
+//!   configuration and Adam steps), [`run_dir`] (checkpoints, the JSON-lines log, a run loaded
+//!   back), [`evaluate`], [`curve`] (the loss plot), [`metrics`] (MPVE, PA-MPVPE, MPJPE in mm),
 //!   [`joints`] (the keypoint regressor behind MPJPE), [`summary`] (parameters per part
 //!   against the paper's numbers).
 //! - [`data`]: examples from shards and the shuffling, multi-threaded [`data::Loader`].
+//! - [`run`]: whole runs as a library user starts them (train or resume on a dataset,
+//!   evaluate a run on a split, infer from image files); the CLI is a thin layer over it.
 //!
 //! The backend is chosen at run time by the [`burn::prelude::Device`] passed in; the crate's
 //! `flex` (default), `cuda` and `wgpu` features make backends available.
@@ -24,6 +27,7 @@ pub mod curve;
 pub mod data;
 pub mod decoder;
 pub mod device;
+pub mod evaluate;
 pub mod fusion;
 pub mod joints;
 pub mod label_models;
@@ -32,6 +36,8 @@ pub mod metrics;
 pub mod model;
 pub mod norm;
 pub mod pretrained;
+pub mod run;
+pub mod run_dir;
 pub mod summary;
 pub mod template;
 pub mod train;

@@ -109,7 +109,7 @@ pub struct RefinedReport {
     /// Samples left with no penetrating vertex.
     pub resolved: usize,
     /// Samples not refined because a predicted hand was far larger than a hand
-    /// ([`crate::train::refine_prediction`]); the refined metrics leave them out.
+    /// ([`crate::evaluate::refine_prediction`]); the refined metrics leave them out.
     pub skipped: usize,
     pub seconds_per_sample: f64,
 }

@@ -1,26 +1,19 @@
-//! Training pieces: one optimisation step on a batch of plain tensors, checkpoints (config,
-//! weights, optimiser state, step counter, templates, joint regressor) and a JSON-lines
-//! metrics log; a run directory loaded back for evaluation and inference ([`TrainedRun`]);
-//! evaluation over batches, optionally with refinement. Data loading is [`crate::data`].
+//! Training: the configuration of a run ([`TrainConfig`]) and the [`Trainer`], one Adam step
+//! on a batch of plain tensors at a time, saved to and resumed from a run directory
+//! ([`crate::run_dir`]). Data loading is [`crate::data`]; a whole run is [`crate::run::train`].
 
-use std::fs::{File, OpenOptions};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use handmesh::{refine, RefineConfig, TriMesh};
-use rayon::prelude::*;
-
 use crate::backbone::ResNetDepth;
-use crate::data::{batch, Example};
 use crate::label_models::LabelModels;
 use crate::loss::{losses, Batch, LossWeights, RegionAnchors, ScoredMesh};
-use crate::metrics::{host_points, EvalReport, MetricSums, PlausibilitySums, RefinedReport, FRAME};
 use crate::model::{GraphormerConfig, HandNet, ModelConfig};
 use crate::norm::NormKind;
+use crate::run_dir::{check_format, io_err, load_weights, read_json, read_label_models, write_json, RunFiles, TrainState, TrainedRun, RUN_FORMAT};
 use crate::template::TemplateSet;
 use crate::transformer::EncoderConfig;
 use crate::ModelError;
@@ -172,64 +165,6 @@ pub struct StepMetrics {
     pub learning_rate: f64,
 }
 
-/// Files of a run directory.
-pub struct RunFiles;
-
-impl RunFiles {
-    pub const CONFIG: &'static str = "config.json";
-    pub const MODEL: &'static str = "model.bpk";
-    pub const OPTIMIZER: &'static str = "optimizer.bpk";
-    pub const STATE: &'static str = "state.json";
-    pub const PCA: &'static str = "pca.json";
-    /// The training split's mean mesh, rig frame: the network's base and eval's reference.
-    pub const MEAN_MESH: &'static str = "mean_mesh.json";
-    pub const METRICS: &'static str = "metrics.jsonl";
-    /// The template precomputation the network was built on (so a run infers on its own).
-    pub const TEMPLATES: &'static str = "templates.bin";
-    pub const JOINTS: &'static str = "joint_regressor.json";
-    pub const LOSS_CURVE: &'static str = "loss.png";
-}
-
-/// The layout and conventions of a run directory, recorded in `state.json`. Format 3: the
-/// parametric baseline's PCA is of the right hand alone. Format 2: targets, metrics and
-/// predictions in the rig frame of each frame, outputs offsets from `mean_mesh.json`.
-/// Format 1 (no field): the sequence's world frame.
-pub const RUN_FORMAT: u32 = 3;
-
-#[derive(Serialize, Deserialize)]
-struct TrainState {
-    step: u64,
-    #[serde(default = "first_format")]
-    format: u32,
-}
-
-fn first_format() -> u32 {
-    1
-}
-
-/// Refuses a run directory written by another run format, saying what to do.
-fn check_format(dir: &Path) -> Result<TrainState, ModelError> {
-    let state: TrainState = read_json(&dir.join(RunFiles::STATE))?;
-    if state.format != RUN_FORMAT {
-        return Err(ModelError::RunFormat { dir: dir.to_path_buf(), found: state.format, expected: RUN_FORMAT });
-    }
-    Ok(state)
-}
-
-fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ModelError + '_ {
-    move |source| ModelError::Io { path: path.to_path_buf(), source }
-}
-
-fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), ModelError> {
-    let text = serde_json::to_string_pretty(value).expect("serialisable");
-    Ok(dataset_spec::write_atomic(path, text.as_bytes())?)
-}
-
-fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, ModelError> {
-    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-    serde_json::from_str(&text).map_err(|source| ModelError::Json { path: path.to_path_buf(), line: None, source })
-}
-
 /// A model with its optimiser, on an autodiff device.
 pub struct Trainer {
     pub model: HandNet,
@@ -364,191 +299,6 @@ impl Trainer {
         let model = self.model.valid();
         let device = model.devices().first().cloned().unwrap_or_else(|| self.device.clone());
         model.forward(images.to_device(&device))
-    }
-}
-
-fn read_optional<T: for<'de> Deserialize<'de>>(dir: &Path, name: &str) -> Result<Option<T>, ModelError> {
-    let path = dir.join(name);
-    if path.exists() {
-        read_json(&path).map(Some)
-    } else {
-        Ok(None)
-    }
-}
-
-fn read_label_models(dir: &Path) -> Result<LabelModels, ModelError> {
-    Ok(LabelModels {
-        mean_mesh: read_json(&dir.join(RunFiles::MEAN_MESH))?,
-        joints: read_optional(dir, RunFiles::JOINTS)?,
-        pca: read_optional(dir, RunFiles::PCA)?,
-    })
-}
-
-fn load_weights(model: HandNet, dir: &Path) -> Result<HandNet, ModelError> {
-    let path = dir.join(RunFiles::MODEL);
-    model.try_load_file(&path).map_err(|e| ModelError::Record { path, source: e.into() })
-}
-
-/// A run directory loaded for evaluation and inference: the trained network in inference
-/// mode with what it was trained with.
-pub struct TrainedRun {
-    pub config: TrainConfig,
-    pub model: HandNet,
-    pub templates: TemplateSet,
-    pub labels: LabelModels,
-}
-
-impl TrainedRun {
-    pub fn load(dir: &Path, device: &Device) -> Result<Self, ModelError> {
-        check_format(dir)?;
-        let config: TrainConfig = read_json(&dir.join(RunFiles::CONFIG))?;
-        let templates = TemplateSet::load(&dir.join(RunFiles::TEMPLATES))?;
-        let labels = read_label_models(dir)?;
-        let model = HandNet::new(&config.model, &templates, &labels, device)?;
-        let model = load_weights(model, dir)?.valid();
-        Ok(Self { config, model, templates, labels })
-    }
-
-    /// Both hands' predicted vertices for every sample of `images` (`[B, N, 3, H, W]`).
-    pub fn predict(&self, images: Tensor<5>) -> Vec<[Vec<[f32; 3]>; 2]> {
-        let split = self.templates.hands[0].vertex_count();
-        host_points(self.model.forward(images))
-            .into_iter()
-            .map(|mut both| {
-                let right = both.split_off(split);
-                [both, right]
-            })
-            .collect()
-    }
-}
-
-/// Evaluates a run over chunks of examples (MPVE, PA-MPVPE, and MPJPE where the run has a
-/// joint regressor). With `refine`, every prediction is also refined (samples in parallel)
-/// and measured again, with its penetration and intersection volume before and after.
-/// `progress` is called with the samples done so far.
-pub fn evaluate(
-    run: &TrainedRun,
-    chunks: impl IntoIterator<Item = Vec<Example>>,
-    refine_config: Option<&RefineConfig>,
-    device: &Device,
-    mut progress: impl FnMut(usize),
-) -> Result<EvalReport, ModelError> {
-    let split = run.templates.hands[0].vertex_count();
-    let mean_mesh = {
-        let mut both = run.labels.mean_mesh.vertices.clone();
-        let right = both.split_off(split);
-        [both, right]
-    };
-    let hands = run.config.model.hands();
-    let (mut sums, mut refined_sums, mut mean_sums) = (MetricSums::new(hands), MetricSums::new(hands), MetricSums::new(hands));
-    let (mut before, mut after) = (PlausibilitySums::default(), PlausibilitySums::default());
-    let (mut resolved, mut skipped, mut refine_seconds) = (0, 0, 0.0);
-    let add = |sums: &mut MetricSums, hands: &[Vec<[f32; 3]>; 2], example: &Example| {
-        let predicted: Vec<[f32; 3]> = hands.iter().flatten().copied().collect();
-        sums.add_vertices(&predicted, &triples(&example.vertices), split);
-        if let Some(regressor) = &run.labels.joints {
-            let joints: Vec<[f32; 3]> = (0..2).flat_map(|h| regressor.joints(h, &hands[h])).collect();
-            sums.add_joints(&joints, &triples(&example.joints));
-        }
-    };
-    let mut done = 0;
-    for examples in chunks {
-        let predicted = run.predict(batch(&examples, device).images);
-        for (hands, example) in predicted.iter().zip(&examples) {
-            add(&mut sums, hands, example);
-            add(&mut mean_sums, &mean_mesh, example);
-        }
-        if let Some(config) = refine_config {
-            let started = std::time::Instant::now();
-            let outcomes: Vec<_> =
-                predicted.into_par_iter().map(|hands| refine_prediction(&run.templates, hands, config)).collect::<Result<_, ModelError>>()?;
-            refine_seconds += started.elapsed().as_secs_f64();
-            for (outcome, example) in outcomes.iter().zip(&examples) {
-                match outcome {
-                    Some((hands, report)) => {
-                        add(&mut refined_sums, hands, example);
-                        before.add(&report.before);
-                        after.add(&report.after);
-                        resolved += usize::from(report.after.penetrating_vertices() == 0);
-                    }
-                    None => skipped += 1,
-                }
-            }
-        }
-        done += examples.len();
-        progress(done);
-    }
-    let mut report =
-        EvalReport { frame: FRAME.into(), hands, samples: sums.samples(), network: sums.metrics(), mean_mesh: mean_sums.metrics(), refined: None };
-    if refine_config.is_some() {
-        report.refined = Some(RefinedReport {
-            metrics: refined_sums.metrics(),
-            before: before.report(),
-            after: after.report(),
-            resolved,
-            skipped,
-            seconds_per_sample: refine_seconds / done.max(1) as f64,
-        });
-    }
-    Ok(report)
-}
-
-/// How much larger than its template (bounding-box diagonal) a predicted hand may be and
-/// still be refined.
-pub const REFINE_MAX_SIZE_RATIO: f64 = 2.0;
-
-/// Refines one prediction of both hands; `None` when a hand is not hand-sized (an untrained
-/// or diverged network's crumpled, half-metre-wide mesh): refining it means nothing, and its
-/// long triangles defeat the inside tests' BVH, so it would cost minutes.
-pub fn refine_prediction(
-    templates: &TemplateSet,
-    hands: [Vec<[f32; 3]>; 2],
-    config: &RefineConfig,
-) -> Result<Option<([Vec<[f32; 3]>; 2], handmesh::RefineReport)>, ModelError> {
-    let diagonal = |mesh: &TriMesh| mesh.bounding_box().map_or(0.0, |(lo, hi)| (0..3).map(|k| f64::from(hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt());
-    let mut meshes = templates.meshes(hands);
-    let template = templates.meshes([0, 1].map(|h| templates.hands[h].positions.clone()));
-    if (0..2).any(|h| diagonal(&meshes[h]) > REFINE_MAX_SIZE_RATIO * diagonal(&template[h])) {
-        return Ok(None);
-    }
-    let report = refine(&mut meshes, config)?;
-    let [left, right] = meshes;
-    Ok(Some(([left.positions, right.positions], report)))
-}
-
-fn triples(flat: &[f32]) -> Vec<[f32; 3]> {
-    flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
-}
-
-/// The step records of a run's `metrics.jsonl`.
-pub fn read_metrics(dir: &Path) -> Result<Vec<StepMetrics>, ModelError> {
-    let path = dir.join(RunFiles::METRICS);
-    let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
-    text.lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| serde_json::from_str(l).map_err(|source| ModelError::Json { path: path.clone(), line: Some(i + 1), source }))
-        .collect()
-}
-
-/// Appends one JSON object per line to `metrics.jsonl`.
-pub struct MetricsLog {
-    file: File,
-    path: PathBuf,
-}
-
-impl MetricsLog {
-    /// Opens (appending, so a resumed run continues the log) `dir/metrics.jsonl`.
-    pub fn open(dir: &Path) -> Result<Self, ModelError> {
-        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-        let path = dir.join(RunFiles::METRICS);
-        let file = OpenOptions::new().create(true).append(true).open(&path).map_err(io_err(&path))?;
-        Ok(Self { file, path })
-    }
-
-    pub fn append<T: Serialize>(&mut self, record: &T) -> Result<(), ModelError> {
-        let line = serde_json::to_string(record).expect("serialisable");
-        writeln!(self.file, "{line}").map_err(io_err(&self.path))
     }
 }
 

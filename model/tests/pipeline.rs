@@ -8,9 +8,10 @@ use synthgen_model::fusion::FusionConfig;
 use synthgen_model::label_models::{LabelModels, MeanMesh};
 use synthgen_model::loss::{Batch, Cameras};
 use synthgen_model::model::{GraphormerConfig, HandNet, ModelConfig};
+use synthgen_model::run_dir::{MetricsLog, RunFiles, TrainedRun};
 use synthgen_model::template::testmesh::{mirrored, tube};
 use synthgen_model::template::{SpectralFilter, TemplateConfig, TemplateSet};
-use synthgen_model::train::{MetricsLog, RunFiles, TrainConfig, TrainedRun, Trainer};
+use synthgen_model::train::{TrainConfig, Trainer};
 use synthgen_model::transformer::EncoderConfig;
 
 /// burn's CPU generator, which draws initial weights and dropout masks, is one per process:
@@ -229,7 +230,7 @@ fn checkpoint_save_then_load_gives_identical_outputs() {
 fn refining_a_prediction_separates_overlapping_hands_and_skips_non_hands() {
     let _turn = generator_turn();
     use handmesh::shapes::icosphere;
-    use synthgen_model::train::refine_prediction;
+    use synthgen_model::evaluate::refine_prediction;
     let sphere = icosphere([0.0; 3], 0.02, 3);
     let config = TemplateConfig { clusters: 3, subsample_stride: 10, level_sizes: vec![80, 160, 320], ..Default::default() };
     let set = TemplateSet::compute([&sphere, &sphere], &config).unwrap();

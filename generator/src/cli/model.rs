@@ -3,26 +3,24 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use burn::prelude::{Device, Tensor, TensorData};
+use burn::prelude::Device;
 use clap::{Args, Subcommand, ValueEnum};
-use dataset_spec::{DatasetManifest, Templates};
 use handmesh::{RefineConfig, TriMesh};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use synthgen_model::backbone::ResNetDepth;
 use synthgen_model::baselines::{GlobalPooling, MetroConfig, ParametricConfig, PcaModel};
-use synthgen_model::curve::plot_loss_curve;
-use synthgen_model::data::{batch, network_view, Loader, LoaderConfig, ShardList};
 use synthgen_model::device::ComputeDevice;
+use synthgen_model::evaluate::REFINE_MAX_SIZE_RATIO;
 use synthgen_model::label_models::{LabelModels, MeanMesh};
 use synthgen_model::model::{GraphormerConfig, HandNet, ModelConfig};
 use synthgen_model::norm::NormKind;
-use synthgen_model::pretrained::{load_torchvision, TorchvisionWeights, TORCHVISION_BASE_URL};
+use synthgen_model::pretrained::{TorchvisionWeights, TORCHVISION_BASE_URL};
+use synthgen_model::run::{self, EvalOptions, LoaderOptions, Refinement, TrainEvent, TrainOptions};
+use synthgen_model::run_dir::TrainedRun;
 use synthgen_model::summary::Summary;
-use synthgen_model::template::{SpectralFilter, TemplateConfig, TemplateSet};
-use synthgen_model::train::{
-    evaluate, read_metrics, refine_prediction, Freeze, MetricsLog, RunFiles, TrainConfig, TrainedRun, Trainer, REFINE_MAX_SIZE_RATIO,
-};
+use synthgen_model::template::{SpectralFilter, TemplateConfig};
+use synthgen_model::train::{Freeze, TrainConfig};
 
 use synthgen::assets::obj_io::write_meshes;
 use synthgen::assets::{HandAsset, HandSide};
@@ -386,7 +384,7 @@ pub fn run(args: ModelArgs) -> Result<()> {
     match args.command {
         ModelCommand::Summary { data, config } => {
             let config = config.resolve()?.model;
-            let templates = templates_of(&meshes_or_embedded(data.as_deref())?, config.template())?;
+            let templates = run::templates_of(&meshes_or_embedded(data.as_deref())?, config.template())?;
             let mean_mesh = MeanMesh::of_templates(&templates);
             let pca = match &config {
                 ModelConfig::Parametric(c) => Some(PcaModel::zeros(templates.hands[1].positions.iter().flatten().copied().collect(), c.components)),
@@ -414,98 +412,49 @@ fn train(device: &Device, args: TrainArgs) -> Result<()> {
     }
     // Before any data is read: a missing or damaged weights file is the first thing to fix.
     let pretrained = args.pretrained.as_deref().map(|p| pretrained_file(p, config.model.backbone())).transpose()?;
-    let list = ShardList::open(&args.data, args.split.as_deref())?;
-    let mut trainer = if Trainer::has_checkpoint(&args.out) {
-        let trainer = Trainer::resume(&args.out, device).with_context(|| format!("resuming the run {}", args.out.display()))?;
-        if let Some(path) = &args.config.config {
-            if trainer.config != config {
-                bail!("{}: differs from the configuration the run {} was started with (its config.json)", path.display(), args.out.display());
-            }
-        }
-        check_dataset_templates(&args.data, &trainer.templates, &args.out)?;
-        trainer
-    } else {
-        let templates = templates(&args.data, config.model.template())?;
-        let labels = LabelModels::fit(&list, &config.model, args.joint_samples)
-            .context("fitting the mean mesh, the joint regressor and (parametric) the PCA on the training labels (try a smaller --pca-components)")?;
-        let mut trainer = Trainer::new(config, templates, labels, args.seed, device)?;
-        if let Some(path) = &pretrained {
-            let applied = load_torchvision(trainer.model.backbone_mut(), path)?;
-            eprintln!("loaded {applied} backbone tensors from {}", path.display());
-        }
-        trainer
+    let options = TrainOptions {
+        data: args.data,
+        split: args.split,
+        out: args.out,
+        config,
+        config_file: args.config.config,
+        steps: args.steps,
+        checkpoint_every: args.checkpoint_every,
+        seed: args.seed,
+        joint_samples: args.joint_samples,
+        pretrained,
+        loader: LoaderOptions { shuffle_buffer: args.shuffle_buffer, threads: args.loader.threads() },
     };
-    let loader = Loader::new(
-        list,
-        LoaderConfig {
-            batch_size: trainer.config.batch_size,
-            image_size: trainer.config.image_size,
-            shuffle_buffer: args.shuffle_buffer,
-            seed: args.seed,
-            threads: args.loader.threads(),
-        },
-    )?;
-    let mut log = MetricsLog::open(&args.out)?;
-    let bar = ProgressBar::new(args.steps);
+    let bar = ProgressBar::new(options.steps);
     bar.set_style(ProgressStyle::with_template("training [{bar:40}] {pos}/{len} steps {per_sec} eta {eta} {msg}").expect("valid template"));
-    bar.set_position(trainer.step);
-    let checkpoint = |trainer: &mut Trainer| -> Result<()> {
-        trainer.save(&args.out)?;
-        plot_loss_curve(&read_metrics(&args.out)?, &args.out.join(RunFiles::LOSS_CURVE))?;
-        Ok(())
-    };
-    while trainer.step < args.steps {
-        // An epoch's order is a function of the seed and the step it starts at, so a resumed
-        // run is as reproducible as an uninterrupted one from the same checkpoint.
-        let mut any = false;
-        for examples in loader.epoch(trainer.step) {
-            let metrics = trainer.step(&batch(&examples?, device));
-            any = true;
-            log.append(&metrics)?;
-            bar.set_position(trainer.step);
+    run::train(&options, device, |event| match event {
+        TrainEvent::Start { step } => bar.set_position(step),
+        TrainEvent::Pretrained { tensors, path } => eprintln!("loaded {tensors} backbone tensors from {}", path.display()),
+        TrainEvent::Step(metrics) => {
+            bar.set_position(metrics.step);
             bar.set_message(format!("loss {:.4}", metrics.loss));
-            if trainer.step % args.checkpoint_every == 0 {
-                checkpoint(&mut trainer)?;
-            }
-            if trainer.step >= args.steps {
-                break;
-            }
         }
-        if !any {
-            bail!("{} has no samples to train on", args.data.display());
-        }
-    }
-    if !trainer.is_saved_in(&args.out) {
-        checkpoint(&mut trainer)?;
-    }
+    })?;
     bar.finish();
     Ok(())
 }
 
 fn eval(device: &Device, args: EvalArgs) -> Result<()> {
-    let refine_config = args.refine.config()?;
-    let run = TrainedRun::load(&args.run, device).with_context(|| format!("loading the run {}", args.run.display()))?;
-    check_dataset_templates(&args.data, &run.templates, &args.run)?;
-    let list = ShardList::open(&args.data, args.split.as_deref())?;
-    let total = args.limit.unwrap_or(usize::MAX).min(list.samples as usize);
-    let loader = Loader::new(
-        list,
-        LoaderConfig { batch_size: args.batch_size, image_size: run.config.image_size, shuffle_buffer: 0, seed: 0, threads: args.loader.threads() },
-    )?;
-    let bar = ProgressBar::new(total as u64);
+    let options = EvalOptions {
+        refine: args.refine.config()?,
+        data: args.data,
+        split: args.split,
+        run: args.run,
+        limit: args.limit,
+        batch_size: args.batch_size,
+        loader_threads: args.loader.threads(),
+    };
+    let bar = ProgressBar::new(0);
     bar.set_style(ProgressStyle::with_template("evaluating [{bar:40}] {pos}/{len} samples {per_sec} eta {eta}").expect("valid template"));
-    // Streamed: a test split does not fit in memory as tensors.
-    let mut failure = None;
-    let mut left = total;
-    let chunks = loader.epoch(0).map_while(|chunk| chunk.map_err(|e| failure = Some(e)).ok()).map_while(|mut chunk| {
-        chunk.truncate(left);
-        left -= chunk.len();
-        (!chunk.is_empty()).then_some(chunk)
-    });
-    let report = evaluate(&run, chunks, refine_config.as_ref(), device, |done| bar.set_position(done as u64))?;
-    if let Some(e) = failure {
-        return Err(e.into());
-    }
+    let report = run::evaluate_run(&options, device, |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })?;
     bar.finish_and_clear();
     let json = serde_json::to_string_pretty(&report)?;
     if let Some(out) = &args.out {
@@ -517,39 +466,21 @@ fn eval(device: &Device, args: EvalArgs) -> Result<()> {
 
 fn infer(device: &Device, args: InferArgs) -> Result<()> {
     let refine_config = args.refine.config()?;
-    let run = TrainedRun::load(&args.run, device).with_context(|| format!("loading the run {}", args.run.display()))?;
-    let size = run.config.image_size;
-    let mut pixels = Vec::new();
-    for path in &args.images {
-        let image = image::open(path).with_context(|| format!("reading the image {}", path.display()))?;
-        pixels.extend(network_view(&image.to_rgb8(), size));
-    }
-    let shape = [1, args.images.len(), 3, size as usize, size as usize];
-    let images = Tensor::from_data(TensorData::new(pixels, shape), device);
-    let mut hands = run.predict(images).pop().expect("one sample");
-    if let Some(config) = &refine_config {
-        match refine_prediction(&run.templates, hands.clone(), config).context("refining the predicted meshes")? {
-            Some((refined, report)) => {
-                eprint!("before refinement:\n{}after:\n{}", report.before, report.after);
-                hands = refined;
-            }
-            None => {
-                eprintln!("warning: not refined: a predicted hand is over {REFINE_MAX_SIZE_RATIO} times its template's size (is the run trained?)")
-            }
+    let trained = TrainedRun::load(&args.run, device).with_context(|| format!("loading the run {}", args.run.display()))?;
+    let inference = run::infer(&trained, &args.images, refine_config.as_ref(), device)?;
+    match &inference.refinement {
+        Refinement::NotAsked => {}
+        Refinement::Refined(report) => eprint!("before refinement:\n{}after:\n{}", report.before, report.after),
+        Refinement::NotHandSized => {
+            eprintln!("warning: not refined: a predicted hand is over {REFINE_MAX_SIZE_RATIO} times its template's size (is the run trained?)")
         }
     }
-    let meshes = run.templates.meshes(hands);
     // The parametric baseline predicts the right hand alone: its left hand is a constant.
-    let predicted: Vec<(&str, &TriMesh)> = run.config.model.hands().indices().map(|h| (["left", "right"][h], &meshes[h])).collect();
+    let predicted: Vec<(&str, &TriMesh)> = trained.config.model.hands().indices().map(|h| (["left", "right"][h], &inference.meshes[h])).collect();
     write_meshes(&args.out, &predicted, "predicted by synthgen model infer")?;
     let described: Vec<String> = predicted.iter().map(|(name, mesh)| format!("{name}: {} vertices", mesh.positions.len())).collect();
     println!("wrote {} ({})", args.out.display(), described.join(", "));
     Ok(())
-}
-
-/// The user cache of synthgen (templates, weights).
-fn cache_dir() -> PathBuf {
-    dirs::cache_dir().unwrap_or_else(std::env::temp_dir).join("synthgen")
 }
 
 /// `--pretrained`: a file as given, or for `imagenet` torchvision's weights of `backbone`
@@ -559,7 +490,7 @@ fn pretrained_file(given: &Path, backbone: ResNetDepth) -> Result<PathBuf> {
         return Ok(given.to_path_buf());
     }
     let weights = TorchvisionWeights::of(backbone);
-    let path = weights.cached_path(&cache_dir());
+    let path = weights.cached_path(&run::cache_dir());
     let name = Backbone::of(backbone).name();
     if !path.exists() {
         bail!("--pretrained imagenet: {} is not downloaded yet; run `synthgen model fetch-weights {name}` first", path.display());
@@ -578,7 +509,7 @@ fn fetch_weights(args: FetchWeightsArgs) -> Result<()> {
     let weights = TorchvisionWeights::of(args.backbone.depth());
     let dest = match &args.out {
         Some(dir) => dir.join(weights.file_name),
-        None => weights.cached_path(&cache_dir()),
+        None => weights.cached_path(&run::cache_dir()),
     };
     let download = Download {
         url: weights.url(&args.base_url),
@@ -600,38 +531,11 @@ fn fetch_weights(args: FetchWeightsArgs) -> Result<()> {
     Ok(())
 }
 
-/// The two template meshes of a dataset.
-fn template_meshes(data: &Path) -> Result<[TriMesh; 2]> {
-    let manifest = DatasetManifest::read(data).with_context(|| format!("reading the dataset {}", data.display()))?;
-    let meshes = Templates::read(data, &manifest.templates)?;
-    Ok(std::array::from_fn(|h| TriMesh::new(meshes.verts[h].clone(), meshes.faces[h].clone())))
-}
-
-/// The precomputed templates of a dataset's two template meshes, cached in the user cache.
-fn templates(data: &Path, config: &TemplateConfig) -> Result<TemplateSet> {
-    templates_of(&template_meshes(data)?, config)
-}
-
-/// The precomputed templates of two meshes, cached in the user cache.
-fn templates_of([left, right]: &[TriMesh; 2], config: &TemplateConfig) -> Result<TemplateSet> {
-    Ok(TemplateSet::load_or_compute([left, right], config, &cache_dir().join("templates"))?)
-}
-
 /// A dataset's template meshes, or without one the embedded hands (what `render` writes as
 /// a dataset's templates).
 fn meshes_or_embedded(data: Option<&Path>) -> Result<[TriMesh; 2]> {
     match data {
-        Some(data) => template_meshes(data),
+        Some(data) => Ok(run::dataset_template_meshes(data)?),
         None => Ok([HandAsset::default_hand(HandSide::Left)?.mesh, HandAsset::default_hand(HandSide::Right)?.mesh]),
     }
-}
-
-/// A run's network is tied to its template meshes (vertex count and order): refuse a dataset
-/// made with other ones.
-fn check_dataset_templates(data: &Path, templates: &TemplateSet, run: &Path) -> Result<()> {
-    let [left, right] = template_meshes(data)?;
-    if TemplateSet::cache_key([&left, &right], &templates.config) != templates.key {
-        bail!("{}: its template meshes differ from the ones the run {} was trained on", data.display(), run.display());
-    }
-    Ok(())
 }

@@ -1,0 +1,279 @@
+//! Whole runs, as a library user starts them: [`train`] (a new run, or one resumed from its
+//! directory) on a dataset, [`evaluate_run`] on a split, [`infer`] from image files. Each
+//! takes plain options and reports progress through a callback; `synthgen model` parses its
+//! flags into these and draws the progress bars.
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::{Device, Tensor, TensorData};
+use dataset_spec::{DatasetManifest, Templates};
+use handmesh::{RefineConfig, RefineReport, TriMesh};
+
+use crate::curve::plot_loss_curve;
+use crate::data::{batch, network_view, DataError, Loader, LoaderConfig, ShardList};
+use crate::evaluate::{evaluate, refine_prediction};
+use crate::label_models::{LabelModelError, LabelModels};
+use crate::metrics::EvalReport;
+use crate::pretrained::{load_torchvision, PretrainedError};
+use crate::run_dir::{read_metrics, MetricsLog, RunFiles, TrainedRun};
+use crate::template::{TemplateConfig, TemplateSet};
+use crate::train::{StepMetrics, TrainConfig, Trainer};
+use crate::ModelError;
+
+/// Errors of a whole run; each says which run or dataset, the cause is its `source()`.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Data(#[from] DataError),
+    #[error(transparent)]
+    Pretrained(#[from] PretrainedError),
+    #[error("reading the dataset {}", data.display())]
+    Dataset { data: PathBuf, source: dataset_spec::Error },
+    #[error("resuming the run {}", run.display())]
+    Resume { run: PathBuf, source: ModelError },
+    #[error("loading the run {}", run.display())]
+    Load { run: PathBuf, source: ModelError },
+    #[error("{}: differs from the configuration the run {} was started with (its config.json)", file.display(), run.display())]
+    ConfigDiffers { file: PathBuf, run: PathBuf },
+    #[error("{}: its template meshes differ from the ones the run {} was trained on", data.display(), run.display())]
+    Templates { data: PathBuf, run: PathBuf },
+    #[error("fitting the mean mesh, the joint regressor and (parametric) the PCA on the training labels (fewer PCA components need fewer samples)")]
+    LabelModels(#[source] LabelModelError),
+    #[error("{} has no samples to train on", data.display())]
+    NoSamples { data: PathBuf },
+    #[error("reading the image {}", path.display())]
+    Image { path: PathBuf, source: image::ImageError },
+    #[error("refining the predicted meshes")]
+    Refine(#[source] ModelError),
+}
+
+/// synthgen's user cache: precomputed templates (`templates/`) and downloaded weights.
+pub fn cache_dir() -> PathBuf {
+    dirs::cache_dir().unwrap_or_else(std::env::temp_dir).join("synthgen")
+}
+
+/// The two template meshes a dataset was labelled with (its `templates/`).
+pub fn dataset_template_meshes(data: &Path) -> Result<[TriMesh; 2], RunError> {
+    let dataset = |source| RunError::Dataset { data: data.to_path_buf(), source };
+    let manifest = DatasetManifest::read(data).map_err(dataset)?;
+    let meshes = Templates::read(data, &manifest.templates).map_err(dataset)?;
+    Ok(std::array::from_fn(|h| TriMesh::new(meshes.verts[h].clone(), meshes.faces[h].clone())))
+}
+
+/// The precomputed templates of two meshes, from (or into) the user cache.
+pub fn templates_of([left, right]: &[TriMesh; 2], config: &TemplateConfig) -> Result<TemplateSet, RunError> {
+    Ok(TemplateSet::load_or_compute([left, right], config, &cache_dir().join("templates")).map_err(ModelError::from)?)
+}
+
+/// A run's network is tied to its template meshes (vertex count and order): refuses a dataset
+/// made with other ones.
+pub fn check_dataset_templates(data: &Path, templates: &TemplateSet, run: &Path) -> Result<(), RunError> {
+    let [left, right] = dataset_template_meshes(data)?;
+    if TemplateSet::cache_key([&left, &right], &templates.config) != templates.key {
+        return Err(RunError::Templates { data: data.to_path_buf(), run: run.to_path_buf() });
+    }
+    Ok(())
+}
+
+/// How the data loader reads shards.
+#[derive(Clone, Debug)]
+pub struct LoaderOptions {
+    /// Samples shuffled across sequences while training; 0 keeps the index order.
+    pub shuffle_buffer: usize,
+    /// Threads decoding and resizing images.
+    pub threads: usize,
+}
+
+/// A training run: where its data and directory are and how long it trains.
+#[derive(Clone, Debug)]
+pub struct TrainOptions {
+    /// The dataset, and optionally one of its splits (`splits/NAME.json`).
+    pub data: PathBuf,
+    pub split: Option<String>,
+    /// The run directory; one holding a checkpoint is resumed with its saved configuration.
+    pub out: PathBuf,
+    /// The configuration of a new run.
+    pub config: TrainConfig,
+    /// The file `config` was read from, if any: a resumed run must have been started with it.
+    pub config_file: Option<PathBuf>,
+    /// Optimisation steps in all (a resumed run continues up to this count).
+    pub steps: u64,
+    /// A checkpoint (and a redrawn loss curve) every this many steps, and at the end.
+    pub checkpoint_every: u64,
+    /// Seed of the initial weights and of the data order.
+    pub seed: u64,
+    /// Labelled training samples the joint regressor is fitted on.
+    pub joint_samples: usize,
+    /// torchvision ImageNet weights for the backbone of a new run (a verified file).
+    pub pretrained: Option<PathBuf>,
+    pub loader: LoaderOptions,
+}
+
+/// What a training run reports as it goes.
+#[derive(Debug)]
+pub enum TrainEvent<'a> {
+    /// Training starts (or resumes) at this step.
+    Start { step: u64 },
+    /// Pretrained backbone tensors loaded into a new run.
+    Pretrained { tensors: usize, path: &'a Path },
+    /// A step was taken.
+    Step(&'a StepMetrics),
+}
+
+/// Trains (or resumes) a run up to `options.steps`, saving checkpoints into `options.out`.
+/// An epoch's order is a function of the seed and the step it starts at, so a resumed run is
+/// as reproducible as an uninterrupted one from the same checkpoint.
+pub fn train(options: &TrainOptions, device: &Device, mut on_event: impl FnMut(TrainEvent)) -> Result<Trainer, RunError> {
+    let out = &options.out;
+    let list = ShardList::open(&options.data, options.split.as_deref())?;
+    let mut trainer = if Trainer::has_checkpoint(out) {
+        let trainer = Trainer::resume(out, device).map_err(|source| RunError::Resume { run: out.clone(), source })?;
+        if let Some(file) = &options.config_file {
+            if trainer.config != options.config {
+                return Err(RunError::ConfigDiffers { file: file.clone(), run: out.clone() });
+            }
+        }
+        check_dataset_templates(&options.data, &trainer.templates, out)?;
+        trainer
+    } else {
+        let config = options.config.clone();
+        let templates = templates_of(&dataset_template_meshes(&options.data)?, config.model.template())?;
+        let labels = LabelModels::fit(&list, &config.model, options.joint_samples).map_err(RunError::LabelModels)?;
+        let mut trainer = Trainer::new(config, templates, labels, options.seed, device)?;
+        if let Some(path) = &options.pretrained {
+            let tensors = load_torchvision(trainer.model.backbone_mut(), path)?;
+            on_event(TrainEvent::Pretrained { tensors, path });
+        }
+        trainer
+    };
+    let loader = Loader::new(
+        list,
+        LoaderConfig {
+            batch_size: trainer.config.batch_size,
+            image_size: trainer.config.image_size,
+            shuffle_buffer: options.loader.shuffle_buffer,
+            seed: options.seed,
+            threads: options.loader.threads,
+        },
+    )?;
+    let mut log = MetricsLog::open(out)?;
+    let checkpoint = |trainer: &mut Trainer| -> Result<(), ModelError> {
+        trainer.save(out)?;
+        plot_loss_curve(&read_metrics(out)?, &out.join(RunFiles::LOSS_CURVE))
+    };
+    on_event(TrainEvent::Start { step: trainer.step });
+    while trainer.step < options.steps {
+        let mut any = false;
+        for examples in loader.epoch(trainer.step) {
+            let metrics = trainer.step(&batch(&examples?, device));
+            any = true;
+            log.append(&metrics)?;
+            on_event(TrainEvent::Step(&metrics));
+            if trainer.step % options.checkpoint_every == 0 {
+                checkpoint(&mut trainer)?;
+            }
+            if trainer.step >= options.steps {
+                break;
+            }
+        }
+        if !any {
+            return Err(RunError::NoSamples { data: options.data.clone() });
+        }
+    }
+    if !trainer.is_saved_in(out) {
+        checkpoint(&mut trainer)?;
+    }
+    Ok(trainer)
+}
+
+/// An evaluation: a run directory on a dataset or one of its splits.
+#[derive(Clone, Debug)]
+pub struct EvalOptions {
+    pub data: PathBuf,
+    pub split: Option<String>,
+    pub run: PathBuf,
+    /// Evaluates only the first this many samples.
+    pub limit: Option<usize>,
+    /// Samples per forward pass.
+    pub batch_size: usize,
+    /// Threads decoding and resizing images.
+    pub loader_threads: usize,
+    /// Also refines every prediction and measures it again.
+    pub refine: Option<RefineConfig>,
+}
+
+/// Evaluates a run, streaming the split (a test split does not fit in memory as tensors);
+/// `progress` gets the samples done and the samples in all.
+pub fn evaluate_run(options: &EvalOptions, device: &Device, mut progress: impl FnMut(usize, usize)) -> Result<EvalReport, RunError> {
+    let run = TrainedRun::load(&options.run, device).map_err(|source| RunError::Load { run: options.run.clone(), source })?;
+    check_dataset_templates(&options.data, &run.templates, &options.run)?;
+    let list = ShardList::open(&options.data, options.split.as_deref())?;
+    let total = options.limit.unwrap_or(usize::MAX).min(list.samples as usize);
+    let loader = Loader::new(
+        list,
+        LoaderConfig {
+            batch_size: options.batch_size,
+            image_size: run.config.image_size,
+            shuffle_buffer: 0,
+            seed: 0,
+            threads: options.loader_threads,
+        },
+    )?;
+    let mut failure = None;
+    let mut left = total;
+    let chunks = loader.epoch(0).map_while(|chunk| chunk.map_err(|e| failure = Some(e)).ok()).map_while(|mut chunk| {
+        chunk.truncate(left);
+        left -= chunk.len();
+        (!chunk.is_empty()).then_some(chunk)
+    });
+    let report = evaluate(&run, chunks, options.refine.as_ref(), device, |done| progress(done, total))?;
+    match failure {
+        Some(e) => Err(e.into()),
+        None => Ok(report),
+    }
+}
+
+/// What became of a prediction's refinement.
+#[derive(Debug)]
+pub enum Refinement {
+    /// None was asked for.
+    NotAsked,
+    /// Refined; the report compares before and after.
+    Refined(Box<RefineReport>),
+    /// A predicted hand is not hand-sized (an untrained run's), so it was left as predicted.
+    NotHandSized,
+}
+
+/// Both hands predicted from one sample's views.
+#[derive(Debug)]
+pub struct Inference {
+    /// The hands as meshes on the templates' faces, left then right.
+    pub meshes: [TriMesh; 2],
+    pub refinement: Refinement,
+}
+
+/// Predicts both hands from image files, one per view in the rig's camera order, resized as
+/// in training; optionally refined.
+pub fn infer(run: &TrainedRun, images: &[PathBuf], refine: Option<&RefineConfig>, device: &Device) -> Result<Inference, RunError> {
+    let size = run.config.image_size;
+    let mut pixels = Vec::new();
+    for path in images {
+        let image = image::open(path).map_err(|source| RunError::Image { path: path.clone(), source })?;
+        pixels.extend(network_view(&image.to_rgb8(), size));
+    }
+    let shape = [1, images.len(), 3, size as usize, size as usize];
+    let mut hands = run.predict(Tensor::from_data(TensorData::new(pixels, shape), device)).pop().expect("one sample");
+    let mut refinement = Refinement::NotAsked;
+    if let Some(config) = refine {
+        refinement = match refine_prediction(&run.templates, hands.clone(), config).map_err(RunError::Refine)? {
+            Some((refined, report)) => {
+                hands = refined;
+                Refinement::Refined(Box::new(report))
+            }
+            None => Refinement::NotHandSized,
+        };
+    }
+    Ok(Inference { meshes: run.templates.meshes(hands), refinement })
+}
