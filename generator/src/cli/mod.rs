@@ -16,6 +16,7 @@ mod refine;
 mod render;
 mod rigs;
 mod split;
+mod stats;
 mod verify;
 
 /// Synthetic egocentric two-hand dataset generator and its reference model.
@@ -50,6 +51,19 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Draw a few rendered frames with their labels over the pixels (a contact sheet).
     Preview(preview::PreviewArgs),
+    /// Statistics of a dataset's labels in one figure (joint angles, wrists, visibility, contact, scene).
+    ///
+    /// The figure (--out, PNG): joint-angle histograms against the joint limits, wrist
+    /// positions in each camera's image (heat maps), keypoint visibility per camera and hand,
+    /// bounding-box sizes, environment map use and sleeves, the arm push, the closest distance
+    /// between the hands (contact: under 5 mm), skin tone. --json prints the same counts and
+    /// their rates as JSON.
+    ///
+    /// Reads only the labels (json and verts.npy; no image is decoded), streaming the shards of
+    /// shardindex.json (or of --split) sample by sample on several threads, so memory stays
+    /// bounded however many frames there are. A shard that cannot be read stops it, named, and
+    /// no figure is written.
+    Stats(stats::StatsArgs),
     /// Train, evaluate and inspect the bundled Spectral Graphormer.
     #[cfg(feature = "model")]
     Model(model::ModelArgs),
@@ -77,6 +91,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Split(args) => split::run(args),
         Command::Render(args) => render::run(args),
         Command::Preview(args) => preview::run(args),
+        Command::Stats(args) => stats::run(args),
         #[cfg(feature = "model")]
         Command::Model(args) => model::run(args),
     }

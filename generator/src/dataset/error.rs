@@ -39,6 +39,16 @@ pub enum DatasetError {
     /// A dataset without `shardindex.json` where one is needed.
     #[error("{} has no shardindex.json; run `synthgen index {}` first", root.display(), root.display())]
     NoIndex { root: PathBuf },
+    /// A sample whose labels do not fit the statistics (`synthgen stats`): cameras other than
+    /// the earlier frames', a skeleton of another size.
+    #[error("{}sample {key}: {detail}", file.as_ref().map(|f| format!("{}, ", f.display())).unwrap_or_default())]
+    Labels { file: Option<PathBuf>, key: dataset_spec::SampleKey, detail: String },
+    /// Statistics counted over different camera layouts do not add up.
+    #[error("{}: {detail}", root.display())]
+    Layout { root: PathBuf, detail: String },
+    /// The statistics figure could not be drawn.
+    #[error("drawing the statistics figure")]
+    Figure(#[source] Box<dyn std::error::Error + Send + Sync>),
     /// A test-split size outside what the dataset allows.
     #[error("bad test split {text:?}: {reason}")]
     BadSplit { text: String, reason: String },

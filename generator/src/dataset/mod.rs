@@ -13,6 +13,8 @@
 //! - [`index`]: the shard index of what is present, read in parallel.
 //! - [`verify`]: format checks plus label sanity against the templates.
 //! - [`split`]: deterministic train/test split by whole sequences.
+//! - [`stats`]: counts over every frame's labels (joint angles, visibility, contact, scene)
+//!   and their figure.
 
 pub mod args;
 mod error;
@@ -20,6 +22,7 @@ pub mod index;
 pub mod output;
 pub mod plan;
 pub mod split;
+pub mod stats;
 pub mod verify;
 mod work;
 
