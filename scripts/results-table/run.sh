@@ -12,21 +12,27 @@
 #
 #   scripts/results-table/run.sh OUT [STEPS]
 #
-# The dataset: 640 frames in sequences of 4 (160 hand placements; the test split holds a
-# quarter of the sequences), rendered at a tenth of the rig's resolution (64 × 48, what the
-# network sees) with 4 samples.
+# The dataset: 640 sequences of one frame (640 hand placements, each a new pose, head pose,
+# skin and environment; the test split holds a quarter of them), rendered at a tenth of the
+# rig's resolution (64 x 48, what the network sees) with 4 samples. With sequences of several
+# frames the 480 training frames hold a quarter as many placements, and what the network
+# learns there is the placements, not a function of the image. STEPS (default 1200, the
+# budget of model/README.md's table: 20 passes over the training split) is also where the
+# cosine decay ends.
 #
 # OUT gets the dataset (OUT/data) and one run per model (OUT/runs/M, with eval_test.json,
 # whose "mean_mesh" is the trivial reference: the training split's mean mesh scored by the
-# same code). Needs a release build of synthgen (cargo build --release).
+# same code). Runs resume: re-running the script continues a killed one from its last
+# checkpoint. Needs a build of synthgen (cargo build --release -p synthgen; SYNTHGEN=PATH
+# for another binary).
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 out=$1
-steps=${2:-500}
+steps=${2:-1200}
 synthgen=${SYNTHGEN:-$here/../../target/release/synthgen}
 data=$out/data
 if [ ! -f "$data/splits/test.json" ]; then
-  "$synthgen" render --frames 640 --sequence-length 4 --scale 0.1 --samples 4 --seed 1 --out "$data"
+  "$synthgen" render --frames 640 --sequence-length 1 --scale 0.1 --samples 4 --seed 1 --out "$data"
   "$synthgen" index "$data"
   "$synthgen" split "$data" --test 0.25
 fi
@@ -35,6 +41,6 @@ for model in ours parametric metro-max ours-no-filter; do
   # The cosine decay ends at the run's last step.
   sed "s/^decay_steps = .*/decay_steps = $steps/" "$here/$model.toml" > "$out/configs/$model.toml"
   "$synthgen" model train --data "$data" --split train --config "$out/configs/$model.toml" --steps "$steps" \
-    --checkpoint-every 50 --seed 0 --out "$out/runs/$model"
+    --checkpoint-every 100 --seed 0 --out "$out/runs/$model"
   "$synthgen" model eval --data "$data" --split test --run "$out/runs/$model" --out "$out/runs/$model/eval_test.json"
 done
