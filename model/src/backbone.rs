@@ -18,8 +18,11 @@ use crate::norm::{Norm, NormKind};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ResNetDepth {
+    /// Basic blocks [2, 2, 2, 2], 512 output channels.
     ResNet18,
+    /// Basic blocks [3, 4, 6, 3], 512 output channels.
     ResNet34,
+    /// Bottleneck blocks [3, 4, 6, 3], 2048 output channels (the paper's backbone).
     ResNet50,
 }
 
@@ -128,6 +131,8 @@ pub struct ResNet {
 }
 
 impl ResNet {
+    /// A randomly initialised trunk of `depth` with a `norm` layer after every convolution
+    /// (ImageNet weights load with [`crate::pretrained::load_torchvision`]).
     pub fn new(depth: ResNetDepth, norm: NormKind, device: &Device) -> Self {
         let bottleneck = depth.bottleneck();
         let expansion = if bottleneck { 4 } else { 1 };

@@ -19,7 +19,9 @@ use crate::ModelError;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum GlobalPooling {
+    /// The maximum over every cell of every view (the default, and the parametric baseline's).
     Max,
+    /// The mean over every cell of every view.
     Avg,
 }
 
@@ -41,9 +43,11 @@ fn global_feature(volumetric: Tensor<4>, views: usize, pooling: GlobalPooling) -
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MetroConfig {
+    /// The image backbone (the paper's ResNet-50).
     pub backbone: ResNetDepth,
     /// Only the coarse token template is used (positions of the V' tokens).
     pub template: TemplateConfig,
+    /// How the views' feature maps become the global feature given to every token.
     pub pooling: GlobalPooling,
     /// METRO's hand setting (hidden 1024/256/64, 4 heads), widths 2051 → 1026 → 513 → 256 as
     /// the paper's table, then a linear 256 → 3.
@@ -110,14 +114,17 @@ impl Metro {
         })
     }
 
+    /// Learnable parameters of the backbone (batch-norm running statistics excluded).
     pub fn backbone_params(&self) -> usize {
         parameter_count(&self.backbone)
     }
 
+    /// Learnable parameters of the transformer and its linear head to xyz.
     pub fn encoder_params(&self) -> usize {
         parameter_count(&self.encoder) + parameter_count(&self.to_xyz)
     }
 
+    /// Learnable parameters of the FC upsampling from the V' tokens to both hands' vertices.
     pub fn upsample_params(&self) -> usize {
         parameter_count(&self.upsample)
     }
@@ -144,6 +151,7 @@ pub struct PcaModel {
     pub mean: Vec<f32>,
     /// `[k, V·3]`, row-major.
     pub components: Vec<f32>,
+    /// k, the number of components (rows of `components`).
     pub count: usize,
 }
 
@@ -273,7 +281,10 @@ impl PcaModel {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ParametricConfig {
+    /// The image backbone (the paper's ResNet-50).
     pub backbone: ResNetDepth,
+    /// The template precomputation the network must be built on (checked); the network uses
+    /// only the templates' vertex counts, for the two-hand output layout.
     pub template: TemplateConfig,
     /// Widths of the MLP's hidden layers (the paper's 1024, 512).
     pub hidden: Vec<usize>,
@@ -303,13 +314,19 @@ pub struct Parametric {
 }
 
 impl Parametric {
+    /// The network on `templates`, decoding through `pca` (the right hand's shape space) with
+    /// the left hand fixed at `mean`'s left hand. Fails unless `pca` has `config.components`
+    /// components over the right template's vertices.
     pub fn new(config: &ParametricConfig, templates: &TemplateSet, pca: &PcaModel, mean: &MeanMesh, device: &Device) -> Result<Self, ModelError> {
         check_templates(&config.template, templates)?;
         let d = templates.hands[1].vertex_count() * 3;
         let split = templates.hands[0].vertex_count();
         let left = base_mesh(mean, templates, device)?.slice([0..1, 0..split, 0..3]);
-        if pca.mean.len() != d || pca.count != config.components {
+        if pca.mean.len() != d {
             return Err(ModelError::PcaShape { index: 0, len: pca.mean.len(), expected: d });
+        }
+        if pca.count != config.components {
+            return Err(ModelError::PcaComponents { model: config.components, pca: pca.count });
         }
         let mut widths = vec![config.backbone.out_channels()];
         widths.extend(&config.hidden);
@@ -329,10 +346,12 @@ impl Parametric {
         })
     }
 
+    /// Learnable parameters of the backbone (batch-norm running statistics excluded).
     pub fn backbone_params(&self) -> usize {
         parameter_count(&self.backbone)
     }
 
+    /// Learnable parameters of the MLP to the PCA coefficients (the PCA basis is a constant).
     pub fn head_params(&self) -> usize {
         parameter_count(&self.mlp)
     }

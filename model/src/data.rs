@@ -34,12 +34,22 @@ const STD: [f32; 3] = [0.229, 0.224, 0.225];
 /// Why a dataset cannot feed the network.
 #[derive(Debug, thiserror::Error)]
 pub enum DataError {
+    /// The index, a split listing, a shard or one of a sample's members does not read.
     #[error(transparent)]
     Dataset(#[from] dataset_spec::Error),
+    /// A sample the network cannot use: its `head` is not a rigid pose, or a camera is not a
+    /// pinhole.
     #[error("sample {key}: {reason}")]
-    Sample { key: String, reason: String },
+    Sample {
+        /// The sample's key.
+        key: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// An index or split listing (the path) with no shards.
     #[error("{} lists no shards", .0.display())]
     Empty(PathBuf),
+    /// The pool of decoding threads cannot be started.
     #[error("cannot start the data loader's threads")]
     Threads(#[source] rayon::ThreadPoolBuildError),
 }
@@ -47,6 +57,7 @@ pub enum DataError {
 /// The shards of a dataset, or of one of its splits, in index order.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ShardList {
+    /// The shard files, resolved against the listing's directory.
     pub shards: Vec<PathBuf>,
     /// Samples in all the shards, as the index records them.
     pub samples: u64,
@@ -80,6 +91,7 @@ impl ShardList {
 /// How a [`Loader`] reads a shard list.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LoaderConfig {
+    /// Examples per batch (0 is taken as 1); an epoch's last batch may be smaller.
     pub batch_size: usize,
     /// Side of the square network input per view (pixels).
     pub image_size: u32,
@@ -99,6 +111,8 @@ pub struct Loader {
 }
 
 impl Loader {
+    /// A loader over `list` with its own pool of `config.threads` decoding threads (at least
+    /// one).
     pub fn new(list: ShardList, config: LoaderConfig) -> Result<Self, DataError> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(config.threads.max(1))
@@ -176,7 +190,9 @@ pub struct Example {
     pub translation: Vec<f32>,
     /// `[N, 4]`: fx, fy, cx, cy in pixels of the resized images.
     pub intrinsics: Vec<f32>,
+    /// N, the sample's cameras, in the rig's camera order.
     pub views: usize,
+    /// Side of every resized image (pixels).
     pub size: u32,
 }
 
@@ -225,7 +241,9 @@ fn head_pose(sample: &Sample, head: &Matrix4Rows) -> Result<(Matrix4<f64>, Matri
 /// A sample's 3D labels in its rig frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RigPoints {
+    /// Mesh vertices of the left and the right hand (metres).
     pub vertices: HandPoints,
+    /// The 21 keypoints of the left and the right hand (metres).
     pub joints: HandPoints,
 }
 

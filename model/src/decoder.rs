@@ -69,6 +69,8 @@ impl ChebyshevConv {
 /// The filter after one upsampling step.
 #[derive(Module, Debug)]
 pub enum LevelFilter {
+    /// A learnable Chebyshev polynomial of the level's rescaled Laplacian
+    /// ([`SpectralFilter::Chebyshev`]).
     Chebyshev(ChebyshevConv),
     /// Fixed U g(Λ) Uᵀ `[n, n]`.
     Fixed(Tensor<2>),
@@ -113,7 +115,8 @@ impl VertexLinear {
         Self { linear }
     }
 
-    /// Starts as the interpolation from template points `from` to `to` (no bias).
+    /// Starts as the interpolation from template points `from` to `to` (its bias, trained,
+    /// starts at zero).
     pub fn interpolating(from: &[[f32; 3]], to: &[[f32; 3]], device: &Device) -> Self {
         let (n_in, n_out) = (from.len(), to.len());
         let mut weight = vec![0f32; n_in * n_out];

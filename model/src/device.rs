@@ -60,6 +60,7 @@ impl ComputeDevice {
     kind.feature()
 )]
 pub struct DeviceError {
+    /// The device asked for (`--device`).
     pub kind: ComputeDevice,
 }
 

@@ -94,6 +94,9 @@ pub struct SoftAttentionFusion {
 }
 
 impl SoftAttentionFusion {
+    /// The block over backbone feature maps of `in_channels` channels, with `clusters`
+    /// attention masks (the region count: K, or 2K with regions per hand) and a `norm` layer
+    /// after each up-block's convolution.
     pub fn new(config: &FusionConfig, in_channels: usize, clusters: usize, norm: NormKind, device: &Device) -> Self {
         let c = config.channels;
         Self {
@@ -108,8 +111,8 @@ impl SoftAttentionFusion {
     ///
     /// # Shapes
     /// - `volumetric`: `[B·N, C_backbone, h, w]` (views of a sample consecutive)
-    /// - returns region features `[B, K, C]` (`C + 2` with the image position) and masks
-    ///   `[B, N, K, H', W']`
+    /// - returns region features `[B, R, C]` (`C + 2` with the image position) and masks
+    ///   `[B, N, R, H', W']`, R the fusion's region count (K, or 2K with regions per hand)
     pub fn forward(&self, volumetric: Tensor<4>, views: usize) -> (Tensor<3>, Tensor<5>) {
         let f = self.features.forward(volumetric.clone());
         let [bn, _, h, w] = f.dims();

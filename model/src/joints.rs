@@ -21,12 +21,16 @@ const RIDGE: f64 = 1e-4;
 /// Per hand and joint, `(vertex, weight)` pairs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct JointRegressor {
+    /// `hands[h][j]`: the vertices of hand `h` (0 left, 1 right) that joint `j` is a weighted
+    /// sum of, with their weights (summing to one).
     pub hands: [Vec<Vec<(u32, f32)>>; 2],
 }
 
 /// One labelled mesh of one hand: vertices and keypoints, metres.
 pub struct HandLabels<'a> {
+    /// The mesh's vertices, in the template's order.
     pub vertices: &'a [[f32; 3]],
+    /// The hand's keypoints in the dataset's order, in the same frame as `vertices`.
     pub joints: &'a [[f32; 3]],
 }
 

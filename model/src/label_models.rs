@@ -17,6 +17,7 @@ pub const PCA_SAMPLE_EVERY: usize = 4;
 /// Vertices of both hands (left first), rig frame, metres.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MeanMesh {
+    /// `[V_left + V_right]` points (model space for [`MeanMesh::of_templates`]).
     pub vertices: Vec<[f32; 3]>,
 }
 
@@ -36,6 +37,8 @@ impl MeanMesh {
 /// The run's label models.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LabelModels {
+    /// The mean of the training samples' rig-frame vertices: the networks' base mesh, and the
+    /// trivial predictor that evaluations report beside them.
     pub mean_mesh: MeanMesh,
     /// `None` only for runs built without labelled joints (tests, benchmarks).
     pub joints: Option<JointRegressor>,
@@ -46,17 +49,23 @@ pub struct LabelModels {
 /// Why the label models cannot be fitted.
 #[derive(Debug, thiserror::Error)]
 pub enum LabelModelError {
+    /// A training sample that does not read, or whose `head` is not a rigid pose.
     #[error(transparent)]
     Data(#[from] DataError),
+    /// The joint regressor or the PCA cannot be fitted (too few samples, a singular system,
+    /// meshes of another size, an SVD that fails).
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// The shard list yields no sample.
     #[error("the training split has no samples")]
     Empty,
 }
 
 impl LabelModels {
     /// Streams the rig-frame labels of every sample of `list` once: the mean mesh over all of
-    /// them, the joint regressor from the first `joint_samples`, and for the parametric
+    /// them, the joint regressor from `joint_samples` spread evenly over the list (every
+    /// `samples / joint_samples`th: the first ones would be the first sequences' frames,
+    /// nearly the same pose), and for the parametric
     /// baseline its right-hand PCA from every [`PCA_SAMPLE_EVERY`]th sample (a quarter, spread
     /// evenly over the sequences, whose samples the list holds in order), by
     /// [`PcaAccumulator`] so that no sample is held after it has been read.
@@ -69,10 +78,17 @@ impl LabelModels {
         let mut count = 0usize;
         let mut kept: Vec<[Vec<[f32; 3]>; 2]> = Vec::new();
         let mut kept_joints: Vec<[Vec<[f32; 3]>; 2]> = Vec::new();
+        let joint_every = (list.samples as usize / joint_samples.max(1)).max(1);
         for sample in list.samples() {
-            let points = rig_points(&sample?)?;
+            let sample = sample?;
+            let points = rig_points(&sample)?;
+            let vertices = points.vertices.iter().map(Vec::len).sum();
             if sum.is_empty() {
-                sum = vec![[0.0; 3]; points.vertices.iter().map(Vec::len).sum()];
+                sum = vec![[0.0; 3]; vertices];
+            }
+            if vertices != sum.len() {
+                let reason = format!("{vertices} vertices, the split's first sample {}", sum.len());
+                return Err(DataError::Sample { key: sample.key().to_string(), reason }.into());
             }
             for (s, p) in sum.iter_mut().zip(points.vertices.iter().flatten()) {
                 (0..3).for_each(|k| s[k] += f64::from(p[k]));
@@ -80,11 +96,11 @@ impl LabelModels {
             if let Some(pca) = pca.as_mut().filter(|_| count % PCA_SAMPLE_EVERY == 0) {
                 pca.add(points.vertices[1].iter().flatten().copied().collect())?;
             }
-            count += 1;
-            if kept.len() < joint_samples.max(1) {
+            if count % joint_every == 0 && kept.len() < joint_samples.max(1) {
                 kept.push(points.vertices);
                 kept_joints.push(points.joints);
             }
+            count += 1;
         }
         if count == 0 {
             return Err(LabelModelError::Empty);

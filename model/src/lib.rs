@@ -5,7 +5,7 @@
 //!   token template, decoder graph hierarchy and spectral filters), cached by mesh hash.
 //! - [`backbone`] (ResNet-18/34/50; [`pretrained`] loads torchvision's ImageNet weights),
 //!   [`fusion`] (soft attention → K region features), [`transformer`] (METRO-style encoder
-//!   259 → 130 → 65 → 3), [`decoder`] (vertex-axis FC upsampling with spectral filtering),
+//!   (261 →) 259 → 130 → 65 → 3), [`decoder`] (vertex-axis FC upsampling with spectral filtering),
 //!   assembled in [`model::SpectralGraphormer`];
 //!   [`baselines`] holds multi-view METRO and the PCA baseline; [`model::HandNet`] is any of
 //!   the three, selected by [`model::ModelConfig`].
@@ -52,48 +52,136 @@ pub type Cause = Box<dyn std::error::Error + Send + Sync>;
 /// and what; an underlying error is its `source()`, never repeated in the message.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
+    /// The template precomputation.
     #[error(transparent)]
     Template(#[from] template::TemplateError),
+    /// Transformer widths that the attention heads do not divide.
     #[error(transparent)]
     Heads(#[from] transformer::HeadsError),
+    /// A network configured for other templates than the ones it is built on.
     #[error("the model's template config {model} differs from the templates' {templates}")]
-    TemplateMismatch { model: String, templates: String },
+    TemplateMismatch {
+        /// The model's template configuration.
+        model: String,
+        /// The templates' configuration.
+        templates: String,
+    },
+    /// A configuration value no run can use.
     #[error("{field} = {value}: expected {expected}")]
-    Config { field: &'static str, value: String, expected: &'static str },
+    Config {
+        /// The field, as the TOML names it.
+        field: &'static str,
+        /// The value given.
+        value: String,
+        /// What the field accepts.
+        expected: &'static str,
+    },
+    /// `shared_decoder` on hands of different topology.
     #[error("shared_decoder needs both hands to have the same vertex count and decoder graphs")]
     SharedDecoder,
+    /// A mean mesh of another size than the templates.
     #[error("the mean mesh has {len} vertices: expected {expected} (both hands' templates)")]
-    MeanMesh { len: usize, expected: usize },
+    MeanMesh {
+        /// Vertices of the mean mesh.
+        len: usize,
+        /// Vertices of both templates.
+        expected: usize,
+    },
+    /// The parametric baseline built without its PCA shape space.
     #[error("the parametric baseline needs a PCA model fitted on training meshes")]
     MissingPca,
+    /// Too few training meshes for the PCA components asked for.
     #[error(
         "PCA of {samples} meshes cannot give {components} components: expected more meshes than components (the PCA reads every {}th training sample)",
         crate::label_models::PCA_SAMPLE_EVERY
     )]
-    PcaSamples { samples: usize, components: usize },
+    PcaSamples {
+        /// Meshes the PCA read.
+        samples: usize,
+        /// Components asked for.
+        components: usize,
+    },
+    /// A PCA input mesh of the wrong size.
     #[error("PCA mesh {index} has {len} values: expected {expected} (the right hand's vertices × 3)")]
-    PcaShape { index: usize, len: usize, expected: usize },
+    PcaShape {
+        /// Which mesh.
+        index: usize,
+        /// Its values.
+        len: usize,
+        /// The right hand's vertices × 3.
+        expected: usize,
+    },
+    /// A parametric network configured for another number of components than its PCA has.
+    #[error("the parametric baseline has {model} PCA components, its PCA model {pca}")]
+    PcaComponents {
+        /// `components` of the network's configuration.
+        model: usize,
+        /// Components of the PCA model.
+        pca: usize,
+    },
+    /// The PCA's singular value decomposition did not converge.
     #[error("PCA's SVD failed: {0}")]
     Pca(String),
+    /// A joint regressor asked for with no labelled meshes.
     #[error("a joint regressor needs at least one labelled mesh per hand")]
     JointSamples,
+    /// A keypoint whose nearby vertices do not determine it.
     #[error("joint {joint}: the regressor's least-squares system is singular")]
-    JointFit { joint: usize },
+    JointFit {
+        /// The keypoint index.
+        joint: usize,
+    },
+    /// Reading or writing a file of a run.
     #[error("{path}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        source: std::io::Error,
+    },
+    /// A JSON file of a run (or a line of `metrics.jsonl`) that does not parse.
     #[error("{}: invalid JSON{}", path.display(), line.map_or(String::new(), |l| format!(" on line {l}")))]
-    Json { path: PathBuf, line: Option<usize>, source: serde_json::Error },
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The line, for JSON-lines files.
+        line: Option<usize>,
+        /// What failed.
+        source: serde_json::Error,
+    },
+    /// Drawing `loss.png`.
     #[error("{path}: cannot plot the loss curve")]
-    Plot { path: PathBuf, source: Cause },
+    Plot {
+        /// The image file.
+        path: PathBuf,
+        /// What failed.
+        source: Cause,
+    },
+    /// Refining a predicted mesh.
     #[error("refinement")]
     Refine(#[from] handmesh::penetration::CollisionError),
+    /// A run directory written by another run format.
     #[error(
         "{}: written by run format {found}, this synthgen reads format {expected} (targets and predictions in the rig frame of each frame, offsets from the training mean mesh, a right-hand PCA for the parametric baseline); train a new run with `synthgen model train --out NEW_DIR`",
         dir.display()
     )]
-    RunFormat { dir: PathBuf, found: u32, expected: u32 },
+    RunFormat {
+        /// The run directory.
+        dir: PathBuf,
+        /// Its format (`state.json`).
+        found: u32,
+        /// [`run_dir::RUN_FORMAT`].
+        expected: u32,
+    },
+    /// Saving or loading weights or optimiser state.
     #[error("{path}: cannot save or load weights")]
-    Record { path: PathBuf, source: Cause },
+    Record {
+        /// The record file.
+        path: PathBuf,
+        /// What failed.
+        source: Cause,
+    },
+    /// Writing a file atomically.
     #[error(transparent)]
     Write(#[from] dataset_spec::Error),
 }

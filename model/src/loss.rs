@@ -9,7 +9,7 @@ use crate::model::{region, region_count, Hands, Prediction};
 use crate::template::TemplateSet;
 
 /// Pinhole cameras of every view of every sample, as plain tensors (OpenCV convention,
-/// world → camera `x_c = R x_w + t`).
+/// `x_c = R x + t` from the frame the points are in: for dataset batches the rig frame).
 #[derive(Clone, Debug)]
 pub struct Cameras {
     /// `[B, N, 3, 3]`
@@ -28,7 +28,7 @@ impl Cameras {
     /// Projects points into every view.
     ///
     /// # Shapes
-    /// `points`: `[B, P, 3]` (world, metres) → pixels `[B, N, P, 2]`
+    /// `points`: `[B, P, 3]` (the cameras' source frame, metres) → pixels `[B, N, P, 2]`
     pub fn project(&self, points: Tensor<3>) -> Tensor<4> {
         self.pixels(self.to_camera(points))
     }
@@ -64,8 +64,9 @@ impl Cameras {
 pub struct Batch {
     /// `[B, N, 3, H, W]`, normalised images.
     pub images: Tensor<5>,
-    /// `[B, V_left + V_right, 3]`, ground-truth vertices in the cameras' world frame (metres).
+    /// `[B, V_left + V_right, 3]`, ground-truth vertices in the cameras' source frame (for dataset batches the rig frame; metres).
     pub vertices: Tensor<3>,
+    /// Every view's camera, from the frame of `vertices` (for dataset batches, the rig frame).
     pub cameras: Cameras,
 }
 
@@ -118,6 +119,7 @@ pub struct ScoredMesh {
 }
 
 impl ScoredMesh {
+    /// The vertex range and edges of the `scored` hands of `templates`, on `device`.
     pub fn new(templates: &TemplateSet, scored: Hands, device: &Device) -> Self {
         let offsets: Vec<usize> = templates.hands.iter().scan(0, |next, h| Some(std::mem::replace(next, *next + h.vertex_count()))).collect();
         let edges = scored
@@ -155,6 +157,8 @@ pub struct RegionAnchors {
 }
 
 impl RegionAnchors {
+    /// The anchors of `templates`' K clusters per hand, for 2K regions (`per_hand`) or K
+    /// shared by the hands.
     pub fn new(templates: &TemplateSet, per_hand: bool, device: &Device) -> Self {
         let k = templates.config.clusters;
         let total: usize = templates.hands.iter().map(|h| h.vertex_count()).sum();
@@ -234,10 +238,17 @@ pub fn edge_loss(vertices: Tensor<3>, scored: &ScoredMesh) -> Tensor<1> {
 /// The loss terms of one batch; `total` is the weighted sum to minimise.
 #[derive(Clone, Debug)]
 pub struct Losses {
+    /// The terms below weighted by [`LossWeights`] and summed, `[1]`.
     pub total: Tensor<1>,
+    /// Mean absolute error per coordinate of the scored hands' vertices (metres), `[1]`.
     pub vertices: Tensor<1>,
+    /// Mean absolute reprojection error of those vertices over every view and both image
+    /// axes, in focal lengths (pixels / f), `[1]`.
     pub reprojection: Tensor<1>,
+    /// The edge-length regulariser ([`edge_loss`], m²), `[1]`.
     pub edge: Tensor<1>,
+    /// The attention term ([`attention_loss`]), unweighted; zero where it is not weighted or
+    /// the network has no masks, `[1]`.
     pub attention: Tensor<1>,
 }
 

@@ -69,6 +69,7 @@ pub struct MeshMetrics {
     /// Absent when the left hand is not scored.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub mpve_left_mm: Option<f64>,
+    /// Mean per-vertex error of the right hand.
     pub mpve_right_mm: f64,
     /// MPVE after aligning each hand by a similarity transform.
     pub pa_mpvpe_mm: f64,
@@ -88,9 +89,12 @@ pub struct EvalReport {
     /// The hands every metric is over: both, or the right hand alone (the parametric
     /// baseline).
     pub hands: Hands,
+    /// Samples evaluated.
     pub samples: usize,
+    /// The network's errors (at the report's top level in the JSON).
     #[serde(flatten)]
     pub network: MeshMetrics,
+    /// The errors of predicting the training split's mean mesh for every sample.
     pub mean_mesh: MeshMetrics,
     /// The same after refinement, with the plausibility metrics before and after
     /// (`eval --refine`).
@@ -101,16 +105,20 @@ pub struct EvalReport {
 /// Evaluation of refined predictions.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RefinedReport {
+    /// Errors of the refined predictions, the skipped samples left out (at this object's top
+    /// level in the JSON).
     #[serde(flatten)]
     pub metrics: MeshMetrics,
     /// Of the predictions as the network made them.
     pub before: PlausibilityReport,
+    /// Of the refined predictions.
     pub after: PlausibilityReport,
     /// Samples left with no penetrating vertex.
     pub resolved: usize,
     /// Samples not refined because a predicted hand was far larger than a hand
     /// ([`crate::evaluate::refine_prediction`]); the refined metrics leave them out.
     pub skipped: usize,
+    /// Wall time of refinement over every evaluated sample, skipped ones included (seconds).
     pub seconds_per_sample: f64,
 }
 

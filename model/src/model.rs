@@ -18,10 +18,14 @@ use crate::ModelError;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct GraphormerConfig {
+    /// The image backbone (the paper's ResNet-50).
     pub backbone: ResNetDepth,
     /// What the templates are precomputed with (clusters K, subsampling, levels, filter).
     pub template: TemplateConfig,
+    /// The soft-attention fusion of the views' feature maps into region features.
     pub fusion: FusionConfig,
+    /// The transformer from the V' tokens (region feature and template position) to the
+    /// coarse offsets.
     pub encoder: EncoderConfig,
     /// One decoder for both hands instead of one per hand (needs identical hand topologies).
     pub shared_decoder: bool,
@@ -58,8 +62,11 @@ impl GraphormerConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "architecture", rename_all = "snake_case")]
 pub enum ModelConfig {
+    /// The paper's network ([`SpectralGraphormer`]).
     SpectralGraphormer(GraphormerConfig),
+    /// The multi-view METRO baseline ([`Metro`]).
     Metro(MetroConfig),
+    /// The PCA baseline ([`Parametric`]), right hand only.
     Parametric(ParametricConfig),
 }
 
@@ -73,6 +80,7 @@ impl Default for ModelConfig {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Hands {
+    /// Both hands, left then right.
     #[default]
     Both,
     /// The right hand alone (the paper's parametric baseline, "trained and tested on right
@@ -227,8 +235,11 @@ pub(crate) fn base_mesh(mean: &MeanMesh, templates: &TemplateSet, device: &Devic
 /// The Spectral Graphormer.
 #[derive(Module, Debug)]
 pub struct SpectralGraphormer {
+    /// The ResNet trunk, shared by the views.
     pub backbone: ResNet,
+    /// The views' feature maps → region features and their attention masks.
     pub fusion: SoftAttentionFusion,
+    /// The tokens → coarse offsets `[B, V', 3]`, its last block starting at zero.
     pub encoder: Encoder,
     /// One per hand, or a single shared one.
     pub decoders: Vec<SpectralDecoder>,
@@ -277,7 +288,7 @@ impl SpectralGraphormer {
     /// lost; [`SpectralGraphormer::forward`] computes through it.
     pub fn stages(&self, images: Tensor<5>) -> Stages {
         let views = images.dims()[1];
-        let backbone = self.backbone.forward(fold_views(images)); // [B·N, 2048, h, w]
+        let backbone = self.backbone.forward(fold_views(images)); // [B·N, C_backbone, h, w]
         let (regions, masks) = self.fusion.forward(backbone.clone(), views); // [B, K, C]
         let blocks = self.encoder.forward_blocks(self.tokens.tokens(regions.clone())); // last [B, V', 3]
         Stages { backbone, regions, masks, blocks }
@@ -312,9 +323,10 @@ impl SpectralGraphormer {
 pub struct Stages {
     /// Volumetric features `[B·N, C_backbone, h, w]`.
     pub backbone: Tensor<4>,
-    /// Region features `[B, K, C]` (the last two channels the image position, where on).
+    /// Region features `[B, R, C]` (R = K, or 2K with regions per hand; the last two channels
+    /// the image position, where on).
     pub regions: Tensor<3>,
-    /// Attention masks `[B, N, K, H', W']`.
+    /// Attention masks `[B, N, R, H', W']`.
     pub masks: Tensor<5>,
     /// Each encoder block's output `[B, V', width]`; the last is the coarse offsets
     /// ([`SpectralGraphormer::decode`] takes them to both hands' meshes).
@@ -342,14 +354,17 @@ pub struct Prediction {
 /// Any of the three networks behind one type, for training and evaluation.
 #[derive(Module, Debug)]
 pub enum HandNet {
+    /// The paper's network.
     SpectralGraphormer(SpectralGraphormer),
+    /// The multi-view METRO baseline.
     Metro(Metro),
+    /// The parametric (PCA) baseline.
     Parametric(Parametric),
 }
 
 impl HandNet {
     /// Builds the network `config` names on the run's label models: the mean mesh the
-    /// output starts from, and for the parametric baseline its PCA ([`PcaModel::fit`]).
+    /// output starts from, and for the parametric baseline its PCA ([`crate::baselines::PcaModel::fit`]).
     pub fn new(config: &ModelConfig, templates: &TemplateSet, labels: &LabelModels, device: &Device) -> Result<Self, ModelError> {
         Ok(match config {
             ModelConfig::SpectralGraphormer(c) => HandNet::SpectralGraphormer(SpectralGraphormer::new(c, templates, &labels.mean_mesh, device)?),

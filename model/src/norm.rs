@@ -14,7 +14,7 @@ pub enum NormKind {
     /// are trained with).
     #[default]
     Batch,
-    /// Per-sample statistics over groups of up to 32 channels: training and inference compute
+    /// Per-sample statistics over up to 32 groups of channels: training and inference compute
     /// the same thing whatever the batch. From scratch only (no pretrained weights).
     Group,
 }
@@ -25,11 +25,15 @@ const GROUPS: usize = 32;
 /// A normalisation layer over `[B, C, H, W]`.
 #[derive(Module, Debug)]
 pub enum Norm {
+    /// [`NormKind::Batch`].
     Batch(BatchNorm),
+    /// [`NormKind::Group`].
     Group(GroupNorm),
 }
 
 impl Norm {
+    /// A layer of `kind` over `channels` channels; GroupNorm takes the largest group count up
+    /// to 32 that divides `channels`.
     pub fn new(kind: NormKind, channels: usize, device: &Device) -> Self {
         match kind {
             NormKind::Batch => Norm::Batch(BatchNormConfig::new(channels).init(device)),
@@ -40,6 +44,8 @@ impl Norm {
         }
     }
 
+    /// # Shapes
+    /// `[B, C, H, W]` → `[B, C, H, W]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         match self {
             Norm::Batch(norm) => norm.forward(x),

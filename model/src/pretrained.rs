@@ -20,6 +20,7 @@ use crate::backbone::{ResNet, ResNetDepth};
 /// which is what torch's `check_hash` verifies.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct TorchvisionWeights {
+    /// The file's name under [`TORCHVISION_BASE_URL`], e.g. `resnet50-0676ba61.pth`.
     pub file_name: &'static str,
 }
 
@@ -27,6 +28,7 @@ pub struct TorchvisionWeights {
 pub const TORCHVISION_BASE_URL: &str = "https://download.pytorch.org/models/";
 
 impl TorchvisionWeights {
+    /// The weights of the ResNet of `depth`.
     pub fn of(depth: ResNetDepth) -> Self {
         let file_name = match depth {
             ResNetDepth::ResNet18 => "resnet18-f37072fd.pth",
@@ -56,12 +58,32 @@ impl TorchvisionWeights {
 /// Why a weight file cannot be loaded into the backbone.
 #[derive(Debug, thiserror::Error)]
 pub enum PretrainedError {
+    /// A file whose extension is not `.pth`, `.pt` or `.safetensors`.
     #[error("{path}: expected a torchvision checkpoint ending in .pth, .pt or .safetensors")]
-    Format { path: PathBuf },
+    Format {
+        /// The file.
+        path: PathBuf,
+    },
+    /// A file that does not open or decode as a checkpoint of its format.
     #[error("{path}: cannot read the weights")]
-    Read { path: PathBuf, source: crate::Cause },
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        source: crate::Cause,
+    },
+    /// A checkpoint whose keys or shapes do not match the backbone (another depth, or
+    /// another network).
     #[error("{path}: does not match the backbone ({count} problems): {}", .problems.join("; "))]
-    Mismatch { path: PathBuf, count: usize, problems: Vec<String> },
+    Mismatch {
+        /// The file.
+        path: PathBuf,
+        /// Problems found in all.
+        count: usize,
+        /// The first eight of them: backbone parameters the file lacks, file keys with no place
+        /// in the backbone, shape mismatches.
+        problems: Vec<String>,
+    },
 }
 
 /// Renames from torchvision's keys to the backbone's, in order: the shortcut's layers, then

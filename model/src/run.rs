@@ -23,28 +23,73 @@ use crate::ModelError;
 /// Errors of a whole run; each says which run or dataset, the cause is its `source()`.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
+    /// Building, saving or loading the network.
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// Reading the dataset's shards.
     #[error(transparent)]
     Data(#[from] DataError),
+    /// Loading ImageNet weights into the backbone.
     #[error(transparent)]
     Pretrained(#[from] PretrainedError),
+    /// The dataset's manifest or template meshes do not read.
     #[error("reading the dataset {}", data.display())]
-    Dataset { data: PathBuf, source: dataset_spec::Error },
+    Dataset {
+        /// The dataset directory.
+        data: PathBuf,
+        /// What failed.
+        source: dataset_spec::Error,
+    },
+    /// A run directory with a checkpoint that cannot be resumed.
     #[error("resuming the run {}", run.display())]
-    Resume { run: PathBuf, source: ModelError },
+    Resume {
+        /// The run directory.
+        run: PathBuf,
+        /// What failed.
+        source: ModelError,
+    },
+    /// A run directory that cannot be loaded for evaluation or inference.
     #[error("loading the run {}", run.display())]
-    Load { run: PathBuf, source: ModelError },
+    Load {
+        /// The run directory.
+        run: PathBuf,
+        /// What failed.
+        source: ModelError,
+    },
+    /// A configuration file given to resume a run that was started with another one.
     #[error("{}: differs from the configuration the run {} was started with (its config.json)", file.display(), run.display())]
-    ConfigDiffers { file: PathBuf, run: PathBuf },
+    ConfigDiffers {
+        /// The configuration file given.
+        file: PathBuf,
+        /// The run directory.
+        run: PathBuf,
+    },
+    /// A dataset labelled with other template meshes than the run's network was built on.
     #[error("{}: its template meshes differ from the ones the run {} was trained on", data.display(), run.display())]
-    Templates { data: PathBuf, run: PathBuf },
+    Templates {
+        /// The dataset directory.
+        data: PathBuf,
+        /// The run directory.
+        run: PathBuf,
+    },
+    /// The label models of a new run (mean mesh, joint regressor, PCA) cannot be fitted.
     #[error("fitting the mean mesh, the joint regressor and (parametric) the PCA on the training labels (fewer PCA components need fewer samples)")]
     LabelModels(#[source] LabelModelError),
+    /// A dataset or split whose epoch yields no batch.
     #[error("{} has no samples to train on", data.display())]
-    NoSamples { data: PathBuf },
+    NoSamples {
+        /// The dataset directory.
+        data: PathBuf,
+    },
+    /// An input image of `infer` that does not decode.
     #[error("reading the image {}", path.display())]
-    Image { path: PathBuf, source: image::ImageError },
+    Image {
+        /// The image file.
+        path: PathBuf,
+        /// What failed.
+        source: image::ImageError,
+    },
+    /// Refining a prediction failed.
     #[error("refining the predicted meshes")]
     Refine(#[source] ModelError),
 }
@@ -89,8 +134,9 @@ pub struct LoaderOptions {
 /// A training run: where its data and directory are and how long it trains.
 #[derive(Clone, Debug)]
 pub struct TrainOptions {
-    /// The dataset, and optionally one of its splits (`splits/NAME.json`).
+    /// The dataset directory.
     pub data: PathBuf,
+    /// One of its splits (`splits/NAME.json`); `None` trains on every shard.
     pub split: Option<String>,
     /// The run directory; one holding a checkpoint is resumed with its saved configuration.
     pub out: PathBuf,
@@ -108,6 +154,7 @@ pub struct TrainOptions {
     pub joint_samples: usize,
     /// torchvision ImageNet weights for the backbone of a new run (a verified file).
     pub pretrained: Option<PathBuf>,
+    /// How the shards are read.
     pub loader: LoaderOptions,
 }
 
@@ -115,9 +162,17 @@ pub struct TrainOptions {
 #[derive(Debug)]
 pub enum TrainEvent<'a> {
     /// Training starts (or resumes) at this step.
-    Start { step: u64 },
+    Start {
+        /// Steps already taken (0 for a new run).
+        step: u64,
+    },
     /// Pretrained backbone tensors loaded into a new run.
-    Pretrained { tensors: usize, path: &'a Path },
+    Pretrained {
+        /// Tensors loaded.
+        tensors: usize,
+        /// The weights file.
+        path: &'a Path,
+    },
     /// A step was taken.
     Step(&'a StepMetrics),
 }
@@ -191,8 +246,11 @@ pub fn train(options: &TrainOptions, device: &Device, mut on_event: impl FnMut(T
 /// An evaluation: a run directory on a dataset or one of its splits.
 #[derive(Clone, Debug)]
 pub struct EvalOptions {
+    /// The dataset directory.
     pub data: PathBuf,
+    /// One of its splits (`splits/NAME.json`); `None` evaluates every shard.
     pub split: Option<String>,
+    /// The run directory.
     pub run: PathBuf,
     /// Evaluates only the first this many samples.
     pub limit: Option<usize>,
@@ -251,6 +309,7 @@ pub enum Refinement {
 pub struct Inference {
     /// The hands as meshes on the templates' faces, left then right.
     pub meshes: [TriMesh; 2],
+    /// Whether the meshes were refined, and how that went.
     pub refinement: Refinement,
 }
 

@@ -19,17 +19,26 @@ use crate::ModelError;
 pub struct RunFiles;
 
 impl RunFiles {
+    /// The [`TrainConfig`], written before the first step.
     pub const CONFIG: &'static str = "config.json";
+    /// The network's weights (burn's record format).
     pub const MODEL: &'static str = "model.bpk";
+    /// Adam's moments, so that a resumed run continues the same optimisation.
     pub const OPTIMIZER: &'static str = "optimizer.bpk";
+    /// The step of the checkpoint and the run format; written last, so its presence means a
+    /// complete checkpoint.
     pub const STATE: &'static str = "state.json";
+    /// The parametric baseline's PCA shape space.
     pub const PCA: &'static str = "pca.json";
     /// The training split's mean mesh, rig frame: the network's base and eval's reference.
     pub const MEAN_MESH: &'static str = "mean_mesh.json";
+    /// One [`StepMetrics`] per line.
     pub const METRICS: &'static str = "metrics.jsonl";
     /// The template precomputation the network was built on (so a run infers on its own).
     pub const TEMPLATES: &'static str = "templates.bin";
+    /// The keypoint regressor behind MPJPE.
     pub const JOINTS: &'static str = "joint_regressor.json";
+    /// The loss terms against the step, redrawn at every checkpoint.
     pub const LOSS_CURVE: &'static str = "loss.png";
 }
 
@@ -99,13 +108,19 @@ pub(crate) fn load_weights(model: HandNet, dir: &Path) -> Result<HandNet, ModelE
 /// A run directory loaded for evaluation and inference: the trained network in inference
 /// mode with what it was trained with.
 pub struct TrainedRun {
+    /// What the run was trained with.
     pub config: TrainConfig,
+    /// The network, in inference mode.
     pub model: HandNet,
+    /// The template precomputation the network was built on.
     pub templates: TemplateSet,
+    /// The training split's mean mesh, joint regressor and (parametric) PCA.
     pub labels: LabelModels,
 }
 
 impl TrainedRun {
+    /// Loads a run directory written by [`crate::train::Trainer::save`], refusing another
+    /// run format.
     pub fn load(dir: &Path, device: &Device) -> Result<Self, ModelError> {
         check_format(dir)?;
         let config: TrainConfig = read_json(&dir.join(RunFiles::CONFIG))?;
@@ -155,6 +170,7 @@ impl MetricsLog {
         Ok(Self { file, path })
     }
 
+    /// Writes `record` as one line.
     pub fn append<T: Serialize>(&mut self, record: &T) -> Result<(), ModelError> {
         let line = serde_json::to_string(record).expect("serialisable");
         writeln!(self.file, "{line}").map_err(io_err(&self.path))

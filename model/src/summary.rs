@@ -41,15 +41,20 @@ pub fn parameter_count<M: Module>(module: &M) -> usize {
 /// Parameters of one part of a network.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Part {
+    /// What the part is (`backbone`, `decoder left`, …).
     pub name: String,
+    /// Its learnable parameters ([`parameter_count`]).
     pub params: usize,
 }
 
 /// Parameter counts of a built network.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Summary {
+    /// The network, as the `architecture` tag of [`ModelConfig`] names it.
     pub architecture: &'static str,
+    /// Parameters part by part.
     pub parts: Vec<Part>,
+    /// The sum over the parts.
     pub total: usize,
     /// The paper's total (Table "main_syn"), in parameters.
     pub paper_total: usize,

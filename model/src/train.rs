@@ -22,11 +22,13 @@ use crate::ModelError;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
+    /// The network and its settings.
     pub model: ModelConfig,
     /// Adam's peak learning rate (the paper's 1e-4 on synthetic data).
     pub learning_rate: f64,
     /// How the rate changes over the steps.
     pub schedule: Schedule,
+    /// Weights of the loss terms.
     pub loss: LossWeights,
     /// Samples per batch, for the data loader.
     pub batch_size: usize,
@@ -60,6 +62,7 @@ pub struct Schedule {
     /// Step at which a cosine decay reaches `final_fraction` of the peak, and stays; 0 keeps
     /// the rate constant after the warm-up.
     pub decay_steps: u64,
+    /// The rate at `decay_steps` and after, as a fraction of the peak (0 to 1).
     pub final_fraction: f64,
 }
 
@@ -148,10 +151,15 @@ impl TrainConfig {
 /// Loss values of one step, and how long it took.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StepMetrics {
+    /// Steps taken, this one included (its 1-based number).
     pub step: u64,
+    /// The weighted total ([`crate::loss::Losses::total`]) before the update.
     pub loss: f32,
+    /// The vertex term, unweighted (metres).
     pub vertices: f32,
+    /// The reprojection term, unweighted (focal lengths).
     pub reprojection: f32,
+    /// The edge-length term, unweighted (m²).
     pub edge: f32,
     /// The attention term, unweighted (0 where it is not weighted).
     #[serde(default)]
@@ -167,15 +175,20 @@ pub struct StepMetrics {
 
 /// A model with its optimiser, on an autodiff device.
 pub struct Trainer {
+    /// The network being trained, on the autodiff device.
     pub model: HandNet,
     optimizer: ModuleOptimizer,
     scored: ScoredMesh,
     /// Where the attention masks should look, for networks that have them.
     anchors: Option<RegionAnchors>,
+    /// The run's settings.
     pub config: TrainConfig,
+    /// The template precomputation the network is built on.
     pub templates: TemplateSet,
+    /// The label models fitted on the training split.
     pub labels: LabelModels,
     device: Device,
+    /// Optimisation steps taken (restored on resume).
     pub step: u64,
     /// The run directory this trainer was resumed from or last saved to, and the step saved
     /// there: the directory already holds the run's constant files.

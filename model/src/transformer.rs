@@ -23,7 +23,9 @@ pub struct BlockConfig {
     pub out: usize,
     /// Hidden width of its attention layers (must be a multiple of `heads`).
     pub hidden: usize,
+    /// Attention heads of its layers.
     pub heads: usize,
+    /// Post-LN BERT layers in the block.
     pub layers: usize,
 }
 
@@ -31,6 +33,7 @@ pub struct BlockConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EncoderConfig {
+    /// The blocks in order; the last one's `out` is the encoder's output width.
     pub blocks: Vec<BlockConfig>,
     /// Dropout of embeddings, attention and feed-forward (BERT's 0.1).
     pub dropout: f64,
@@ -48,7 +51,8 @@ impl EncoderConfig {
 
 impl Default for EncoderConfig {
     /// The literal reading of the paper's table: 259 → 130 → 65 → 3 with hidden widths equal to
-    /// each block's input width and 4 layers per block. The paper's "3 heads" divides none of
+    /// each block's input width and 4 layers per block (the tokens come in 261 wide where the
+    /// fusion adds its two image-position channels; the first embedding maps them to 259). The paper's "3 heads" divides none of
     /// 259, 130, 65, so each block takes the smallest head count ≥ 3 that divides its width.
     fn default() -> Self {
         Self::with_widths(&[259, 130, 65], &[7, 5, 5], &[130, 65, 3], 4)
@@ -85,8 +89,11 @@ impl EncoderBlock {
 #[derive(Debug, thiserror::Error)]
 #[error("encoder block {block}: hidden width {hidden} is not a multiple of its {heads} heads")]
 pub struct HeadsError {
+    /// Index of the block in [`EncoderConfig::blocks`].
     pub block: usize,
+    /// Its hidden width.
     pub hidden: usize,
+    /// Its head count (0 is refused too).
     pub heads: usize,
 }
 

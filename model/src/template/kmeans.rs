@@ -10,9 +10,13 @@ use rand_chacha::ChaCha8Rng;
 /// k-means settings.
 #[derive(Clone, Copy, Debug)]
 pub struct KMeans {
+    /// k; labels are in `0..clusters`.
     pub clusters: usize,
+    /// Seed of the k-means++ centre draws (one generator runs through all restarts).
     pub seed: u64,
+    /// Seeded runs; the lowest inertia wins (0 runs once).
     pub restarts: usize,
+    /// Lloyd iterations of a run at most; it stops earlier once no label changes.
     pub max_iterations: usize,
 }
 

@@ -32,20 +32,67 @@ pub use kmeans::KMeans;
 /// Errors of the template precomputation.
 #[derive(Debug, thiserror::Error)]
 pub enum TemplateError {
+    /// A template triangle that names a vertex past the mesh's vertices.
     #[error("triangle {triangle} names a vertex outside the mesh's {vertices} vertices")]
-    BadTriangle { triangle: usize, vertices: usize },
+    BadTriangle {
+        /// Index of the triangle.
+        triangle: usize,
+        /// Vertices of the mesh.
+        vertices: usize,
+    },
+    /// A decoder level asked to be empty or larger than the graph it coarsens.
     #[error("cannot coarsen a graph of {from} vertices to {size}: expected 0 < size ≤ {from}")]
-    BadLevelSize { size: usize, from: usize },
+    BadLevelSize {
+        /// The level size asked for.
+        size: usize,
+        /// Vertices of the graph it is coarsened from.
+        from: usize,
+    },
+    /// Matching ran out of edges before the level size: the graph has more connected pieces
+    /// than the level has vertices.
     #[error("graph of {size} vertices has no edges left to merge on the way to {target} vertices")]
-    CannotCoarsen { size: usize, target: usize },
+    CannotCoarsen {
+        /// Vertices the graph was left with.
+        size: usize,
+        /// The level size asked for.
+        target: usize,
+    },
+    /// The dense eigensolver failed on a graph Laplacian.
     #[error("eigen-decomposition of a {size}×{size} Laplacian failed: {reason}")]
-    Eigen { size: usize, reason: String },
+    Eigen {
+        /// Vertices of the graph.
+        size: usize,
+        /// The solver's error.
+        reason: String,
+    },
+    /// A [`TemplateConfig`] value the precomputation cannot use.
     #[error("template config field `{field}` = {value}: expected {expected}")]
-    BadConfig { field: &'static str, value: String, expected: String },
+    BadConfig {
+        /// The field (`filter.order` for a nested one).
+        field: &'static str,
+        /// The value given.
+        value: String,
+        /// What the field accepts.
+        expected: String,
+    },
+    /// Reading a template file (a cache entry, or a run's `templates.bin`).
     #[error("template cache {path}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        source: std::io::Error,
+    },
+    /// A template set postcard cannot encode, or a file it cannot decode (e.g. of another
+    /// layout).
     #[error("template cache {path} cannot be encoded or decoded")]
-    Codec { path: PathBuf, source: postcard::Error },
+    Codec {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        source: postcard::Error,
+    },
+    /// Writing a template file atomically.
     #[error(transparent)]
     Write(dataset_spec::Error),
 }
@@ -57,12 +104,21 @@ pub enum SpectralFilter {
     /// Learnable Chebyshev polynomial of the rescaled Laplacian L̃ = 2L/λ_max − I with `order`
     /// terms T_0 … T_{order−1} (Defferrard et al.'s K; the paper's "third order" is 3), so each
     /// filter has `order · F · F + F` parameters.
-    Chebyshev { order: usize },
+    Chebyshev {
+        /// Polynomial terms (at least 1).
+        order: usize,
+    },
     /// Fixed g(λ) = exp(−λ² / 2σ²).
-    Gaussian { sigma: f64 },
+    Gaussian {
+        /// σ, in the Laplacian's eigenvalue units (> 0).
+        sigma: f64,
+    },
     /// Fixed g(λ) = max(λ, tolerance)^(−1/2); the tolerance keeps the zero (and round-off
     /// negative) eigenvalues finite instead of NaN.
-    Laplacian { tolerance: f64 },
+    Laplacian {
+        /// The smallest eigenvalue the response is taken at (> 0).
+        tolerance: f64,
+    },
     /// No filtering: FC upsampling only (the "without graph decoder" ablation).
     None,
 }
@@ -120,9 +176,15 @@ impl Default for TemplateConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum FilterOperator {
     /// The Chebyshev filter is learnable; the level keeps λ_max to build L̃ from its graph.
-    Chebyshev { lambda_max: f64 },
+    Chebyshev {
+        /// The largest eigenvalue of the level graph's Laplacian.
+        lambda_max: f64,
+    },
     /// A fixed filter U g(Λ) Uᵀ as a dense row-major `size × size` matrix.
-    Dense { matrix: Vec<f32> },
+    Dense {
+        /// `[size, size]`, row-major.
+        matrix: Vec<f32>,
+    },
     /// No filtering.
     Identity,
 }
@@ -134,6 +196,7 @@ pub struct Level {
     pub graph: Graph,
     /// For every vertex of the full template, its vertex in this level.
     pub assignment: Vec<u32>,
+    /// What the decoder filters this level with (from [`TemplateConfig::filter`]).
     pub operator: FilterOperator,
 }
 
@@ -246,10 +309,12 @@ pub fn interpolation_weights(from: &[[f32; 3]], to: &[[f32; 3]]) -> Vec<Vec<(u32
 /// The precomputation for both hands (index 0 = left, 1 = right).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TemplateSet {
+    /// What the set was computed with (JSON text inside the binary form).
     #[serde(with = "config_as_json")]
     pub config: TemplateConfig,
     /// SHA-256 (hex) of the meshes and the config; names the cache file.
     pub key: String,
+    /// The left hand's precomputation, then the right hand's.
     pub hands: [HandTemplate; 2],
 }
 
