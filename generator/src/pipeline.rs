@@ -15,6 +15,7 @@ use anyhow::{Context, Result};
 use dataset_spec::{DepthMap, Member, RgbFormat, Sample, SampleKey, ShardWriter};
 use indicatif::ProgressBar;
 use rand::RngCore;
+use rayon::prelude::*;
 
 use crate::dataset::DatasetPlan;
 use crate::labels::{FrameLabels, LabelGenerator};
@@ -187,18 +188,25 @@ pub fn write_shards(
     pixels: Option<&PixelStage>,
     progress: &ProgressBar,
 ) -> Result<Option<PoolSummary>> {
-    let mut sink = ShardSink { out, plan, members, open: None };
-    let frames = sequences.iter().flat_map(|&s| {
+    let frames_of = |s: u32| {
         let n = plan.frames_in(s).expect("planned sequences have frames") as usize;
         generator.sequence_frames(s).take(n)
-    });
+    };
     let Some(pixels) = pixels else {
-        for labels in frames {
-            sink.write(&label_sample(&labels?)?)?;
-            progress.inc(1);
-        }
+        // Labels alone: a sequence is a shard and a pure function of the seed, so sequences
+        // are made on all cores at once, each into its own shard.
+        sequences.par_iter().try_for_each(|&s| -> Result<()> {
+            let mut sink = ShardSink { out, plan, members, open: None };
+            for labels in frames_of(s) {
+                sink.write(&label_sample(&labels?)?)?;
+                progress.inc(1);
+            }
+            Ok(())
+        })?;
         return Ok(None);
     };
+    let mut sink = ShardSink { out, plan, members, open: None };
+    let frames = sequences.iter().flat_map(|&s| frames_of(s));
 
     // Pool thread only: the frame source and the event handler share these.
     struct InFlight {
