@@ -306,7 +306,9 @@ pub fn bake(source: &MakeHumanSource) -> Result<Baked, AssetError> {
 
     let mesh = TriMesh::new(positions.iter().map(|p| p.map(|x| x as f32).into()).collect(), dec.triangles.clone());
     let keypoints = keypoints(&mesh, &skin, &skeleton)?;
-    let right = HandAsset { side: HandSide::Right, mesh, corner_uvs, skin, skeleton, keypoints, shape_targets, attribution: attribution(source) };
+    let joints = super::joint_map::detect(&skeleton, HandSide::Right).map_err(|_| bad("the baked skeleton does not follow MakeHuman's names"))?;
+    let right =
+        HandAsset { side: HandSide::Right, mesh, corner_uvs, skin, skeleton, keypoints, joints, shape_targets, attribution: attribution(source) };
     let left = mirror(&right);
 
     let final_tris: Vec<[u32; 3]> = right.mesh.triangles.clone();
@@ -494,21 +496,26 @@ pub(crate) fn keypoints(mesh: &TriMesh, skin: &[SkinInfluences], skeleton: &Skel
         let name = super::keypoint_bone(k);
         let b = skeleton.index_of(name).ok_or_else(|| bad(format!("skeleton has no bone {name}")))?;
         *slot = if super::is_fingertip(k) {
-            let bone = &skeleton.bones[b];
-            let dir = (bone.tail - bone.head).normalize();
-            let tip = (0..mesh.positions.len())
-                .filter(|&v| skin[v].bones[0] as usize == b)
-                .max_by(|&x, &y| {
-                    let along = |v: usize| (mesh.vertex(v as u32) - bone.head).dot(&dir);
-                    along(x).total_cmp(&along(y)).then(y.cmp(&x))
-                })
-                .ok_or_else(|| bad(format!("no vertex is moved mostly by {name}")))?;
-            Keypoint::Vertex(tip as u32)
+            Keypoint::Vertex(tip_vertex(mesh, skin, skeleton, b).ok_or_else(|| bad(format!("no vertex is moved mostly by {name}")))?)
         } else {
             Keypoint::BoneHead(b)
         };
     }
     Ok(out)
+}
+
+/// The fingertip vertex of a finger whose last bone is `b`: of the vertices `b` moves
+/// most, the one farthest along the bone (lowest index on a tie).
+pub(crate) fn tip_vertex(mesh: &TriMesh, skin: &[SkinInfluences], skeleton: &Skeleton, b: usize) -> Option<u32> {
+    let bone = &skeleton.bones[b];
+    let dir = (bone.tail - bone.head).normalize();
+    (0..mesh.positions.len())
+        .filter(|&v| skin[v].bones[0] as usize == b)
+        .max_by(|&x, &y| {
+            let along = |v: usize| (mesh.vertex(v as u32) - bone.head).dot(&dir);
+            along(x).total_cmp(&along(y)).then(y.cmp(&x))
+        })
+        .map(|v| v as u32)
 }
 
 /// The left hand as the mirror image of the right in the plane x = 0.
@@ -540,6 +547,7 @@ pub fn mirror(right: &HandAsset) -> HandAsset {
                 .collect(),
         },
         keypoints: right.keypoints,
+        joints: right.joints.clone(),
         shape_targets: right
             .shape_targets
             .iter()

@@ -15,7 +15,7 @@ use handmesh::weld_by_position;
 use nalgebra::{Isometry3, Matrix4, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::{AssetError, Bone, HandAsset, HandSide, Keypoint, ShapeTarget, Skeleton};
+use super::{AssetError, Bone, HandAsset, HandSide, JointMap, Keypoint, ShapeTarget, Skeleton};
 
 /// Welding tolerance on load: seam copies are bit-identical, distinct vertices are far apart.
 const WELD_TOLERANCE: f32 = 1e-7;
@@ -292,18 +292,30 @@ pub fn write_glb(asset: &HandAsset) -> Result<Vec<u8>, AssetError> {
 ///
 /// `side` overrides what the file says; without either, the file name must say `left` or `right`.
 pub fn read_glb(bytes: &[u8], path: &Path, side: Option<HandSide>) -> Result<HandAsset, AssetError> {
+    read_glb_with(bytes, path, side, None)
+}
+
+/// Like [`read_glb`], with the bones' roles from `joint_map` when one is given.
+pub fn read_glb_with(bytes: &[u8], path: &Path, side: Option<HandSide>, joint_map: Option<&JointMap>) -> Result<HandAsset, AssetError> {
     let (doc, buffers, _) =
         gltf::import_slice(bytes).map_err(|e| AssetError::cause(format!("{}: not a readable glTF 2.0 file", path.display()), e))?;
-    read_document(&doc, &buffers, path, side)
+    read_document(&doc, &buffers, path, side, joint_map)
 }
 
-/// Reads a skinned hand from a `.glb` or `.gltf` file, resolving external buffers beside it.
-pub fn read_file(path: &Path) -> Result<HandAsset, AssetError> {
+/// Reads a skinned hand from a `.glb` or `.gltf` file, resolving external buffers beside it;
+/// bone roles from `joint_map` when one is given, else from the joint names.
+pub fn read_file(path: &Path, joint_map: Option<&JointMap>) -> Result<HandAsset, AssetError> {
     let (doc, buffers, _) = gltf::import(path).map_err(|e| AssetError::cause(format!("{}: not a readable glTF 2.0 file", path.display()), e))?;
-    read_document(&doc, &buffers, path, None)
+    read_document(&doc, &buffers, path, None, joint_map)
 }
 
-fn read_document(doc: &gltf::Document, buffers: &[gltf::buffer::Data], path: &Path, side: Option<HandSide>) -> Result<HandAsset, AssetError> {
+fn read_document(
+    doc: &gltf::Document,
+    buffers: &[gltf::buffer::Data],
+    path: &Path,
+    side: Option<HandSide>,
+    joint_map: Option<&JointMap>,
+) -> Result<HandAsset, AssetError> {
     let invalid = |problem: String| AssetError::Invalid { path: path.to_path_buf(), problem };
     let node = doc.nodes().find(|n| n.mesh().is_some() && n.skin().is_some()).ok_or_else(|| {
         invalid(if doc.meshes().len() == 0 {
@@ -420,6 +432,7 @@ fn read_document(doc: &gltf::Document, buffers: &[gltf::buffer::Data], path: &Pa
         synth.and_then(|s| s.keypoints.clone()),
         shape_targets,
         doc.as_json().asset.copyright.clone().unwrap_or_default(),
+        joint_map,
     )
 }
 

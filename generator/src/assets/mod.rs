@@ -5,10 +5,13 @@
 //! [`Skeleton`] of forearm, wrist, metacarpal and finger bones with rest
 //! frames, the 21 keypoints, and shape targets. The defaults are baked from
 //! the CC0 MakeHuman base mesh ([`bake`]), stored as glTF 2.0 binaries
-//! ([`gltf_io`]) and posed by linear blend skinning ([`skinning`]).
+//! ([`gltf_io`]) and posed by linear blend skinning ([`skinning`]). Which bone of
+//! a file is which keypoint comes from its joint names: MakeHuman's, or another
+//! rig's that [`joint_map`] recognises or a joint map file spells out.
 
 pub mod bake;
 pub mod gltf_io;
+pub mod joint_map;
 pub mod makehuman;
 pub mod obj_io;
 pub mod skinning;
@@ -21,6 +24,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+pub use joint_map::{JointMap, JointMapping, JointNames};
 pub use validate::validate;
 
 /// Which hand; index 0 is the left hand and 1 the right, everywhere.
@@ -194,6 +198,8 @@ pub struct HandAsset {
     pub skin: Vec<SkinInfluences>,
     pub skeleton: Skeleton,
     pub keypoints: [Keypoint; 21],
+    /// Which bone plays which keypoint or bone role, and the naming that said so.
+    pub joints: JointMapping,
     pub shape_targets: Vec<ShapeTarget>,
     /// Provenance and licence, carried into every file written from it.
     pub attribution: String,
@@ -228,24 +234,39 @@ pub fn default_glb(side: HandSide) -> &'static [u8] {
 impl HandAsset {
     /// The embedded default hand of `side`.
     pub fn default_hand(side: HandSide) -> Result<Self, AssetError> {
-        gltf_io::read_glb(default_glb(side), Path::new(&format!("<embedded {}.glb>", side.name())), Some(side))
+        Self::embedded(side, None)
+    }
+
+    fn embedded(side: HandSide, joint_map: Option<&JointMap>) -> Result<Self, AssetError> {
+        gltf_io::read_glb_with(default_glb(side), Path::new(&format!("<embedded {}.glb>", side.name())), Some(side), joint_map)
     }
 
     /// A default hand or any skinned glTF / OBJ + skin file.
     pub fn load(source: &HandSource) -> Result<Self, AssetError> {
+        Self::load_with(source, None)
+    }
+
+    /// Like [`HandAsset::load`], with the bones' roles from `joint_map` instead of the
+    /// built-in naming schemes (for rigs they do not recognise).
+    pub fn load_with(source: &HandSource, joint_map: Option<&JointMap>) -> Result<Self, AssetError> {
         match source {
-            HandSource::Default(side) => Self::default_hand(*side),
-            HandSource::File(path) => load_file(path),
+            HandSource::Default(side) => Self::embedded(*side, joint_map),
+            HandSource::File(path) => load_file_with(path, joint_map),
         }
     }
 }
 
 /// Loads a hand from `.glb`/`.gltf`, or from `.obj` with a `<name>.skin.json` beside it.
 pub fn load_file(path: &Path) -> Result<HandAsset, AssetError> {
+    load_file_with(path, None)
+}
+
+/// Like [`load_file`], with the bones' roles from `joint_map` when one is given.
+pub fn load_file_with(path: &Path, joint_map: Option<&JointMap>) -> Result<HandAsset, AssetError> {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     match ext.as_str() {
-        "glb" | "gltf" => gltf_io::read_file(path),
-        "obj" => obj_io::read_obj_with_skin(path),
+        "glb" | "gltf" => gltf_io::read_file(path, joint_map),
+        "obj" => obj_io::read_obj_with_skin(path, joint_map),
         _ => Err(AssetError::Invalid {
             path: path.to_path_buf(),
             problem: format!("unknown hand file type {ext:?}: expected .glb, .gltf or .obj (with a .skin.json beside it)"),
@@ -264,6 +285,37 @@ pub enum AssetError {
     Wheel { path: PathBuf, detail: String },
     #[error("baking the hands: {0}")]
     Bake(String),
+    /// No built-in naming scheme finds a bone for every keypoint; the message carries a
+    /// joint map to start from, so the fix is a copy and an edit away.
+    #[error("{path}: the joints do not map to the 21 keypoints: {}", joint_map::unmapped_message(.unmapped_by_all, .closest, *.mapped, .missing, .snippet))]
+    UnmappedJoints {
+        path: PathBuf,
+        /// Keypoints that no scheme finds a bone for.
+        unmapped_by_all: Vec<&'static str>,
+        /// The scheme that maps the most keypoints.
+        closest: &'static str,
+        /// How many keypoints it maps.
+        mapped: usize,
+        /// The keypoints it lacks, each with what that scheme would call its bone.
+        missing: Vec<String>,
+        /// Joint map TOML pre-filled with the closest scheme's matches.
+        snippet: String,
+    },
+    /// A joint map names bones the hand file does not have.
+    #[error("joint map {map}: {hand} has no bone {}; its bones are {}", .missing.join(", "), .bones.join(", "))]
+    JointMapBones {
+        /// The joint map file.
+        map: PathBuf,
+        /// The hand file.
+        hand: PathBuf,
+        /// Each missing name with its role (and a near miss, if any).
+        missing: Vec<String>,
+        /// The bones the file has.
+        bones: Vec<String>,
+    },
+    /// A joint map file that is not a usable table of role = "bone name".
+    #[error("joint map {path}: {problem}")]
+    JointMap { path: PathBuf, problem: String },
     /// Another library's error, with what was being done when it happened.
     #[error("{context}")]
     Cause { context: String, source: Box<dyn std::error::Error + Send + Sync> },

@@ -12,7 +12,7 @@ use handmesh::{weld_by_position, TriMesh};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
-use super::{AssetError, Bone, HandAsset, HandSide, Skeleton};
+use super::{AssetError, Bone, HandAsset, HandSide, JointMap, Skeleton};
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -81,7 +81,8 @@ pub fn read_obj(path: &Path) -> Result<ObjGeometry, AssetError> {
     Ok(geometry)
 }
 
-pub fn read_obj_with_skin(path: &Path) -> Result<HandAsset, AssetError> {
+/// Reads `<stem>.obj` and `<stem>.skin.json` as a hand; bone roles from `joint_map` or the joint names.
+pub fn read_obj_with_skin(path: &Path, joint_map: Option<&JointMap>) -> Result<HandAsset, AssetError> {
     let invalid = |p: &Path, problem: String| AssetError::Invalid { path: p.to_path_buf(), problem };
     let skin_path = path.with_extension("skin.json");
     let ObjGeometry { positions, triangles: tris, corner_uvs } = read_obj(path)?;
@@ -120,7 +121,7 @@ pub fn read_obj_with_skin(path: &Path) -> Result<HandAsset, AssetError> {
             *slot = inf;
         }
     }
-    super::validate::assemble(path, skin.side, welded, corner_uvs, welded_inf, Skeleton { bones }, None, Vec::new(), String::new())
+    super::validate::assemble(path, skin.side, welded, corner_uvs, welded_inf, Skeleton { bones }, None, Vec::new(), String::new(), joint_map)
 }
 
 /// Writes a mesh as OBJ (by extension `.obj`) or binary-free ASCII PLY (`.ply`).

@@ -1,14 +1,18 @@
 //! Turning loaded parts into a [`HandAsset`], with the checks every hand
-//! file gets: skin present and sane, keypoints resolvable, geometry finite.
+//! file gets: skin present and sane, keypoints resolvable (by the joint names,
+//! [`super::joint_map`]), geometry finite.
 
 use std::path::Path;
 
 use handmesh::TriMesh;
 
+use super::joint_map::{self, JointMap};
 use super::{AssetError, HandAsset, HandSide, Keypoint, ShapeTarget, Skeleton, SkinInfluences, KEYPOINT_NAMES};
 
 /// Builds and validates an asset from welded parts. Vertices with more than
-/// four influences keep the four largest (renormalised) with a warning.
+/// four influences keep the four largest (renormalised) with a warning. Keypoints come
+/// from `joint_map` when one is given, else from the file (`keypoints`), else from the
+/// joint names.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn assemble(
     path: &Path,
@@ -20,6 +24,7 @@ pub(crate) fn assemble(
     keypoints: Option<Vec<Keypoint>>,
     shape_targets: Vec<ShapeTarget>,
     attribution: String,
+    joint_map: Option<&JointMap>,
 ) -> Result<HandAsset, AssetError> {
     let invalid = |problem: String| AssetError::Invalid { path: path.to_path_buf(), problem };
     if mesh.positions.is_empty() || mesh.triangles.is_empty() {
@@ -56,7 +61,7 @@ pub(crate) fn assemble(
     if truncated > 0 {
         eprintln!("warning: {}: {truncated} vertices had more than 4 skin influences; kept the 4 largest, renormalised", path.display());
     }
-    let keypoints = match keypoints {
+    let stored = match keypoints {
         Some(k) => {
             let k: [Keypoint; 21] = k.try_into().map_err(|k: Vec<_>| invalid(format!("{} keypoints given, expected 21", k.len())))?;
             for (i, kp) in k.iter().enumerate() {
@@ -68,28 +73,17 @@ pub(crate) fn assemble(
                     return Err(invalid(format!("keypoint {} ({}) refers to {kp:?}, which does not exist", i, KEYPOINT_NAMES[i])));
                 }
             }
-            k
+            Some(k)
         }
-        None => {
-            let missing: Vec<&str> = (0..21).map(super::keypoint_bone).filter(|n| skeleton.index_of(n).is_none()).collect();
-            if !missing.is_empty() {
-                let mut missing = missing;
-                missing.dedup();
-                return Err(invalid(format!(
-                    "the joints do not map to the 21 keypoints: no joint named {} (expected MakeHuman names such as wrist, finger1-1 … finger5-3, optionally with .L/.R)",
-                    missing.join(", ")
-                )));
-            }
-            super::bake::keypoints(&mesh, &skin, &skeleton)
-                .map_err(|e| AssetError::cause(format!("{}: deriving the keypoints", path.display()), e))?
-        }
+        None => None,
     };
+    let (keypoints, joints) = joint_map::keypoints_and_mapping(path, side, &mesh, &skin, &skeleton, stored, joint_map)?;
     for t in &shape_targets {
         if t.vertex_offsets.len() != mesh.positions.len() || t.head_offsets.len() != skeleton.bones.len() {
             return Err(invalid(format!("shape target {} does not match the mesh and skeleton sizes", t.name)));
         }
     }
-    let asset = HandAsset { side, mesh, corner_uvs, skin, skeleton, keypoints, shape_targets, attribution };
+    let asset = HandAsset { side, mesh, corner_uvs, skin, skeleton, keypoints, joints, shape_targets, attribution };
     validate(&asset).map_err(invalid)?;
     Ok(asset)
 }

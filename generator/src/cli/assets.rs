@@ -6,7 +6,8 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use handmesh::Topology;
 use serde_json::json;
-use synthgen::assets::{bake, gltf_io, makehuman, obj_io, skinning, HandAsset, HandSource, KEYPOINT_NAMES};
+use synthgen::assets::joint_map::{role_name, ROLE_COUNT};
+use synthgen::assets::{bake, gltf_io, makehuman, obj_io, skinning, HandAsset, HandSource, JointMap, Keypoint, KEYPOINT_NAMES};
 
 #[derive(Debug, Args)]
 pub struct AssetsArgs {
@@ -22,6 +23,16 @@ pub enum AssetsCommand {
     /// wheel always gives byte-identical files.
     BakeHands(BakeArgs),
     /// Print a hand's vertices, triangles, boundary loops, bones, keypoints and bounding box.
+    ///
+    /// Which bone is which keypoint comes from the joint names. Recognised, with or without
+    /// a side suffix or prefix (`.L`, `_r`, `Left…`, `right_`), a `namespace:` and any case:
+    /// MakeHuman (`wrist`, `finger1-1` … `finger5-3`), W3C WebXR Hand Input (`wrist`,
+    /// `thumb-metacarpal` … `pinky-finger-tip`), Mixamo (`mixamorig:RightHand`,
+    /// `…HandThumb1` … `…HandPinky4`), Blender Rigify / metarig (`hand.R`, `thumb.01.R`,
+    /// `f_index.01.R` … `f_pinky.03.R`, `palm.01.R` …) and MANO / SMPL-X (`right_wrist`,
+    /// `right_thumb1` … `right_pinky3`). A fingertip is its tip joint where the rig has one
+    /// (WebXR `*-tip`, Mixamo `…4`), else the skin vertex farthest along the finger's last
+    /// bone. For any other rig, name the bones with --joint-map.
     Inspect(InspectArgs),
     /// Write a posed hand mesh as OBJ or PLY (by the extension of --out).
     Export(ExportArgs),
@@ -55,6 +66,51 @@ pub struct InspectArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    joint_map: JointMapArgs,
+}
+
+/// `--joint-map`, for every command that loads hand files (one map serves both hands).
+#[derive(Debug, Args)]
+pub struct JointMapArgs {
+    /// Which bone plays which keypoint, for rigs whose joint names are not recognised.
+    ///
+    /// A flat TOML table, role = "bone name as in the file". Side suffixes and prefixes,
+    /// a `namespace:`, case and the separators - _ . are ignored, so one map serves both
+    /// hands. The roles:
+    ///
+    ///   wrist, thumb_cmc, thumb_mcp, thumb_ip, index_mcp, index_pip, index_dip,
+    ///   middle_mcp … middle_dip, ring_mcp … ring_dip, little_mcp … little_dip:
+    ///       required; the bone whose head is that joint (thumb_cmc: the thumb
+    ///       metacarpal, index_mcp: the index proximal phalanx, …).
+    ///   thumb_tip, index_tip, middle_tip, ring_tip, little_tip:
+    ///       optional; a tip joint whose head is the fingertip. Without one the tip
+    ///       is the skin vertex farthest along the bone of the joint before it.
+    ///   forearm, forearm_twist, index_metacarpal, middle_metacarpal,
+    ///   ring_metacarpal, little_metacarpal:
+    ///       optional; bones that posing moves beyond the keypoints.
+    ///
+    /// For example:
+    ///
+    ///   wrist = "Hand_R"
+    ///   thumb_cmc = "Thumb0_R"
+    ///   thumb_mcp = "Thumb1_R"
+    ///   thumb_ip = "Thumb2_R"
+    ///   thumb_tip = "Thumb_end_R"
+    ///   index_mcp = "Index1_R"
+    ///   …
+    ///
+    /// The error for a rig that no naming maps prints a map to start from, filled in
+    /// from the closest naming, with the file's bones.
+    #[arg(long, value_name = "FILE.toml", verbatim_doc_comment)]
+    pub joint_map: Option<PathBuf>,
+}
+
+impl JointMapArgs {
+    /// The map, read and checked before any hand is loaded.
+    pub fn read(&self) -> Result<Option<JointMap>> {
+        Ok(self.joint_map.as_deref().map(JointMap::read).transpose()?)
+    }
 }
 
 #[derive(Debug, Args)]
@@ -104,7 +160,8 @@ fn bake_hands(args: BakeArgs) -> Result<()> {
 }
 
 fn inspect(args: InspectArgs) -> Result<()> {
-    let hand = HandAsset::load(&args.hand)?;
+    let joint_map = args.joint_map.read()?;
+    let hand = HandAsset::load_with(&args.hand, joint_map.as_ref())?;
     let topo = Topology::new(&hand.mesh).report();
     let (lo, hi) = hand.mesh.bounding_box().expect("validated non-empty");
     let rest = gltf_io::rest_keypoints(&hand);
@@ -114,10 +171,30 @@ fn inspect(args: InspectArgs) -> Result<()> {
         .iter()
         .map(|b| json!({"name": b.name, "parent": b.parent.map(|p| &hand.skeleton.bones[p].name), "length_m": (b.tail - b.head).norm()}))
         .collect();
-    let keypoints: Vec<_> =
-        KEYPOINT_NAMES.iter().zip(&hand.keypoints).zip(&rest).map(|((n, k), p)| json!({"name": n, "source": k, "rest_m": p})).collect();
+    let bone_name = |b: Option<usize>| b.map(|b| hand.skeleton.bones[b].name.as_str());
+    // The bone a keypoint is the head of, or for a tip vertex the bone it caps.
+    let keypoint_bone = |k: usize| match hand.keypoints[k] {
+        Keypoint::BoneHead(b) => bone_name(Some(b)),
+        Keypoint::Vertex(_) => bone_name(hand.joints.bones[k - 1]),
+    };
+    let keypoints: Vec<_> = KEYPOINT_NAMES
+        .iter()
+        .zip(&hand.keypoints)
+        .zip(&rest)
+        .enumerate()
+        .map(|(i, ((n, k), p))| json!({"name": n, "source": k, "bone": keypoint_bone(i), "rest_m": p}))
+        .collect();
+    let roles: serde_json::Map<String, serde_json::Value> =
+        (0..ROLE_COUNT).filter_map(|r| bone_name(hand.joints.bones[r]).map(|b| (role_name(r).to_string(), json!(b)))).collect();
+    let joint_map_file = match &hand.joints.names {
+        synthgen::assets::JointNames::Map(path) => Some(path),
+        _ => None,
+    };
     let report = json!({
         "side": hand.side,
+        "joint_names": hand.joints.names.id(),
+        "joint_map_file": joint_map_file,
+        "roles": roles,
         "vertices": topo.vertices,
         "triangles": topo.triangles,
         "boundary_loops": topo.boundary_loops,
@@ -137,14 +214,17 @@ fn inspect(args: InspectArgs) -> Result<()> {
     println!("triangles:       {}", topo.triangles);
     println!("boundary loops:  {} (edges: {:?})", topo.boundary_loops.len(), topo.boundary_loops);
     println!("edge-manifold:   {}   consistently oriented: {}", topo.edge_manifold, topo.consistently_oriented);
+    println!("joint names:     {}", hand.joints.names);
     println!("bones:           {}", hand.skeleton.bones.len());
-    for b in &hand.skeleton.bones {
+    for (i, b) in hand.skeleton.bones.iter().enumerate() {
         let parent = b.parent.map_or("-", |p| hand.skeleton.bones[p].name.as_str());
-        println!("  {:<12} parent {:<12} length {:.1} mm", b.name, parent, (b.tail - b.head).norm() * 1000.0);
+        let role = (0..ROLE_COUNT).find(|&r| hand.joints.bones[r] == Some(i)).map(|r| format!("  ({})", role_name(r))).unwrap_or_default();
+        println!("  {:<12} parent {:<12} length {:.1} mm{role}", b.name, parent, (b.tail - b.head).norm() * 1000.0);
     }
     println!("keypoints:       21");
-    for ((n, k), p) in KEYPOINT_NAMES.iter().zip(&hand.keypoints).zip(&rest) {
-        println!("  {n:<11} {:<18} at ({:+.4}, {:+.4}, {:+.4}) m", format!("{k:?}"), p[0], p[1], p[2]);
+    for (i, ((n, k), p)) in KEYPOINT_NAMES.iter().zip(&hand.keypoints).zip(&rest).enumerate() {
+        let bone = keypoint_bone(i).unwrap_or("-");
+        println!("  {n:<11} {:<18} at ({:+.4}, {:+.4}, {:+.4}) m  {bone}", format!("{k:?}"), p[0], p[1], p[2]);
     }
     println!("shape targets:   {}", hand.shape_targets.iter().map(|t| t.name.as_str()).collect::<Vec<_>>().join(", "));
     println!(
