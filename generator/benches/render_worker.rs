@@ -15,11 +15,11 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use nalgebra::Isometry3;
 use synthgen::assets::{HandAsset, HandSide};
+use synthgen::render::camera::blender_camera;
 use synthgen::render::{
     CameraFrame, CameraSetup, FrameRequest, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner, RenderPool, RenderSettings, SceneSetup,
     SkinParams, Worker, WorldParams, DEFAULT_REPLY_TIMEOUT,
 };
-use synthgen::rig::blender::blender_camera;
 use synthgen::rig::{Camera, CameraSpec, IntrinsicsSpec, PoseSpec};
 
 struct Options {

@@ -6,6 +6,9 @@
 //! in a small buffer and are written in frame order, one shard per sequence, each shard
 //! renamed into place when its last frame is in ([`ShardWriter`]). A killed run leaves
 //! complete shards and temporaries only, and re-running resumes (see [`crate::dataset`]).
+//!
+//! Pixels come through the [`PixelSource`] trait, which [`RenderPool`] implements: the
+//! ordering and shard logic here is tested with a fake source, without Blender.
 
 use std::cell::RefCell;
 use std::collections::{BTreeMap, HashMap};
@@ -20,9 +23,9 @@ use rayon::prelude::*;
 use crate::dataset::DatasetPlan;
 use crate::labels::{FrameLabels, LabelGenerator};
 use crate::random::{stream, Tag};
+use crate::render::camera::blender_camera;
 use crate::render::look::{skin_params, world_params};
-use crate::render::{CameraFrame, FrameRequest, OutputPaths, PoolEvent, PoolSummary, RenderPool};
-use crate::rig::blender::blender_camera;
+use crate::render::{CameraFrame, FrameRequest, OutputPaths, PoolEvent, PoolSummary, RenderError, RenderPool};
 use crate::rig::Rig;
 
 /// The dataset sample of a frame's labels alone (verts, joints, json).
@@ -34,10 +37,35 @@ pub fn label_sample(labels: &FrameLabels) -> Result<Sample> {
     Ok(sample)
 }
 
-/// What turns labels into pixels: the pool of workers, the rig they were set up with, the
-/// environment maps by id, and where the workers' files land before they go into a shard.
+/// What renders frame requests into files: the seam between this pipeline and Blender.
+///
+/// [`RenderPool`] is the real one; the pipeline needs only this, so that its reorder buffer
+/// and shard completion can be tested with a source that writes files itself.
+pub trait PixelSource {
+    /// Frames rendered at once, one per slot: every event's `slot` is below this.
+    fn slots(&self) -> usize;
+
+    /// Renders every request of `frames`, taken lazily (one when a slot is free), writing
+    /// each camera's files at the request's [`OutputPaths`] and calling `on_event` on this
+    /// thread for each event (a frame counts as done at its [`PoolEvent::FrameRendered`]).
+    /// An error stops the run.
+    fn render(&self, frames: &mut dyn Iterator<Item = FrameRequest>, on_event: &mut dyn FnMut(&PoolEvent)) -> Result<PoolSummary, RenderError>;
+}
+
+impl PixelSource for RenderPool {
+    fn slots(&self) -> usize {
+        self.config().workers
+    }
+
+    fn render(&self, frames: &mut dyn Iterator<Item = FrameRequest>, on_event: &mut dyn FnMut(&PoolEvent)) -> Result<PoolSummary, RenderError> {
+        RenderPool::render(self, frames, on_event)
+    }
+}
+
+/// What turns labels into pixels: the source of pixels, the rig it was set up with, the
+/// environment maps by id, and where the source's files land before they go into a shard.
 pub struct PixelStage<'a> {
-    pub pool: &'a RenderPool,
+    pub source: &'a dyn PixelSource,
     pub rig: &'a Rig,
     pub hdris: &'a BTreeMap<String, PathBuf>,
     /// Background plates by id.
@@ -216,7 +244,7 @@ pub fn write_shards(
         error: Option<anyhow::Error>,
     }
     let state = RefCell::new(InFlight { frames: HashMap::new(), done: BTreeMap::new(), next_to_write: 0, error: None });
-    let requests = frames.enumerate().map_while(|(id, labels)| {
+    let mut requests = frames.enumerate().map_while(|(id, labels)| {
         let id = id as u64;
         let made = labels.map_err(anyhow::Error::from).and_then(|labels| Ok((pixels.request(id, &labels)?, labels)));
         let mut s = state.borrow_mut();
@@ -249,8 +277,8 @@ pub fn write_shards(
         Ok(())
     };
     // Per worker slot, for the progress bar's prefix: frames since its start and its memory.
-    let mut workers: Vec<(u32, Option<u64>)> = vec![(0, None); pixels.pool.config().workers];
-    let rendered = pixels.pool.render(requests, |event| {
+    let mut workers: Vec<(u32, Option<u64>)> = vec![(0, None); pixels.source.slots()];
+    let rendered = pixels.source.render(&mut requests, &mut |event| {
         match event {
             PoolEvent::FrameRendered { slot, done } => {
                 workers[*slot] = (workers[*slot].0 + 1, done.rss_bytes);
@@ -275,7 +303,226 @@ pub fn write_shards(
 
 #[cfg(test)]
 mod tests {
+    use std::sync::OnceLock;
+
+    use dataset_spec::{shard_path, ShardReader};
+    use image::{GrayImage, Rgb, RgbImage};
+
     use super::*;
+    use crate::assets::{HandAsset, HandSide};
+    use crate::labels::LabelConfig;
+    use crate::motion::keyframes::KeyPoseLibrary;
+    use crate::poses::default_key_poses;
+    use crate::render::{FrameDone, WorkerError};
+
+    /// Frames of every sequence but the last (which has the remainder).
+    const SEQUENCE_FRAMES: u32 = 3;
+    /// The only environment map id of the fake scenes.
+    const HDRI: &str = "fake-map";
+
+    struct Fixture {
+        assets: [HandAsset; 2],
+        library: KeyPoseLibrary,
+        rig: Rig,
+        config: LabelConfig,
+    }
+
+    fn fixture() -> &'static Fixture {
+        static F: OnceLock<Fixture> = OnceLock::new();
+        F.get_or_init(|| {
+            let mut config = LabelConfig::default();
+            config.motion.sequence_length = SEQUENCE_FRAMES;
+            config.scene.hdris = vec![HDRI.to_owned()];
+            Fixture {
+                assets: [HandAsset::default_hand(HandSide::Left).unwrap(), HandAsset::default_hand(HandSide::Right).unwrap()],
+                library: KeyPoseLibrary::new(&default_key_poses()).unwrap(),
+                // Tiny images: the fake writes every pixel of every camera.
+                rig: crate::rig::preset("stereo-headset").unwrap().scaled(0.025).unwrap(),
+                config,
+            }
+        })
+    }
+
+    /// How the fake source goes wrong, at one frame.
+    #[derive(Clone, Copy)]
+    enum Fault {
+        /// The frame fails for good, as a frame does after its last try on a fresh worker.
+        Fails(u64),
+        /// The frame's image comes back one pixel too wide, which reading its sample rejects.
+        WrongSize(u64),
+    }
+
+    /// A pixel source without Blender. It takes requests `WINDOW` at a time and finishes each
+    /// window in reverse order, so every frame but a window's first waits for earlier ones;
+    /// it writes tiny valid files of each camera's size, every RGB pixel set to the frame id.
+    /// After each finished frame it notes which sequences' shards are under their final name.
+    struct FakeSource {
+        out: PathBuf,
+        sequences: Vec<u32>,
+        fault: Option<Fault>,
+        /// Frame ids in the order they were taken from the pipeline.
+        taken: RefCell<Vec<u64>>,
+        /// Per finished frame: its id and the sequences whose shards then exist.
+        finished: RefCell<Vec<(u64, Vec<u32>)>>,
+    }
+
+    const WINDOW: usize = 4;
+
+    impl FakeSource {
+        fn new(out: &Path, sequences: &[u32], fault: Option<Fault>) -> FakeSource {
+            FakeSource { out: out.to_owned(), sequences: sequences.to_vec(), fault, taken: RefCell::default(), finished: RefCell::default() }
+        }
+
+        fn write_files(&self, request: &FrameRequest) {
+            let wrong = matches!(self.fault, Some(Fault::WrongSize(id)) if id == request.frame_id);
+            for camera in &request.cameras {
+                let (width, height) = (camera.blender.resolution_x + u32::from(wrong), camera.blender.resolution_y);
+                RgbImage::from_pixel(width, height, Rgb([request.frame_id as u8; 3])).save(&camera.outputs.rgb).unwrap();
+                GrayImage::from_pixel(width, height, image::Luma([1])).save(&camera.outputs.mask).unwrap();
+                let depth = DepthMap { width, height, metres: vec![0.4; (width * height) as usize] };
+                std::fs::write(&camera.outputs.depth, dataset_spec::codec::encode_depth(&depth).unwrap()).unwrap();
+            }
+        }
+    }
+
+    impl PixelSource for FakeSource {
+        fn slots(&self) -> usize {
+            WINDOW
+        }
+
+        fn render(&self, frames: &mut dyn Iterator<Item = FrameRequest>, on_event: &mut dyn FnMut(&PoolEvent)) -> Result<PoolSummary, RenderError> {
+            let mut summary = PoolSummary::default();
+            loop {
+                let window: Vec<FrameRequest> = (&mut *frames).take(WINDOW).collect();
+                if window.is_empty() {
+                    return Ok(summary);
+                }
+                self.taken.borrow_mut().extend(window.iter().map(|r| r.frame_id));
+                for (slot, request) in window.iter().enumerate().rev() {
+                    let frame_id = request.frame_id;
+                    let log = self.out.join("fake.log");
+                    if matches!(self.fault, Some(Fault::Fails(id)) if id == frame_id) {
+                        let last = WorkerError::Exited { status: "signal 9".into(), during: "rendering", log: log.clone() };
+                        return Err(RenderError::FrameFailed { frame_id, attempts: 3, log, last });
+                    }
+                    if frame_id == 1 {
+                        // A retried frame: its failed try changes nothing in the output.
+                        let error = WorkerError::Exited { status: "signal 9".into(), during: "rendering", log };
+                        on_event(&PoolEvent::FrameFailed { slot, frame_id, attempt: 1, error });
+                    }
+                    self.write_files(request);
+                    on_event(&PoolEvent::FrameRendered { slot, done: FrameDone { frame_id, render_s: vec![], total_s: 0.0, rss_bytes: None } });
+                    summary.frames += 1;
+                    let present = self.sequences.iter().copied().filter(|&s| shard_path(&self.out, s).exists()).collect();
+                    self.finished.borrow_mut().push((frame_id, present));
+                }
+            }
+        }
+    }
+
+    /// What one run left behind.
+    struct Run {
+        result: Result<Option<PoolSummary>>,
+        source: FakeSource,
+        plan: DatasetPlan,
+        members: Vec<Member>,
+        out: tempfile::TempDir,
+    }
+
+    /// Renders `frames` frames in sequences of [`SEQUENCE_FRAMES`] through a [`FakeSource`].
+    fn run(frames: u64, fault: Option<Fault>) -> Run {
+        let f = fixture();
+        let generator = LabelGenerator::new(7, &f.config, &f.rig, [&f.assets[0], &f.assets[1]], &f.library).unwrap();
+        let plan = DatasetPlan::new(frames, SEQUENCE_FRAMES).unwrap();
+        let sequences: Vec<u32> = (0..plan.sequences()).collect();
+        let out = tempfile::tempdir().unwrap();
+        let staging = tempfile::tempdir().unwrap();
+        let members = Member::full_set(f.rig.cameras().len() as u8, RgbFormat::Png);
+        let source = FakeSource::new(out.path(), &sequences, fault);
+        let hdris = BTreeMap::from([(HDRI.to_owned(), PathBuf::from("never-read.exr"))]);
+        let plates = BTreeMap::new();
+        let pixels = PixelStage {
+            source: &source,
+            rig: &f.rig,
+            hdris: &hdris,
+            plates: &plates,
+            image_format: RgbFormat::Png,
+            staging: staging.path().to_owned(),
+            seed: 7,
+        };
+        let result = write_shards(out.path(), &plan, &sequences, &generator, &members, Some(&pixels), &ProgressBar::hidden());
+        Run { result, source, plan, members, out }
+    }
+
+    /// The files under `shards/`, temporaries included.
+    fn shard_files(out: &Path) -> Vec<String> {
+        let mut names: Vec<String> = match std::fs::read_dir(out.join("shards")) {
+            Ok(entries) => entries.map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect(),
+            Err(_) => Vec::new(),
+        };
+        names.sort();
+        names
+    }
+
+    /// Sequence `sequence`'s shard is complete: every frame in order, each with the dataset's
+    /// members and the pixels of its own frame.
+    fn assert_complete(run: &Run, sequence: u32) {
+        let mut reader = ShardReader::open(&shard_path(run.out.path(), sequence)).unwrap();
+        let mut frames = 0;
+        for (k, sample) in reader.by_ref().enumerate() {
+            let sample = sample.unwrap();
+            assert_eq!((sample.key().sequence(), sample.key().frame()), (sequence, k as u32), "samples in frame order");
+            assert_eq!(sample.members().map(|(m, _)| m).collect::<Vec<_>>(), run.members, "key {}", sample.key());
+            let id = run.plan.first_frame(sequence) + k as u64;
+            assert_eq!(sample.rgb(0).unwrap().get_pixel(0, 0).0, [id as u8; 3], "key {} holds the pixels of frame {id}", sample.key());
+            frames += 1;
+        }
+        reader.finish().unwrap();
+        assert_eq!(frames, run.plan.frames_in(sequence).unwrap(), "shard {sequence} is complete");
+    }
+
+    #[test]
+    fn frames_finished_out_of_order_go_into_shards_in_order_each_finished_with_its_last_frame() {
+        // Sequences of 3, 3 and 2 frames; windows of 4 finished backwards: 3 2 1 0 7 6 5 4.
+        let run = run(8, None);
+        let summary = run.result.as_ref().unwrap().as_ref().unwrap();
+        assert_eq!(summary.frames, 8);
+        let finished = run.source.finished.borrow();
+        assert_eq!(finished.iter().map(|(id, _)| *id).collect::<Vec<_>>(), [3, 2, 1, 0, 7, 6, 5, 4], "the source finished frames out of order");
+        let mut done = Vec::new();
+        for (id, present) in finished.iter() {
+            done.push(*id);
+            // Frames before the first one missing are written; a shard exists once all of its are.
+            let written = (0..).find(|k| !done.contains(k)).unwrap();
+            let expected: Vec<u32> =
+                (0..run.plan.sequences()).filter(|&s| run.plan.first_frame(s) + u64::from(run.plan.frames_in(s).unwrap()) <= written).collect();
+            assert_eq!(present, &expected, "shards under their final name after frame {id}");
+        }
+        assert_eq!(shard_files(run.out.path()), ["seq-000000.tar", "seq-000001.tar", "seq-000002.tar"]);
+        for sequence in 0..3 {
+            assert_complete(&run, sequence);
+        }
+    }
+
+    #[test]
+    fn a_frame_that_fails_for_good_stops_the_run_and_leaves_no_incomplete_shard() {
+        // Frames 7, 6, 5 are done when 4 fails: sequence 1 has frame 3 written, 4 missing.
+        let run = run(11, Some(Fault::Fails(4)));
+        let error = run.result.as_ref().unwrap_err();
+        assert!(matches!(error.downcast_ref::<RenderError>(), Some(RenderError::FrameFailed { frame_id: 4, .. })), "{error:#}");
+        assert_eq!(shard_files(run.out.path()), ["seq-000000.tar"], "no shard of sequence 1 or later, not even a temporary");
+        assert_complete(&run, 0);
+    }
+
+    #[test]
+    fn a_frame_whose_files_are_unusable_stops_the_run_with_its_error_and_leaves_no_incomplete_shard() {
+        let run = run(11, Some(Fault::WrongSize(4)));
+        let error = format!("{:#}", run.result.as_ref().unwrap_err());
+        assert!(error.contains("the worker's image is") && error.contains("expected"), "{error}");
+        assert_eq!(*run.source.taken.borrow(), (0..8).collect::<Vec<_>>(), "no frame is sent after the error");
+        assert_eq!(shard_files(run.out.path()), ["seq-000000.tar"], "no shard of sequence 1 or later, not even a temporary");
+        assert_complete(&run, 0);
+    }
 
     #[test]
     fn cycles_seeds_differ_per_master_seed_frame_and_camera() {

@@ -222,7 +222,7 @@ impl Job<'_> {
         let pool = RenderPool::new(blender.clone(), provisioner.worker_script()?, setup, cycles.pool_config(out));
         let staging = scratch_dir(out, &format!(".render-task{}of{}-", self.assignment.index(), self.assignment.count()))?;
         let pixels = PixelStage {
-            pool: &pool,
+            source: &pool,
             rig: self.rig,
             hdris: self.hdris,
             plates: self.plates,

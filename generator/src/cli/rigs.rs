@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 
 use nalgebra::Isometry3;
-use synthgen::rig::blender::{blender_camera, BlenderError};
+use synthgen::render::camera::{blender_camera, BlenderError};
 use synthgen::rig::{self, field_of_view, Rig, DEFAULT_PRESET};
 
 /// See the built-in camera rigs, or check and print a rig file.

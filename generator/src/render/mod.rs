@@ -5,11 +5,15 @@
 //!
 //! - [`provision`]: finds Blender or installs it ([`Provisioner`] → [`Blender`]): the `bpy`
 //!   4.5 module from PyPI in a private virtual environment, or an executable the user names.
+//! - [`camera`]: the Cycles camera settings ([`camera::BlenderCamera`]) that render exactly
+//!   the pixels of a rig camera at a pose, derived from the Cycles sources.
 //! - [`protocol`]: the plain data a worker receives — a [`SceneSetup`] once (both hand
 //!   meshes with triangles, corner UVs and rest positions; the rig's cameras;
 //!   [`RenderSettings`]) and a [`FrameRequest`] per frame (vertex positions as raw float32,
-//!   each camera's [`crate::rig::blender::BlenderCamera`], [`WorldParams`], [`SkinParams`],
-//!   output paths) — and its length-prefixed framing over stdin/stdout.
+//!   each camera's [`camera::BlenderCamera`], [`WorldParams`], [`SkinParams`], output
+//!   paths) — and its length-prefixed framing over stdin/stdout.
+//! - [`setup`]: builds that data from synthgen's own ([`MeshSetup::from_hand`],
+//!   [`CameraSetup::for_camera`]), so the protocol depends on neither assets nor rigs.
 //! - [`Worker`]: one Blender process running `blender_scripts/worker.py`, which builds the
 //!   scene once and then updates its datablocks in place for every frame.
 //! - [`RenderPool`]: several workers at once with the machine's threads split between them,
@@ -21,12 +25,14 @@
 //! metres (float32 EXR) and an instance mask (8-bit PNG: 0 background, 1 left hand, 2 right
 //! hand), all at the paths the request names.
 
+pub mod camera;
 pub mod hdri;
 pub mod look;
 pub mod pool;
 pub mod protocol;
 pub mod provision;
 pub mod regions;
+pub mod setup;
 pub mod worker;
 
 pub use hdri::{HdriError, HdriLibrary};

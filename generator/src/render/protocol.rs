@@ -19,12 +19,9 @@ use std::io::{self, Read, Write};
 use std::path::PathBuf;
 
 use dataset_spec::RgbFormat;
-use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
-use crate::assets::{HandAsset, HandSide};
-use crate::rig::blender::BlenderCamera;
-use crate::rig::{unproject, Camera, CameraModel};
+use super::camera::BlenderCamera;
 
 /// Written by the worker before its first message.
 pub const MAGIC: &[u8] = b"\x00SYNTHGEN-WORKER-1\n";
@@ -162,26 +159,6 @@ pub struct MeshSetup {
     pub nail_weight: Vec<f32>,
 }
 
-impl MeshSetup {
-    /// The mesh of a hand asset in its rest pose: `hand_left` with mask value 1 or
-    /// `hand_right` with 2.
-    pub fn from_hand(asset: &HandAsset) -> MeshSetup {
-        let (name, pass_index) = match asset.side {
-            HandSide::Left => ("hand_left", super::MASK_LEFT),
-            HandSide::Right => ("hand_right", super::MASK_RIGHT),
-        };
-        MeshSetup {
-            name: name.to_owned(),
-            pass_index,
-            triangles: asset.mesh.triangles.clone(),
-            corner_uvs: asset.corner_uvs.iter().flatten().copied().collect(),
-            rest_positions: asset.mesh.positions.clone(),
-            arm_coordinate: super::regions::arm_coordinate(asset),
-            nail_weight: super::regions::nail_weight(asset),
-        }
-    }
-}
-
 /// One camera of the rig, sent once.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraSetup {
@@ -200,28 +177,6 @@ pub struct ZFromRay {
     pub height: u32,
     /// Row-major from the top-left pixel; 0 where the camera sees nothing.
     pub factors: Vec<f32>,
-}
-
-impl CameraSetup {
-    /// The setup of a rig camera: its name, and for a fisheye the depth factors computed
-    /// with the rig's own unprojection at each pixel centre.
-    pub fn for_camera(camera: &Camera) -> CameraSetup {
-        let z_from_ray = match camera.model() {
-            CameraModel::Pinhole => None,
-            CameraModel::FisheyeEquidistant { .. } => {
-                let k = camera.intrinsics();
-                let factors = (0..k.height)
-                    .flat_map(|v| (0..k.width).map(move |u| (u, v)))
-                    .map(|(u, v)| {
-                        let pixel = Point2::new(f64::from(u), f64::from(v));
-                        unproject(camera, &pixel).map_or(0.0, |ray| ray.z as f32)
-                    })
-                    .collect();
-                Some(ZFromRay { width: k.width, height: k.height, factors })
-            }
-        };
-        CameraSetup { name: camera.name().to_owned(), z_from_ray }
-    }
 }
 
 /// Everything a worker needs before its first frame.
@@ -347,7 +302,7 @@ pub struct OutputPaths {
 /// One camera's part of a frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraFrame {
-    /// Pose, resolution and camera data, from [`crate::rig::blender::blender_camera`].
+    /// Pose, resolution and camera data, from [`super::camera::blender_camera`].
     pub blender: BlenderCamera,
     /// Cycles seed for this camera's render (≤ `i32::MAX`).
     pub seed: u32,

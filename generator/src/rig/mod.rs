@@ -12,8 +12,9 @@
 //!   `studio-18`) and resolves a user's `NAME|FILE` argument.
 //! - [`mod@file`] reads custom rigs from TOML or JSON and validates them with errors that name the
 //!   file, the camera and the field.
-//! - [`blender`] converts a camera into the Blender camera settings that render the same
-//!   pixels.
+//!
+//! Nothing here knows Blender: [`crate::render::camera`] converts a camera into the Cycles
+//! settings that render the same pixels.
 //!
 //! # Conventions
 //!
@@ -27,7 +28,6 @@
 //! - Poses are written `a_from_b`: the isometry that maps coordinates in frame `b` to frame `a`
 //!   (`p_a = a_from_b * p_b`).
 
-pub mod blender;
 pub mod file;
 pub mod presets;
 pub mod projection;

@@ -17,7 +17,7 @@
 //! normalised radius `√(((u−cx)/fx)² + ((v−cy)/fy)²)` equals θ: r = f·θ.
 //! Unprojection: `m = ((u − cx)/fx, (v − cy)/fy)`, `θ = |m|` (no ray when `θ > θmax`),
 //! `d = (sin θ · m/θ, cos θ)`.
-//! This is the mapping of Cycles' `fisheye_equidistant_to_direction`; see [`super::blender`]
+//! This is the mapping of Cycles' `fisheye_equidistant_to_direction`; see [`crate::render::camera`]
 //! for the derivation and the settings that make Blender render it.
 
 use nalgebra::{Point2, Point3, Unit, Vector3};

@@ -10,11 +10,11 @@ use std::sync::OnceLock;
 use handmesh::shapes::icosphere;
 use handmesh::TriMesh;
 use nalgebra::{Isometry3, Point2};
+use synthgen::render::camera::blender_camera;
 use synthgen::render::{
     Blender, CameraFrame, CameraSetup, FrameRequest, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner, RenderError, RenderPool,
     RenderSettings, SceneSetup, SkinParams, SleeveParams, Worker, WorkerError, WorldParams, DEFAULT_REPLY_TIMEOUT, MASK_LEFT, MASK_RIGHT,
 };
-use synthgen::rig::blender::blender_camera;
 use synthgen::rig::{unproject, Camera, CameraSpec, IntrinsicsSpec, PoseSpec};
 
 struct TestBlender {

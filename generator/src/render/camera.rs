@@ -44,7 +44,7 @@
 //! `θ = r · fov / 2`, and the direction `(cos θ, −(a/r) sin θ, (b/r) sin θ)` in its +x-forward
 //! frame, which is `((a/r) sin θ, −(b/r) sin θ, cos θ)` in OpenCV camera axes. In OpenCV
 //! pixels `a = (u − (W − 1)/2) / (W/2)` and `−b = (v − (H − 1)/2) / (H/2)`, so this is exactly
-//! the equidistant model of [`super::projection`] with
+//! the equidistant model of [`crate::rig::projection`] with
 //!
 //! ```text
 //! fx = W / fisheye_fov,  fy = H / fisheye_fov,  cx = (W − 1)/2,  cy = (H − 1)/2,
@@ -65,7 +65,7 @@
 use nalgebra::{Isometry3, Matrix4};
 use serde::{Deserialize, Serialize};
 
-use super::{Camera, CameraModel};
+use crate::rig::{Camera, CameraModel};
 
 /// The sensor width used for every perspective camera: Blender's default full-frame 36 mm.
 /// Any value works (only `lens / sensor_width` matters); keeping the default keeps the
@@ -148,7 +148,7 @@ fn close(a: f64, b: f64) -> bool {
 }
 
 /// The Blender settings for `camera` at the pose `world_from_camera` (OpenCV axes, e.g. from
-/// [`super::Rig::world_from_camera`]). The world frame is passed through unchanged: Blender's
+/// [`crate::rig::Rig::world_from_camera`]). The world frame is passed through unchanged: Blender's
 /// world is the frame the vertices are given in.
 pub fn blender_camera(camera: &Camera, world_from_camera: &Isometry3<f64>) -> Result<BlenderCamera, BlenderError> {
     let k = camera.intrinsics();
