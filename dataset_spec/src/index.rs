@@ -222,6 +222,15 @@ pub fn build_index(root: &Path, counts: &Counts) -> Result<IndexReport, Error> {
     IndexReport::from_reads(counts, listing, reads)
 }
 
+/// The wids shard list of the dataset at `root`: `splits/{name}.json` for a split, else
+/// `shardindex.json` (every shard). Its entries' urls are relative to its own directory.
+pub fn listing_path(root: &Path, split: Option<&str>) -> PathBuf {
+    match split {
+        Some(name) => root.join(SPLITS_DIR).join(format!("{name}.json")),
+        None => root.join(INDEX_FILE),
+    }
+}
+
 /// Writes `root/splits/{name}.json`, a wids shard list of `entries` (index entries, urls
 /// relative to the root) rebased to the `splits/` directory. Returns the file's path.
 pub fn write_split(root: &Path, name: &str, entries: &[ShardEntry]) -> Result<PathBuf, Error> {
@@ -240,7 +249,7 @@ pub fn write_split(root: &Path, name: &str, entries: &[ShardEntry]) -> Result<Pa
             Ok(ShardEntry { url, ..entry.clone() })
         })
         .collect::<Result<Vec<_>, Error>>()?;
-    let path = root.join(SPLITS_DIR).join(format!("{name}.json"));
+    let path = listing_path(root, Some(name));
     ShardIndex::new(name, shardlist).write(&path)?;
     Ok(path)
 }

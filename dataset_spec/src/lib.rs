@@ -33,8 +33,8 @@ pub use codec::{DepthMap, HandPoints, HandTriangles, HANDS, JOINTS_PER_HAND, VER
 pub use error::{Error, ErrorKind, Location, Result};
 pub use fsutil::{rename_durably, write_atomic};
 pub use index::{
-    build_index, list_shards, read_shard, write_split, IndexReport, ShardEntry, ShardIndex, ShardListing, INDEX_FILE, SPLITS_DIR, WIDS_KIND,
-    WIDS_VERSION,
+    build_index, list_shards, listing_path, read_shard, write_split, IndexReport, ShardEntry, ShardIndex, ShardListing, INDEX_FILE, SPLITS_DIR,
+    WIDS_KIND, WIDS_VERSION,
 };
 pub use key::{parse_shard_file_name, shard_file_name, SampleKey, SHARDS_DIR};
 pub use manifest::{

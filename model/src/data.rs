@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use burn::prelude::*;
-use dataset_spec::{HandPoints, Sample, ShardIndex, ShardReader, INDEX_FILE, SPLITS_DIR};
+use dataset_spec::{listing_path, HandPoints, Sample, ShardIndex, ShardReader};
 use image::imageops::FilterType;
 use nalgebra::{Matrix3, Matrix4, Point3};
 
@@ -66,10 +66,7 @@ pub struct ShardList {
 impl ShardList {
     /// `split` names `splits/NAME.json`; `None` takes `shardindex.json` (all shards).
     pub fn open(root: &Path, split: Option<&str>) -> Result<Self, DataError> {
-        let listing = match split {
-            Some(name) => root.join(SPLITS_DIR).join(format!("{name}.json")),
-            None => root.join(INDEX_FILE),
-        };
+        let listing = listing_path(root, split);
         let index = ShardIndex::read(&listing)?;
         let dir = listing.parent().unwrap_or(root);
         let shards: Vec<PathBuf> = index.shardlist.iter().map(|e| e.path(dir)).collect();

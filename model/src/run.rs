@@ -243,6 +243,11 @@ pub fn train(options: &TrainOptions, device: &Device, mut on_event: impl FnMut(T
     Ok(trainer)
 }
 
+/// Loads a run directory for evaluation or inference, naming it when it does not load.
+pub fn load(run: &Path, device: &Device) -> Result<TrainedRun, RunError> {
+    TrainedRun::load(run, device).map_err(|source| RunError::Load { run: run.to_path_buf(), source })
+}
+
 /// An evaluation: a run directory on a dataset or one of its splits.
 #[derive(Clone, Debug)]
 pub struct EvalOptions {
@@ -265,7 +270,7 @@ pub struct EvalOptions {
 /// Evaluates a run, streaming the split (a test split does not fit in memory as tensors);
 /// `progress` gets the samples done and the samples in all.
 pub fn evaluate_run(options: &EvalOptions, device: &Device, mut progress: impl FnMut(usize, usize)) -> Result<EvalReport, RunError> {
-    let run = TrainedRun::load(&options.run, device).map_err(|source| RunError::Load { run: options.run.clone(), source })?;
+    let run = load(&options.run, device)?;
     check_dataset_templates(&options.data, &run.templates, &options.run)?;
     let list = ShardList::open(&options.data, options.split.as_deref())?;
     let total = options.limit.unwrap_or(usize::MAX).min(list.samples as usize);

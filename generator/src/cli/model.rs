@@ -17,7 +17,6 @@ use synthgen_model::model::{GraphormerConfig, HandNet, ModelConfig};
 use synthgen_model::norm::NormKind;
 use synthgen_model::pretrained::{TorchvisionWeights, TORCHVISION_BASE_URL};
 use synthgen_model::run::{self, EvalOptions, LoaderOptions, Refinement, TrainEvent, TrainOptions};
-use synthgen_model::run_dir::TrainedRun;
 use synthgen_model::summary::Summary;
 use synthgen_model::template::{SpectralFilter, TemplateConfig};
 use synthgen_model::train::{Freeze, TrainConfig};
@@ -466,7 +465,7 @@ fn eval(device: &Device, args: EvalArgs) -> Result<()> {
 
 fn infer(device: &Device, args: InferArgs) -> Result<()> {
     let refine_config = args.refine.config()?;
-    let trained = TrainedRun::load(&args.run, device).with_context(|| format!("loading the run {}", args.run.display()))?;
+    let trained = run::load(&args.run, device)?;
     let inference = run::infer(&trained, &args.images, refine_config.as_ref(), device)?;
     match &inference.refinement {
         Refinement::NotAsked => {}

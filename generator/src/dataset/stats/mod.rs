@@ -29,7 +29,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use dataset_spec::{DatasetManifest, Sample, ShardEntry, ShardIndex, ShardReader, HANDS, INDEX_FILE, JOINTS_PER_HAND, SPLITS_DIR};
+use dataset_spec::{listing_path, DatasetManifest, Sample, ShardEntry, ShardIndex, ShardReader, HANDS, JOINTS_PER_HAND};
 use serde::Serialize;
 
 use super::DatasetError;
@@ -585,19 +585,15 @@ pub enum ShardSelection {
     Split(String),
 }
 
-/// The index file of `selection` under `root`.
-fn listing(root: &Path, selection: &ShardSelection) -> PathBuf {
-    match selection {
-        ShardSelection::All => root.join(INDEX_FILE),
-        ShardSelection::Split(name) => root.join(SPLITS_DIR).join(format!("{name}.json")),
-    }
-}
-
 /// The shards `selection` names under `root`, checking that `root` is a dataset; with the
 /// directory their URLs are relative to.
 pub fn selected_shards(root: &Path, selection: &ShardSelection) -> Result<(DatasetManifest, PathBuf, Vec<ShardEntry>), DatasetError> {
     let manifest = DatasetManifest::read(root)?;
-    let path = listing(root, selection);
+    let split = match selection {
+        ShardSelection::All => None,
+        ShardSelection::Split(name) => Some(name.as_str()),
+    };
+    let path = listing_path(root, split);
     if *selection == ShardSelection::All && !path.exists() {
         return Err(DatasetError::NoIndex { root: root.to_owned() });
     }
