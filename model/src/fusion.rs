@@ -19,23 +19,27 @@ pub struct FusionConfig {
     /// 2–9 twice "performed in parallel" (literal reading, default); `false` computes the mask
     /// from f' itself and halves the block's parameters.
     pub separate_mask_branch: bool,
-    /// Appends each region's attention-weighted image position (u, v in [−1, 1]) to its
-    /// feature, `C + 2` channels in all. Mᵀ f' alone is a weighted average over the image,
-    /// blind to where the mask lies, and where a hand lies in the image is most of where it
-    /// is relative to the headset.
+    /// Appends each region's attention-weighted image position in every view (u, v in
+    /// [−1, 1], view after view) to its feature, `C + 2N` channels in all. Mᵀ f' alone is a
+    /// weighted average over the image, blind to where the mask lies, and where a hand lies
+    /// in the views is most of where it is relative to the headset: its depth is in the
+    /// disparity between views, which a max over the views (as for the features) would lose.
     pub image_position: bool,
+    /// N, the rig's camera count the image positions are laid out for; a dataset with
+    /// another count is refused ([`crate::run::check_dataset_views`]).
+    pub views: usize,
 }
 
 impl Default for FusionConfig {
     fn default() -> Self {
-        Self { channels: 256, separate_mask_branch: true, image_position: true }
+        Self { channels: 256, separate_mask_branch: true, image_position: true, views: 2 }
     }
 }
 
 impl FusionConfig {
     /// Channels of each region feature.
     pub fn region_channels(&self) -> usize {
-        self.channels + if self.image_position { 2 } else { 0 }
+        self.channels + if self.image_position { 2 * self.views } else { 0 }
     }
 }
 
@@ -84,7 +88,7 @@ impl Branch {
 }
 
 /// f' from two up-blocks, a mask M from K 1×1 filters and a spatial softmax, f'' = Mᵀ f' per
-/// view, and a max over the views.
+/// view, a max over the views, and (with the image position) each view's mask centre.
 #[derive(Module, Debug)]
 pub struct SoftAttentionFusion {
     features: Branch,
@@ -111,7 +115,7 @@ impl SoftAttentionFusion {
     ///
     /// # Shapes
     /// - `volumetric`: `[B·N, C_backbone, h, w]` (views of a sample consecutive)
-    /// - returns region features `[B, R, C]` (`C + 2` with the image position) and masks
+    /// - returns region features `[B, R, C]` (`C + 2N` with the image position) and masks
     ///   `[B, N, R, H', W']`, R the fusion's region count (K, or 2K with regions per hand)
     pub fn forward(&self, volumetric: Tensor<4>, views: usize) -> (Tensor<3>, Tensor<5>) {
         let f = self.features.forward(volumetric.clone());
@@ -123,12 +127,19 @@ impl SoftAttentionFusion {
         let logits = self.mask.forward(m_in); // [B·N, K, H', W']
         let k = logits.dims()[1];
         let mask = softmax(logits.reshape([bn, k, h * w]), 2); // spatial softmax per region
-        let f = if self.image_position { Tensor::cat(vec![f, pixel_positions(bn, h, w, &mask.device())], 1) } else { f };
         let c = f.dims()[1];
         let f = f.reshape([bn, c, h * w]).swap_dims(1, 2); // [B·N, H'W', C]
         let per_view = mask.clone().matmul(f); // Mᵀ f' : [B·N, K, C]
         let b = bn / views;
         let regions = per_view.reshape([b, views, k, c]).max_dim(1).reshape([b, k, c]);
+        let regions = if self.image_position {
+            let grid = pixel_positions(1, h, w, &mask.device()).reshape([2, h * w]).transpose(); // [H'W', 2]
+            let centres = mask.clone().reshape([bn * k, h * w]).matmul(grid); // [B·N·K, 2]
+            let centres = centres.reshape([b, views, k, 2]).swap_dims(1, 2).reshape([b, k, 2 * views]);
+            Tensor::cat(vec![regions, centres], 2)
+        } else {
+            regions
+        };
         (regions, mask.reshape([b, views, k, h, w]))
     }
 }
@@ -157,23 +168,33 @@ mod tests {
         // Two branches of (3×3 2048→256 + BN, 3×3 256→256 + BN) and a 1×1 256→7.
         assert_eq!(crate::summary::parameter_count(&fusion), 10_621_703);
         let small = SoftAttentionFusion::new(
-            &FusionConfig { channels: 8, separate_mask_branch: false, image_position: true },
+            &FusionConfig { channels: 8, separate_mask_branch: false, image_position: true, views: 2 },
             16,
             3,
             NormKind::Group,
             &device,
         );
         let (regions, mask) = small.forward(Tensor::random([4, 16, 7, 7], burn::tensor::Distribution::Default, &device), 2);
-        assert_eq!(regions.dims(), [2, 3, 8 + 2], "C features and the image position");
+        assert_eq!(regions.dims(), [2, 3, 8 + 2 * 2], "C features and the image position in each view");
         assert_eq!(mask.dims(), [2, 2, 3, 22, 22]);
         let mask = mask.reshape([2, 2, 3, 22 * 22]);
         let sums = mask.clone().sum_dim(3).into_data().try_into_vec::<f32>().unwrap();
         assert!(sums.iter().all(|s| (s - 1.0).abs() < 1e-4), "spatial softmax sums to one");
-        // The position channels are the masks' centres of mass (the max over the two views).
-        let grid = pixel_positions(1, 22, 22, &device).reshape([2, 22 * 22]).transpose(); // [H'W', 2]
-        let centres = mask.matmul(grid.unsqueeze_dim::<3>(0).unsqueeze_dim(0).repeat_dim(0, 2).repeat_dim(1, 2)); // [B, N, K, 2]
-        let expected = centres.max_dim(1).reshape([2, 3, 2]).into_data().try_into_vec::<f32>().unwrap();
-        let got = regions.slice([0..2, 0..3, 8..10]).into_data().try_into_vec::<f32>().unwrap();
-        assert!(got.iter().zip(&expected).all(|(g, e)| (g - e).abs() < 1e-5 && g.abs() < 1.0), "{got:?} vs {expected:?}");
+        // The position channels are each view's mask centre of mass, view after view: computed
+        // here cell by cell from the masks.
+        let mask = mask.into_data().try_into_vec::<f32>().unwrap(); // [B, N, K, H'W']
+        let centre = |i: usize| (2 * i + 1) as f32 / 22.0 - 1.0;
+        let got = regions.slice([0..2, 0..3, 8..12]).into_data().try_into_vec::<f32>().unwrap();
+        for (b, view, region) in (0..2).flat_map(|b| (0..2).flat_map(move |n| (0..3).map(move |r| (b, n, r)))) {
+            let m = &mask[((b * 2 + view) * 3 + region) * 484..][..484];
+            let u: f32 = m.iter().enumerate().map(|(i, p)| p * centre(i % 22)).sum();
+            let v: f32 = m.iter().enumerate().map(|(i, p)| p * centre(i / 22)).sum();
+            let at = (b * 3 + region) * 4 + 2 * view;
+            assert!(
+                (got[at] - u).abs() < 1e-5 && (got[at + 1] - v).abs() < 1e-5,
+                "sample {b} view {view} region {region}: {:?} vs {u}, {v}",
+                &got[at..at + 2]
+            );
+        }
     }
 }

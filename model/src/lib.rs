@@ -162,7 +162,7 @@ pub enum ModelError {
     Refine(#[from] handmesh::penetration::CollisionError),
     /// A run directory written by another run format.
     #[error(
-        "{}: written by run format {found}, this synthgen reads format {expected} (targets and predictions in the rig frame of each frame, offsets from the training mean mesh, a right-hand PCA for the parametric baseline); train a new run with `synthgen model train --out NEW_DIR`",
+        "{}: written by run format {found}, this synthgen reads format {expected} (targets and predictions in the rig frame of each frame, offsets from the training mean mesh, a right-hand PCA for the parametric baseline, each view's image position in the region features); train a new run with `synthgen model train --out NEW_DIR`",
         dir.display()
     )]
     RunFormat {

@@ -116,6 +116,15 @@ impl ModelConfig {
         }
     }
 
+    /// The camera count the network is built for (the Spectral Graphormer's per-view image
+    /// positions); `None` where any count will do (a max over the views).
+    pub fn views(&self) -> Option<usize> {
+        match self {
+            ModelConfig::SpectralGraphormer(c) if c.fusion.image_position => Some(c.fusion.views),
+            _ => None,
+        }
+    }
+
     /// The template precomputation this model needs.
     pub fn template(&self) -> &TemplateConfig {
         match self {
@@ -323,8 +332,8 @@ impl SpectralGraphormer {
 pub struct Stages {
     /// Volumetric features `[B·N, C_backbone, h, w]`.
     pub backbone: Tensor<4>,
-    /// Region features `[B, R, C]` (R = K, or 2K with regions per hand; the last two channels
-    /// the image position, where on).
+    /// Region features `[B, R, C]` (R = K, or 2K with regions per hand; the last 2N channels
+    /// the image position in each view, where on).
     pub regions: Tensor<3>,
     /// Attention masks `[B, N, R, H', W']`.
     pub masks: Tensor<5>,

@@ -14,6 +14,7 @@ use crate::data::{batch, network_view, DataError, Loader, LoaderConfig, ShardLis
 use crate::evaluate::{evaluate, refine_prediction};
 use crate::label_models::{LabelModelError, LabelModels};
 use crate::metrics::EvalReport;
+use crate::model::ModelConfig;
 use crate::pretrained::{load_torchvision, PretrainedError};
 use crate::run_dir::{read_metrics, MetricsLog, RunFiles, TrainedRun};
 use crate::template::{TemplateConfig, TemplateSet};
@@ -72,6 +73,30 @@ pub enum RunError {
         /// The run directory.
         run: PathBuf,
     },
+    /// A dataset whose rig has another camera count than the network is laid out for.
+    #[error(
+        "{}: its rig has {cameras} cameras, the {} takes {views} views (`model.fusion.views`; a new run on this dataset: `views = {cameras}` under [model.fusion])",
+        data.display(),
+        run.as_deref().map_or_else(|| "configured network".to_string(), |r| format!("network of the run {}", r.display()))
+    )]
+    Views {
+        /// The dataset directory.
+        data: PathBuf,
+        /// The run directory, for a trained network.
+        run: Option<PathBuf>,
+        /// The rig's cameras.
+        cameras: usize,
+        /// The views the network takes.
+        views: usize,
+    },
+    /// `infer` given another number of images than the network takes views.
+    #[error("{given} image file(s) given; the run's network takes one per camera of its rig ({views}), in the rig's camera order")]
+    ImageCount {
+        /// Images given.
+        given: usize,
+        /// The views the network takes.
+        views: usize,
+    },
     /// The label models of a new run (mean mesh, joint regressor, PCA) cannot be fitted.
     #[error("fitting the mean mesh, the joint regressor and (parametric) the PCA on the training labels (fewer PCA components need fewer samples)")]
     LabelModels(#[source] LabelModelError),
@@ -118,6 +143,18 @@ pub fn check_dataset_templates(data: &Path, templates: &TemplateSet, run: &Path)
     let [left, right] = dataset_template_meshes(data)?;
     if TemplateSet::cache_key([&left, &right], &templates.config) != templates.key {
         return Err(RunError::Templates { data: data.to_path_buf(), run: run.to_path_buf() });
+    }
+    Ok(())
+}
+
+/// A network laid out for a camera count ([`ModelConfig::views`]) refuses a dataset whose rig
+/// has another; `run` names the trained run, `None` a new one.
+pub fn check_dataset_views(data: &Path, model: &ModelConfig, run: Option<&Path>) -> Result<(), RunError> {
+    let Some(views) = model.views() else { return Ok(()) };
+    let manifest = DatasetManifest::read(data).map_err(|source| RunError::Dataset { data: data.to_path_buf(), source })?;
+    let cameras = manifest.rig["cameras"].as_array().map_or(0, Vec::len);
+    if cameras != views {
+        return Err(RunError::Views { data: data.to_path_buf(), run: run.map(Path::to_path_buf), cameras, views });
     }
     Ok(())
 }
@@ -191,9 +228,11 @@ pub fn train(options: &TrainOptions, device: &Device, mut on_event: impl FnMut(T
             }
         }
         check_dataset_templates(&options.data, &trainer.templates, out)?;
+        check_dataset_views(&options.data, &trainer.config.model, Some(out))?;
         trainer
     } else {
         let config = options.config.clone();
+        check_dataset_views(&options.data, &config.model, None)?;
         let templates = templates_of(&dataset_template_meshes(&options.data)?, config.model.template())?;
         let labels = LabelModels::fit(&list, &config.model, options.joint_samples).map_err(RunError::LabelModels)?;
         let mut trainer = Trainer::new(config, templates, labels, options.seed, device)?;
@@ -272,6 +311,7 @@ pub struct EvalOptions {
 pub fn evaluate_run(options: &EvalOptions, device: &Device, mut progress: impl FnMut(usize, usize)) -> Result<EvalReport, RunError> {
     let run = load(&options.run, device)?;
     check_dataset_templates(&options.data, &run.templates, &options.run)?;
+    check_dataset_views(&options.data, &run.config.model, Some(&options.run))?;
     let list = ShardList::open(&options.data, options.split.as_deref())?;
     let total = options.limit.unwrap_or(usize::MAX).min(list.samples as usize);
     let loader = Loader::new(
@@ -321,6 +361,9 @@ pub struct Inference {
 /// Predicts both hands from image files, one per view in the rig's camera order, resized as
 /// in training; optionally refined.
 pub fn infer(run: &TrainedRun, images: &[PathBuf], refine: Option<&RefineConfig>, device: &Device) -> Result<Inference, RunError> {
+    if let Some(views) = run.config.model.views().filter(|&views| views != images.len()) {
+        return Err(RunError::ImageCount { given: images.len(), views });
+    }
     let size = run.config.image_size;
     let mut pixels = Vec::new();
     for path in images {

@@ -42,11 +42,13 @@ impl RunFiles {
     pub const LOSS_CURVE: &'static str = "loss.png";
 }
 
-/// The layout and conventions of a run directory, recorded in `state.json`. Format 3: the
+/// The layout and conventions of a run directory, recorded in `state.json`. Format 4: the
+/// Spectral Graphormer's region features carry each view's image position (`C + 2N`
+/// channels, N = `model.fusion.views`), not their max over the views. Format 3: the
 /// parametric baseline's PCA is of the right hand alone. Format 2: targets, metrics and
 /// predictions in the rig frame of each frame, outputs offsets from `mean_mesh.json`.
 /// Format 1 (no field): the sequence's world frame.
-pub const RUN_FORMAT: u32 = 3;
+pub const RUN_FORMAT: u32 = 4;
 
 /// `state.json`: the step a checkpoint holds, and its run format.
 #[derive(Serialize, Deserialize)]

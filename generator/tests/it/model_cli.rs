@@ -157,6 +157,18 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
         .flat_map(|f| f.split(' ').map(|i| i.parse::<u32>().unwrap()))
         .collect();
     assert!(right_faces.iter().all(|&i| (4024..=8046).contains(&i)), "right-hand faces outside 4024..=8046");
+    // The network takes each view's image position: one image per camera, no fewer.
+    let stderr = synthgen_fails(&["model", "infer", "--run"], &[&run, Path::new("--images"), &images[0], Path::new("--out"), &obj]);
+    assert!(stderr.contains("1 image file(s) given") && stderr.contains("(2)"), "{stderr}");
+    // A network laid out for four views refuses the two-camera dataset before training.
+    let four = dir.path().join("four.toml");
+    std::fs::write(&four, std::fs::read_to_string(&config).unwrap().replace("views = 2", "views = 4")).unwrap();
+    let stderr = synthgen_fails(
+        &["model", "train", "--steps", "1", "--data"],
+        &[&data, Path::new("--out"), &dir.path().join("four"), Path::new("--config"), &four],
+    );
+    assert!(stderr.contains("2 cameras") && stderr.contains("takes 4 views") && stderr.contains("`views = 2`"), "{stderr}");
+    assert!(!dir.path().join("four").join("state.json").exists(), "nothing resumable is left");
 
     // A run from before the rig frame (its state.json has no format) is refused, saying why
     // and what to do, by every command that reads runs.
