@@ -11,6 +11,8 @@
 //!   [`ShardWriter`] (atomic, byte-reproducible) and read by [`ShardReader`], which yields
 //!   [`Sample`]s: a [`SampleKey`] (`s000123f0042`) and named [`Member`] payloads with typed
 //!   accessors (RGB, depth, mask, vertices, keypoints, JSON labels) built on [`codec`];
+//!   the JSON labels are a [`FrameLabels`] record, the schema the generator writes and
+//!   readers parse;
 //! - `shardindex.json` — a wids shard index ([`ShardIndex`]) made by [`build_index`], and
 //!   `splits/*.json` in the same layout ([`write_split`]).
 //!
@@ -23,6 +25,7 @@ mod error;
 mod fsutil;
 mod index;
 mod key;
+mod labels;
 mod manifest;
 mod member;
 mod sample;
@@ -37,6 +40,9 @@ pub use index::{
     WIDS_KIND, WIDS_VERSION,
 };
 pub use key::{parse_shard_file_name, shard_file_name, SampleKey, SHARDS_DIR};
+pub use labels::{
+    CameraLabels, Environment, FrameLabels, HandLabels, JointAngles, KeyPoseBlend, Matrix4Rows, SceneParams, Skin, Sleeve, WhiteBalance,
+};
 pub use manifest::{
     Counts, DatasetManifest, GeneratorInfo, RendererInfo, TemplateFiles, Templates, MANIFEST_FILE, SPEC_VERSION, TEMPLATE_FACES_FILE,
     TEMPLATE_VERTS_FILE,

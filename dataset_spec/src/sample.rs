@@ -137,7 +137,7 @@ impl Sample {
         self.set(Member::Labels, codec::encode_labels(labels))
     }
 
-    /// Parses the labels into `T` (the generator's label struct, or `serde_json::Value`).
+    /// Parses the labels into `T` ([`FrameLabels`](crate::FrameLabels), or `serde_json::Value`).
     pub fn labels<T: DeserializeOwned>(&self) -> Result<T, Error> {
         self.decode(Member::Labels, codec::decode_labels)
     }

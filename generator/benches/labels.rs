@@ -37,9 +37,8 @@ fn main() -> Result<()> {
     let (mut total, mut pushed, mut seconds) = (0u64, 0u64, 0f64);
     for sequence in 0..sequences {
         let start = Instant::now();
-        for labels in generator.sequence_frames(sequence) {
-            let labels = labels?;
-            pushed += u64::from(labels.collision_push_m > 0.0);
+        for frame in generator.sequence_frames(sequence) {
+            pushed += u64::from(frame?.labels.collision_push_m > 0.0);
             total += 1;
         }
         seconds += start.elapsed().as_secs_f64();

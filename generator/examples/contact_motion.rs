@@ -57,10 +57,10 @@ fn main() -> Result<()> {
     let generator = LabelGenerator::new(seed, &config, &rig, [&assets[0], &assets[1]], &library)?;
 
     let (mut labelled, mut pushes) = (Vec::new(), Vec::new());
-    for labels in generator.sequence_frames(sequence) {
-        let labels = labels?;
-        pushes.push(labels.collision_push_m);
-        labelled.push(labels.vertices);
+    for frame in generator.sequence_frames(sequence) {
+        let frame = frame?;
+        pushes.push(frame.labels.collision_push_m);
+        labelled.push(frame.vertices);
     }
     let context = MotionContext::new(&config.motion, &library, [&assets[0], &assets[1]])?;
     let plan = SequencePlan::new(seed, sequence);

@@ -10,9 +10,8 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use dataset_spec::{DatasetManifest, ShardReader};
+use dataset_spec::{DatasetManifest, FrameLabels, ShardReader};
 use synthgen::assets::is_fingertip;
-use synthgen::labels::FrameLabels;
 
 /// Counts of one kind of keypoint (joints or fingertips).
 #[derive(Default)]

@@ -21,7 +21,7 @@ use rand::RngCore;
 use rayon::prelude::*;
 
 use crate::dataset::DatasetPlan;
-use crate::labels::{FrameLabels, LabelGenerator};
+use crate::labels::{LabelGenerator, LabelledFrame};
 use crate::random::{stream, Tag};
 use crate::render::camera::blender_camera;
 use crate::render::look::{skin_params, world_params};
@@ -29,11 +29,11 @@ use crate::render::{CameraFrame, FrameRequest, OutputPaths, PoolEvent, PoolSumma
 use crate::rig::Rig;
 
 /// The dataset sample of a frame's labels alone (verts, joints, json).
-pub fn label_sample(labels: &FrameLabels) -> Result<Sample> {
-    let mut sample = Sample::new(SampleKey::new(labels.sequence, labels.frame)?);
-    sample.set_verts(&labels.vertices)?;
-    sample.set_joints(&labels.keypoints.map(|hand| hand.to_vec()))?;
-    sample.set_labels(labels)?;
+pub fn label_sample(frame: &LabelledFrame) -> Result<Sample> {
+    let mut sample = Sample::new(SampleKey::new(frame.labels.sequence, frame.labels.frame)?);
+    sample.set_verts(&frame.vertices)?;
+    sample.set_joints(&frame.keypoints.map(|hand| hand.to_vec()))?;
+    sample.set_labels(&frame.labels)?;
     Ok(sample)
 }
 
@@ -81,28 +81,29 @@ impl PixelStage<'_> {
     /// The worker request of a frame: both hands' vertices, the sequence's skin and world,
     /// and every camera with its own Cycles seed, at the pose its labels were computed from
     /// (the rig's camera at the labels' exact head pose, not a pose re-fitted to `T_cam_world`).
-    pub fn request(&self, frame_id: u64, labels: &FrameLabels) -> Result<FrameRequest> {
-        let environment = &labels.scene.environment;
+    pub fn request(&self, frame_id: u64, frame: &LabelledFrame) -> Result<FrameRequest> {
+        let scene = &frame.labels.scene;
+        let environment = &scene.environment;
         let id = environment.hdri.as_deref().context("the scene has no environment map; rendering needs one (an HDRI id)")?;
         let hdri = self.hdris.get(id).with_context(|| format!("environment map `{id}` of the labels is not among the maps of this run"))?;
-        let plate = match &labels.scene.plate {
+        let plate = match &scene.plate {
             Some(id) => Some(
                 self.plates.get(id).with_context(|| format!("background plate `{id}` of the labels is not among the plates of this run"))?.clone(),
             ),
             None => None,
         };
-        let skin = skin_params(&labels.scene.skin, labels.scene.sleeve.as_ref());
+        let skin = skin_params(&scene.skin, scene.sleeve.as_ref());
         let cameras = self
             .rig
             .cameras()
             .iter()
             .enumerate()
             .map(|(c, camera)| {
-                let world_from_camera = self.rig.world_from_camera(camera, &labels.head);
+                let world_from_camera = self.rig.world_from_camera(camera, &frame.head);
                 let file = |suffix: &str| self.staging.join(format!("f{frame_id}-cam{c}-{suffix}"));
                 Ok(CameraFrame {
                     blender: blender_camera(camera, &world_from_camera)?,
-                    seed: cycles_seed(self.seed, labels.sequence, labels.frame, c),
+                    seed: cycles_seed(self.seed, frame.labels.sequence, frame.labels.frame, c),
                     outputs: OutputPaths {
                         rgb: file(&format!("rgb.{}", self.image_format.extension())),
                         depth: file("depth.exr"),
@@ -113,20 +114,20 @@ impl PixelStage<'_> {
             .collect::<Result<_>>()?;
         Ok(FrameRequest {
             frame_id,
-            positions: labels.vertices.to_vec(),
+            positions: frame.vertices.to_vec(),
             skins: vec![skin.clone(), skin],
-            world: world_params(environment, &labels.scene.white_balance, hdri.clone(), plate),
+            world: world_params(environment, &scene.white_balance, hdri.clone(), plate),
             cameras,
         })
     }
 
     /// The full sample of a rendered frame: its labels and every camera's files, re-encoded
     /// in the dataset's formats and checked against the camera's size. Removes the files.
-    pub fn sample(&self, labels: &FrameLabels, request: &FrameRequest) -> Result<Sample> {
-        let mut sample = label_sample(labels)?;
-        for (c, (frame, camera)) in request.cameras.iter().zip(&labels.cameras).enumerate() {
+    pub fn sample(&self, frame: &LabelledFrame, request: &FrameRequest) -> Result<Sample> {
+        let mut sample = label_sample(frame)?;
+        for (c, (output, camera)) in request.cameras.iter().zip(&frame.labels.cameras).enumerate() {
             let c = u8::try_from(c).context("more than 255 cameras")?;
-            let OutputPaths { rgb, depth, mask } = &frame.outputs;
+            let OutputPaths { rgb, depth, mask } = &output.outputs;
             let size = (camera.width, camera.height);
             let rgb_image = image::open(rgb).with_context(|| format!("reading the worker's image {}", rgb.display()))?.to_rgb8();
             let mask_image = image::open(mask).with_context(|| format!("reading the worker's mask {}", mask.display()))?.to_luma8();
@@ -225,8 +226,8 @@ pub fn write_shards(
         // are made on all cores at once, each into its own shard.
         sequences.par_iter().try_for_each(|&s| -> Result<()> {
             let mut sink = ShardSink { out, plan, members, open: None };
-            for labels in frames_of(s) {
-                sink.write(&label_sample(&labels?)?)?;
+            for frame in frames_of(s) {
+                sink.write(&label_sample(&frame?)?)?;
                 progress.inc(1);
             }
             Ok(())
@@ -238,22 +239,22 @@ pub fn write_shards(
 
     // Pool thread only: the frame source and the event handler share these.
     struct InFlight {
-        frames: HashMap<u64, (FrameLabels, FrameRequest)>,
+        frames: HashMap<u64, (LabelledFrame, FrameRequest)>,
         done: BTreeMap<u64, Sample>,
         next_to_write: u64,
         error: Option<anyhow::Error>,
     }
     let state = RefCell::new(InFlight { frames: HashMap::new(), done: BTreeMap::new(), next_to_write: 0, error: None });
-    let mut requests = frames.enumerate().map_while(|(id, labels)| {
+    let mut requests = frames.enumerate().map_while(|(id, frame)| {
         let id = id as u64;
-        let made = labels.map_err(anyhow::Error::from).and_then(|labels| Ok((pixels.request(id, &labels)?, labels)));
+        let made = frame.map_err(anyhow::Error::from).and_then(|frame| Ok((pixels.request(id, &frame)?, frame)));
         let mut s = state.borrow_mut();
         if s.error.is_some() {
             return None;
         }
         match made {
-            Ok((request, labels)) => {
-                s.frames.insert(id, (labels, request.clone()));
+            Ok((request, frame)) => {
+                s.frames.insert(id, (frame, request.clone()));
                 Some(request)
             }
             Err(e) => {
@@ -264,8 +265,8 @@ pub fn write_shards(
     });
     let mut on_done = |id: u64| -> Result<()> {
         let mut s = state.borrow_mut();
-        let (labels, request) = s.frames.remove(&id).context("internal: a frame finished that was not sent")?;
-        let sample = pixels.sample(&labels, &request)?;
+        let (frame, request) = s.frames.remove(&id).context("internal: a frame finished that was not sent")?;
+        let sample = pixels.sample(&frame, &request)?;
         s.done.insert(id, sample);
         loop {
             let next = s.next_to_write;

@@ -6,10 +6,8 @@
 //! them, but pulls in a second `nalgebra` for two functions.
 
 use anyhow::{Context, Result};
-use dataset_spec::Sample;
+use dataset_spec::{FrameLabels, Sample};
 use image::{Rgb, RgbImage};
-
-use crate::labels::FrameLabels;
 
 /// Parent keypoint of each keypoint (21, in the dataset's order), for the 2D skeleton.
 const KEYPOINT_PARENT: [usize; 21] = [0, 0, 1, 2, 3, 0, 5, 6, 7, 0, 9, 10, 11, 0, 13, 14, 15, 0, 17, 18, 19];

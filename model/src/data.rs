@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use burn::prelude::*;
-use dataset_spec::{listing_path, HandPoints, Sample, ShardIndex, ShardReader};
+use dataset_spec::{listing_path, FrameLabels, HandPoints, Matrix4Rows, Sample, ShardIndex, ShardReader};
 use image::imageops::FilterType;
 use nalgebra::{Matrix3, Matrix4, Point3};
 
@@ -197,25 +197,6 @@ fn sample_error(sample: &Sample, reason: impl Into<String>) -> DataError {
     DataError::Sample { key: sample.key().to_string(), reason: reason.into() }
 }
 
-/// The part of a sample's `json` labels the network needs (SPEC.md names every field).
-#[derive(serde::Deserialize)]
-struct FrameLabels {
-    head: Matrix4Rows,
-    cameras: Vec<CameraLabels>,
-}
-
-#[derive(serde::Deserialize)]
-struct CameraLabels {
-    #[serde(rename = "K")]
-    k: [[f64; 3]; 3],
-    #[serde(rename = "T_cam_world")]
-    t_cam_world: Matrix4Rows,
-    distortion: String,
-}
-
-/// A 4×4 matrix as SPEC.md writes it: row-major rows.
-type Matrix4Rows = [[f64; 4]; 4];
-
 fn matrix(rows: &Matrix4Rows) -> Matrix4<f64> {
     Matrix4::from_fn(|i, j| rows[i][j])
 }
@@ -246,11 +227,7 @@ pub struct RigPoints {
 
 /// Vertices and keypoints of `sample` in its rig frame (without decoding any image).
 pub fn rig_points(sample: &Sample) -> Result<RigPoints, DataError> {
-    #[derive(serde::Deserialize)]
-    struct Head {
-        head: Matrix4Rows,
-    }
-    let labels: Head = sample.labels()?;
+    let labels: FrameLabels = sample.labels()?;
     points_in_rig(sample, &labels.head)
 }
 

@@ -2,7 +2,7 @@
 //! rescaled with the images so that a vertex projects where it is in the resized image.
 
 use burn::prelude::*;
-use dataset_spec::{build_index, Counts, Member, RgbFormat, Sample, SampleKey, ShardWriter, VERTS_PER_HAND};
+use dataset_spec::{build_index, CameraLabels, Counts, FrameLabels, Matrix4Rows, Member, RgbFormat, Sample, SampleKey, ShardWriter, VERTS_PER_HAND};
 use nalgebra::{Matrix4, Point3, Rotation3, Vector3};
 use synthgen_model::baselines::ParametricConfig;
 use synthgen_model::data::{batch, Example, Loader, LoaderConfig, ShardList};
@@ -35,20 +35,20 @@ fn sample_with_head(sequence: u32, frame: u32, distortion: &str, head: Matrix4<f
     });
     s.set_verts(&world).unwrap();
     s.set_joints(&[vec![[0.0; 3]; 21], vec![[0.0; 3]; 21]]).unwrap();
-    let rows = |m: Matrix4<f64>| (0..4).map(|i| (0..4).map(|j| m[(i, j)]).collect::<Vec<_>>()).collect::<Vec<_>>();
+    let rows = |m: Matrix4<f64>| -> Matrix4Rows { std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)])) };
     let camera = |x: f64| {
         let cam_rig = Matrix4::new_translation(&Vector3::new(-x, 0.0, 0.0));
-        serde_json::json!({
-            "distortion": distortion,
-            "width": W, "height": H,
-            "K": [[50.0, 0.0, 32.0], [0.0, 50.0, 24.0], [0.0, 0.0, 1.0]],
-            "T_cam_world": rows(cam_rig * head.try_inverse().unwrap()),
-        })
+        CameraLabels {
+            distortion: distortion.to_owned(),
+            width: W,
+            height: H,
+            k: [[50.0, 0.0, 32.0], [0.0, 50.0, 24.0], [0.0, 0.0, 1.0]],
+            t_cam_world: rows(cam_rig * head.try_inverse().unwrap()),
+            ..CameraLabels::default()
+        }
     };
-    s.set_labels(&serde_json::json!({
-        "sequence": sequence, "frame": frame, "head": rows(head), "cameras": [camera(0.03), camera(-0.03)],
-    }))
-    .unwrap();
+    let labels = FrameLabels { sequence, frame, head: rows(head), cameras: vec![camera(0.03), camera(-0.03)], ..FrameLabels::default() };
+    s.set_labels(&labels).unwrap();
     for c in 0..2 {
         s.set_rgb(c, RgbFormat::Png, &image::RgbImage::from_pixel(W, H, image::Rgb([128, 128, 128]))).unwrap();
         s.set_depth(c, &dataset_spec::DepthMap { width: W, height: H, metres: vec![0.0; (W * H) as usize] }).unwrap();

@@ -4,17 +4,17 @@
 //! framing, every sample complete, images decodable, arrays of the right shape and finite).
 //! On top, [`LabelCheck`] tests that the labels are plausible against the dataset's own
 //! templates: a posed hand must have about the template's size and no exploded edge, each
-//! keypoint must lie near its own hand's mesh, and the JSON's `sequence`/`frame` (where
-//! present) must equal the key's. These are sanity bounds, wide enough for any pose and
-//! shape, that catch unit mix-ups (decimetres, millimetres), swapped hands, garbage
-//! vertices and mislabelled frames.
+//! keypoint must lie near its own hand's mesh, the JSON must be a whole [`FrameLabels`]
+//! record, and its `sequence`/`frame` must equal the key's. These are sanity bounds, wide
+//! enough for any pose and shape, that catch unit mix-ups (decimetres, millimetres), swapped
+//! hands, garbage vertices, labels a reader cannot parse and mislabelled frames.
 
 use std::collections::BTreeSet;
 use std::path::Path;
 
 use dataset_spec::verify::verify_shard;
 use dataset_spec::{
-    list_shards, shard_file_name, DatasetManifest, HandPoints, Sample, SampleKey, ShardIndex, ShardReader, Templates, HANDS, INDEX_FILE,
+    list_shards, shard_file_name, DatasetManifest, FrameLabels, HandPoints, Sample, SampleKey, ShardIndex, ShardReader, Templates, HANDS, INDEX_FILE,
 };
 use handmesh::metrics::EdgeLengths;
 use handmesh::TriMesh;
@@ -136,18 +136,17 @@ impl LabelCheck {
         LabelCheck { hands: [hand(0), hand(1)] }
     }
 
-    /// Problems of `sample`'s labels, as messages (empty when plausible).
+    /// Problems of `sample`'s labels, as messages (empty when plausible); `Err` when a
+    /// member does not decode (labels that are no [`FrameLabels`] among them).
     pub fn check(&self, sample: &Sample) -> Result<Vec<String>, dataset_spec::Error> {
         let verts = sample.verts()?;
         let joints = sample.joints()?;
-        let labels: serde_json::Value = sample.labels()?;
+        let labels: FrameLabels = sample.labels()?;
         let mut problems = self.check_points(&verts, &joints);
         let key = sample.key();
-        for (field, expected) in [("sequence", key.sequence()), ("frame", key.frame())] {
-            if let Some(value) = labels.get(field) {
-                if value.as_u64() != Some(u64::from(expected)) {
-                    problems.push(format!("json: {field} is {value}, the key says {expected}"));
-                }
+        for (field, value, expected) in [("sequence", labels.sequence, key.sequence()), ("frame", labels.frame, key.frame())] {
+            if value != expected {
+                problems.push(format!("json: {field} is {value}, the key says {expected}"));
             }
         }
         Ok(problems)

@@ -1,4 +1,4 @@
-//! Every label of a frame, computed in Rust: [`FrameLabels`].
+//! Every label of a frame, computed in Rust: [`LabelledFrame`].
 //!
 //! [`LabelGenerator`] holds what does not change between frames (the two hand
 //! assets, the key poses, the rig, the configs) and makes a frame as a pure
@@ -16,22 +16,24 @@
 //!
 //! [`LabelGenerator::frame`] computes one frame alone; [`LabelGenerator::sequence_frames`]
 //! iterates a sequence (sharing the per-sequence plans). Both give identical frames.
-//! `dataset_spec/SPEC.md` documents the JSON form of [`FrameLabels`].
+//! A frame's `json` member is its [`FrameLabels`], the record `dataset_spec` defines (and
+//! `dataset_spec/SPEC.md` documents); the rest of a [`LabelledFrame`] goes to the arrays or
+//! stays in memory.
 
 pub mod collision;
 pub mod contact;
 pub mod visibility;
 
+use dataset_spec::{CameraLabels, FrameLabels, HandLabels, Matrix4Rows, SceneParams};
 use nalgebra::{Isometry3, Matrix4, Point2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::assets::skinning::{PosedHand, Shape};
 use crate::assets::{HandAsset, Keypoint};
-use crate::motion::keyframes::{KeyPoseBlend, KeyPoseLibrary};
-use crate::motion::{HandState, MotionConfig, MotionContext, MotionError, SequencePlan, ShapeParams};
-use crate::poses::JointAngles;
+use crate::motion::keyframes::KeyPoseLibrary;
+use crate::motion::{HandState, MotionConfig, MotionContext, MotionError, SequencePlan};
 use crate::rig::{CameraModel, Rig};
-use crate::scene::{SceneConfig, SceneError, SceneParams};
+use crate::scene::{SceneConfig, SceneError};
 use collision::{BoneClusters, CollisionHand};
 use visibility::{HandGeometry, Keypoints, OneRing};
 
@@ -58,43 +60,10 @@ pub enum LabelError {
     Frame { frame: u32, length: u32 },
 }
 
-/// A 4×4 rigid transform, row-major, as JSON writes it.
-pub type Matrix4Rows = [[f64; 4]; 4];
-
+/// A pose as the labels record it: its 4×4 matrix, row by row.
 fn rows(m: &Isometry3<f64>) -> Matrix4Rows {
     let h: Matrix4<f64> = m.to_homogeneous();
     std::array::from_fn(|r| std::array::from_fn(|c| h[(r, c)]))
-}
-
-/// A rigid transform kept exact in memory and written as its row-major 4×4 matrix.
-///
-/// Labels keep the headset pose as the [`Isometry3`] the frame was made from, so that the
-/// renderer places its cameras with exactly the poses of the labels ([`Rig::world_from_camera`]
-/// on this value) and never re-fits a rotation to the rounded matrix: nalgebra's
-/// `Rotation3::from_matrix` is an iterative fit from the identity that returns the identity
-/// for an exact 180° rotation, which rendered such a camera silently wrong (issue 17).
-/// Reading labels back uses the closed-form conversion of an orthonormal matrix instead,
-/// which is exact to rounding for every rotation, 180° included.
-mod pose_rows {
-    use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
-
-    use super::Matrix4Rows;
-
-    pub fn serialize<S: Serializer>(pose: &Isometry3<f64>, s: S) -> Result<S::Ok, S::Error> {
-        super::rows(pose).serialize(s)
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Isometry3<f64>, D::Error> {
-        let m = Matrix4Rows::deserialize(d)?;
-        let r = Matrix3::from_fn(|i, j| m[i][j]);
-        let deviation = (r.transpose() * r - Matrix3::identity()).abs().max();
-        if !(deviation < 1e-6 && r.determinant() > 0.0) {
-            return Err(serde::de::Error::custom(format!("not a rigid transform: its rotation part is off orthonormal by {deviation:.1e}")));
-        }
-        let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-        Ok(Isometry3::from_parts(Translation3::new(m[0][3], m[1][3], m[2][3]), rotation))
-    }
 }
 
 /// A pixel in the dataset convention: origin at the top-left *corner* of the
@@ -104,106 +73,27 @@ fn spec_pixel(p: &Point2<f64>) -> [f64; 2] {
     [p.x + 0.5, p.y + 0.5]
 }
 
-/// Per-vertex flags of one hand, serialised as a string of `0`/`1`
-/// characters (a JSON array of 4023 booleans is five times larger).
-mod bits {
-    use serde::{Deserialize, Deserializer, Serializer};
-
-    pub fn serialize<S: Serializer>(flags: &[Vec<bool>; 2], s: S) -> Result<S::Ok, S::Error> {
-        use serde::ser::SerializeTuple;
-        let mut t = s.serialize_tuple(2)?;
-        for hand in flags {
-            t.serialize_element(&hand.iter().map(|&b| if b { '1' } else { '0' }).collect::<String>())?;
-        }
-        t.end()
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[Vec<bool>; 2], D::Error> {
-        let [a, b] = <[String; 2]>::deserialize(d)?;
-        let parse = |s: String| {
-            s.chars()
-                .map(|c| match c {
-                    '0' => Ok(false),
-                    '1' => Ok(true),
-                    other => Err(serde::de::Error::custom(format!("visibility flag {other:?}, expected '0' or '1'"))),
-                })
-                .collect::<Result<Vec<bool>, D::Error>>()
-        };
-        Ok([parse(a)?, parse(b)?])
-    }
-}
-
-/// What one camera sees in one frame.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct CameraLabels {
-    pub name: String,
-    pub width: u32,
-    pub height: u32,
-    /// Intrinsics, row-major, in the dataset pixel convention (principal point shifted by half a pixel from the rig's).
-    #[serde(rename = "K")]
-    pub k: [[f64; 3]; 3],
-    /// `"pinhole"` or `"fisheye_equidistant"` (r = f·θ).
-    pub distortion: String,
-    /// Full opening angle of a fisheye's image circle (degrees); `None` for pinhole.
-    pub fov_max_deg: Option<f64>,
-    /// World → camera (OpenCV), 4×4 row-major.
-    #[serde(rename = "T_cam_world")]
-    pub t_cam_world: Matrix4Rows,
-    /// Pixel of each keypoint `[hand][keypoint]`, `None` where the camera has no image of it.
-    pub keypoints_2d: [[Option<[f64; 2]>; 21]; 2],
-    pub keypoints_visible: [[bool; 21]; 2],
-    /// Pixel of every vertex `[hand][vertex]`. Not in the JSON (it would triple its size);
-    /// recompute it from `verts.npy` with `K`, `T_cam_world` and `distortion`.
-    #[serde(skip)]
-    pub verts_2d: [Vec<Option<[f64; 2]>>; 2],
-    /// Per hand, one flag per vertex: in the image and not occluded by either hand.
-    #[serde(with = "bits")]
-    pub verts_visible: [Vec<bool>; 2],
-    /// Per hand `[x_min, y_min, x_max, y_max]` of its vertices' pixels, clipped to the image; `None` if none is in it.
-    pub bbox: [Option<[f64; 4]>; 2],
-}
-
-/// Pose and shape of one hand in one frame.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct HandLabels {
-    /// Local rotation of each bone (skeleton order), quaternions `[w, x, y, z]`, for this hand's asset.
-    pub rotations: Vec<[f64; 4]>,
-    /// The same pose as anatomical joint angles (degrees), identical for both sides.
-    pub joint_angles: Vec<JointAngles>,
-    /// Model → world of the hand (4×4 row-major), collision push included.
-    pub root: Matrix4Rows,
-    /// The five shape parameters in [−1, 1] (`motion::SHAPE_PARAMETERS` order).
-    pub shape: ShapeParams,
-    /// Weights of the asset's shape targets that the parameters give.
-    pub shape_target_weights: Vec<f32>,
-    /// Key poses being interpolated (indices into `key_pose_names`) and the weight of `to`.
-    pub key_poses: KeyPoseBlend,
-    /// Names of `key_poses.from` and `.to`.
-    pub key_pose_names: [String; 2],
-}
-
-/// Every label of one frame. Vertices and keypoints go to `verts.npy` and
-/// `joints.npy` and are not repeated in the JSON.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct FrameLabels {
-    pub sequence: u32,
-    pub frame: u32,
-    /// World vertices `[hand][vertex]` (m).
-    #[serde(skip)]
-    pub vertices: [Vec<[f32; 3]>; 2],
-    /// World keypoints `[hand][keypoint]` (m).
-    #[serde(skip)]
-    pub keypoints: [[[f32; 3]; 21]; 2],
-    /// Headset pose, world ← head; 4×4 row-major in the JSON. The exact pose every camera's
-    /// `T_cam_world` was computed from (see [`pose_rows`]).
-    #[serde(with = "pose_rows")]
+/// One frame as the label stage makes it: the labels of its `json` member, and what the
+/// JSON leaves to the arrays, leaves out, or rounds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LabelledFrame {
+    /// The `json` member.
+    pub labels: FrameLabels,
+    /// The headset pose, world ← head, that `labels.head` and every camera's `T_cam_world`
+    /// were computed from, kept exact so that the renderer places its cameras with exactly
+    /// the poses of the labels ([`Rig::world_from_camera`] on this value) and never re-fits a
+    /// rotation to the rounded matrix: nalgebra's `Rotation3::from_matrix` is an iterative
+    /// fit from the identity that returns the identity for an exact 180° rotation, which
+    /// rendered such a camera silently wrong (issue 17).
     pub head: Isometry3<f64>,
-    pub cameras: Vec<CameraLabels>,
-    pub hands: [HandLabels; 2],
-    /// Distance (m) the two arms are pushed apart at this frame by the sequence's contact plan,
-    /// which keeps the hands from interpenetrating (0 away from contacts).
-    pub collision_push_m: f64,
-    pub scene: SceneParams,
+    /// World vertices `[hand][vertex]` (m): `verts.npy`.
+    pub vertices: [Vec<[f32; 3]>; 2],
+    /// World keypoints `[hand][keypoint]` (m): `joints.npy`.
+    pub keypoints: [[[f32; 3]; 21]; 2],
+    /// Per camera of `labels.cameras`, the pixel of every vertex `[hand][vertex]`, `None`
+    /// where the camera has no image of it. Not in the JSON (it would triple its size); a
+    /// reader recomputes it from `verts.npy`.
+    pub verts_2d: Vec<[Vec<Option<[f64; 2]>>; 2]>,
 }
 
 /// Everything about one hand asset that every frame uses.
@@ -275,20 +165,20 @@ impl<'a> LabelGenerator<'a> {
     /// The labels of frame `frame` of `sequence`, computed alone. Its hands' push is planned
     /// over the whole sequence ([`contact`]), so this costs about as much as the collision
     /// handling of every frame of the sequence; [`Self::sequence_frames`] plans it once.
-    pub fn frame(&self, sequence: u32, frame: u32) -> Result<FrameLabels, LabelError> {
+    pub fn frame(&self, sequence: u32, frame: u32) -> Result<LabelledFrame, LabelError> {
         let length = self.config.motion.sequence_length;
         if frame >= length {
             return Err(LabelError::Frame { frame, length });
         }
         let plan = SequencePlan::new(self.seed, sequence);
         let pushes = self.pushes(&plan)?;
-        self.frame_of(&plan, &pushes, &SceneParams::sample(&self.config.scene, self.seed, sequence), frame)
+        self.frame_of(&plan, &pushes, &self.config.scene.sample(self.seed, sequence), frame)
     }
 
     /// Every frame of `sequence`, in order (after planning the sequence's pushes).
-    pub fn sequence_frames(&self, sequence: u32) -> impl Iterator<Item = Result<FrameLabels, LabelError>> + '_ {
+    pub fn sequence_frames(&self, sequence: u32) -> impl Iterator<Item = Result<LabelledFrame, LabelError>> + '_ {
         let plan = SequencePlan::new(self.seed, sequence);
-        let scene = SceneParams::sample(&self.config.scene, self.seed, sequence);
+        let scene = self.config.scene.sample(self.seed, sequence);
         let (pushes, failure) = match self.pushes(&plan) {
             Ok(pushes) => (pushes, None),
             Err(e) => (Vec::new(), Some(e)),
@@ -325,7 +215,7 @@ impl<'a> LabelGenerator<'a> {
             .map_err(|source| LabelError::Collision { sequence: plan.sequence, source })
     }
 
-    fn frame_of(&self, plan: &SequencePlan, pushes: &[Vector3<f64>], scene: &SceneParams, frame: u32) -> Result<FrameLabels, LabelError> {
+    fn frame_of(&self, plan: &SequencePlan, pushes: &[Vector3<f64>], scene: &SceneParams, frame: u32) -> Result<LabelledFrame, LabelError> {
         let push = pushes[frame as usize];
         let (states, shapes, posed) = self.posed(plan, frame, &push);
 
@@ -339,7 +229,7 @@ impl<'a> LabelGenerator<'a> {
             positions: [&posed[0].keypoints, &posed[1].keypoints],
             vertex: [&self.hands[0].keypoint_vertex, &self.hands[1].keypoint_vertex],
         };
-        let cameras = self
+        let (cameras, verts_2d) = self
             .rig
             .cameras()
             .iter()
@@ -357,7 +247,7 @@ impl<'a> LabelGenerator<'a> {
                     }
                     b
                 });
-                CameraLabels {
+                let labels = CameraLabels {
                     name: camera.name().to_string(),
                     width,
                     height,
@@ -370,12 +260,12 @@ impl<'a> LabelGenerator<'a> {
                     t_cam_world: rows(&camera_from_world),
                     keypoints_2d: view.keypoint_pixels.map(|hand| hand.map(|p| p.as_ref().map(spec_pixel))),
                     keypoints_visible: view.keypoint_visible,
-                    verts_2d: view.vertex_pixels.map(|hand| hand.iter().map(|p| p.as_ref().map(spec_pixel)).collect()),
                     verts_visible: view.vertex_visible,
                     bbox,
-                }
+                };
+                (labels, view.vertex_pixels.map(|hand| hand.iter().map(|p| p.as_ref().map(spec_pixel)).collect()))
             })
-            .collect();
+            .unzip();
 
         let hands = std::array::from_fn(|h| {
             let state = &states[h];
@@ -388,43 +278,27 @@ impl<'a> LabelGenerator<'a> {
                 rotations: state.pose.rotations.iter().map(|q| [q.w, q.i, q.j, q.k]).collect(),
                 joint_angles: self.motion.key_poses.joint_angles(&right.rotations),
                 root: rows(&state.pose.root),
-                shape: state.shape,
+                shape: state.shape.0,
                 shape_target_weights: shapes[h].target_weights.clone(),
                 key_poses: state.blend.clone(),
                 key_pose_names: [self.key_pose_names[state.blend.from as usize].clone(), self.key_pose_names[state.blend.to as usize].clone()],
             }
         });
         let [left, right] = posed;
-        Ok(FrameLabels {
-            sequence: plan.sequence,
-            frame,
-            keypoints: [left.keypoints, right.keypoints],
-            vertices: [left.vertices, right.vertices],
+        Ok(LabelledFrame {
+            labels: FrameLabels {
+                sequence: plan.sequence,
+                frame,
+                head: rows(&head),
+                cameras,
+                hands,
+                collision_push_m: 2.0 * push.norm(),
+                scene: scene.clone(),
+            },
             head,
-            cameras,
-            hands,
-            collision_push_m: 2.0 * push.norm(),
-            scene: scene.clone(),
+            vertices: [left.vertices, right.vertices],
+            keypoints: [left.keypoints, right.keypoints],
+            verts_2d,
         })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-
-    #[derive(serde::Serialize, serde::Deserialize)]
-    struct Pose(#[serde(with = "super::pose_rows")] Isometry3<f64>);
-
-    #[test]
-    fn poses_read_back_from_their_rows_keep_half_turns() {
-        for axis in [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis(), nalgebra::Unit::new_normalize(Vector3::new(0.0, 0.79, 0.61))] {
-            let pose = Isometry3::from_parts(Translation3::new(0.1, -0.2, 0.3), UnitQuaternion::from_axis_angle(&axis, std::f64::consts::PI));
-            let Pose(read) = serde_json::from_str(&serde_json::to_string(&Pose(pose)).unwrap()).unwrap();
-            let error = (read.to_homogeneous() - pose.to_homogeneous()).abs().max();
-            assert!(error < 1e-12, "a half turn about {axis:?} read back {error:e} off");
-        }
-        let skewed = "[[1.0, 0.1, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]";
-        assert!(serde_json::from_str::<Pose>(skewed).is_err(), "a sheared matrix is no pose");
     }
 }

@@ -13,26 +13,15 @@
 //! Slerp of two rotations inside the joint limits can leave them slightly for
 //! bones with two or three degrees of freedom (the limits are boxes in
 //! flexion/abduction/twist angles, not in rotation space), so the result is
-//! decomposed into those angles ([`JointAngles::of_right_hand_rotation`]) and clamped to
+//! decomposed into those angles ([`right_hand_angles`]) and clamped to
 //! [`JOINT_LIMITS`].
 
+use dataset_spec::{JointAngles, KeyPoseBlend};
 use nalgebra::UnitQuaternion;
 use rand::Rng;
-use serde::{Deserialize, Serialize};
 
-use crate::poses::{JointAngles, KeyPose, KeyPoseSet, JOINT_LIMITS};
+use crate::poses::{right_hand_angles, right_hand_rotation, KeyPose, KeyPoseSet, JOINT_LIMITS};
 use crate::random::{stream, Tag};
-
-/// Which key poses a hand is between and how far along (labels record this).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct KeyPoseBlend {
-    /// Index into the key pose set of the pose the segment starts from.
-    pub from: u32,
-    /// Index of the pose it moves to.
-    pub to: u32,
-    /// Eased weight of `to`, in [0, 1).
-    pub weight: f64,
-}
 
 /// The key poses, as right-hand local rotations, ready to interpolate.
 #[derive(Clone, Debug)]
@@ -81,7 +70,7 @@ impl KeyPoseLibrary {
 
     /// The joint angles (degrees, anatomical signs) of right-hand local rotations.
     pub fn joint_angles(&self, rotations: &[UnitQuaternion<f64>]) -> Vec<JointAngles> {
-        rotations.iter().enumerate().map(|(bone, q)| JointAngles::of_right_hand_rotation(bone, q)).collect()
+        rotations.iter().enumerate().map(|(bone, q)| right_hand_angles(bone, q)).collect()
     }
 
     /// Right-hand local rotations of a blend: per-bone slerp, clamped to the joint limits.
@@ -93,12 +82,12 @@ impl KeyPoseLibrary {
             .enumerate()
             .map(|(bone, ((qa, qb), limits))| {
                 let q = qa.try_slerp(qb, blend.weight, 1e-12).unwrap_or(*qa);
-                let angles = JointAngles::of_right_hand_rotation(bone, &q);
-                let clamped = angles.clamped(limits);
+                let angles = right_hand_angles(bone, &q);
+                let clamped = limits.clamp(&angles);
                 if clamped == angles {
                     q
                 } else {
-                    clamped.right_hand_rotation(bone)
+                    right_hand_rotation(bone, &clamped)
                 }
             })
             .collect()

@@ -33,6 +33,7 @@ pub mod arm;
 pub mod keyframes;
 pub mod wave;
 
+use dataset_spec::KeyPoseBlend;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -41,7 +42,7 @@ use crate::assets::skinning::{Pose, Shape};
 use crate::assets::{HandAsset, HandSide};
 use crate::random::{stream, Tag};
 use arm::{ArmModel, ArmPlan};
-use keyframes::{KeyPoseBlend, KeyPoseLibrary};
+use keyframes::KeyPoseLibrary;
 use wave::Wave;
 
 /// The knobs of motion generation; part of the dataset's recorded config.

@@ -2,6 +2,7 @@
 //! within the joint limits chosen by farthest-point sampling in joint-angle
 //! space, every pose checked free of self-penetration on the posed mesh.
 
+use dataset_spec::JointAngles;
 use handmesh::inside::Solid;
 use handmesh::penetration::self_penetrations;
 use handmesh::TriMesh;
@@ -9,7 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use thiserror::Error;
 
-use super::{JointAngles, KeyPose, KeyPoseSet, JOINT_LIMITS};
+use super::{KeyPose, KeyPoseSet, JOINT_LIMITS};
 use crate::assets::skinning::Shape;
 use crate::assets::HandAsset;
 

@@ -1,7 +1,7 @@
 //! Key poses of the hand skeleton, in anatomical joint angles with limits.
 //!
 //! A [`KeyPose`] gives every bone of the hand its [`JointAngles`] (flexion,
-//! abduction, twist). [`JOINT_LIMITS`] is the one place where the anatomical
+//! abduction, twist; the type of the labels, whose docs give the signs). [`JOINT_LIMITS`] is the one place where the anatomical
 //! range of each degree of freedom is written down, with its sources.
 //! [`KeyPose::pose`] turns angles into the local bone rotations that
 //! [`crate::assets::skinning`] poses a mesh with, for either hand. The default
@@ -10,6 +10,7 @@
 
 pub mod generate;
 
+use dataset_spec::JointAngles;
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -17,49 +18,19 @@ use thiserror::Error;
 use crate::assets::skinning::Pose;
 use crate::assets::{HandAsset, HandSide, BONE_NAMES};
 
-/// Angles of one joint, in degrees (as in the files), signed anatomically so
-/// that the same numbers mean the same motion on both hands:
-///
-/// * `flexion`: curling toward the palm is positive (extension negative).
-///   For the wrist: palmar flexion positive, dorsiflexion negative.
-/// * `abduction`: for fingers, spreading away from the middle finger is
-///   positive (for the middle finger itself, toward the thumb); for the
-///   thumb CMC, palmar abduction (out of the palm's plane) is positive; for
-///   the wrist, radial deviation is positive.
-/// * `twist`: rotation about the bone; for the thumb CMC, pronation into
-///   opposition is positive.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct JointAngles {
-    pub flexion: f64,
-    pub abduction: f64,
-    pub twist: f64,
+/// Bone `bone`'s local rotation in the right hand for `angles`: `R_x(±flexion) ·
+/// R_z(±abduction) · R_y(twist)`, the signs those of the rig's axes ([`axis_signs`]).
+pub fn right_hand_rotation(bone: usize, angles: &JointAngles) -> UnitQuaternion<f64> {
+    let (sx, sz) = axis_signs(bone);
+    compose((sx * angles.flexion).to_radians(), (sz * angles.abduction).to_radians(), angles.twist.to_radians())
 }
 
-impl JointAngles {
-    /// Bone `bone`'s local rotation in the right hand: `R_x(±flexion) · R_z(±abduction) ·
-    /// R_y(twist)`, the signs those of the rig's axes ([`axis_signs`]).
-    pub fn right_hand_rotation(&self, bone: usize) -> UnitQuaternion<f64> {
-        let (sx, sz) = axis_signs(bone);
-        compose((sx * self.flexion).to_radians(), (sz * self.abduction).to_radians(), self.twist.to_radians())
-    }
-
-    /// The angles of bone `bone`'s right-hand local rotation `q`: the inverse of
-    /// [`JointAngles::right_hand_rotation`] for `|abduction| < 90°` (every limit is far inside).
-    pub fn of_right_hand_rotation(bone: usize, q: &UnitQuaternion<f64>) -> Self {
-        let (sx, sz) = axis_signs(bone);
-        let (alpha, beta, gamma) = decompose(q);
-        JointAngles { flexion: sx * alpha.to_degrees(), abduction: sz * beta.to_degrees(), twist: gamma.to_degrees() }
-    }
-
-    /// These angles, each clamped into its range of `limits`.
-    pub fn clamped(&self, limits: &JointLimits) -> Self {
-        let clamp = |v: f64, (lo, hi): (f64, f64)| v.clamp(lo, hi);
-        JointAngles {
-            flexion: clamp(self.flexion, limits.flexion),
-            abduction: clamp(self.abduction, limits.abduction),
-            twist: clamp(self.twist, limits.twist),
-        }
-    }
+/// The angles of bone `bone`'s right-hand local rotation `q`: the inverse of
+/// [`right_hand_rotation`] for `|abduction| < 90°` (every limit is far inside).
+pub fn right_hand_angles(bone: usize, q: &UnitQuaternion<f64>) -> JointAngles {
+    let (sx, sz) = axis_signs(bone);
+    let (alpha, beta, gamma) = decompose(q);
+    JointAngles { flexion: sx * alpha.to_degrees(), abduction: sz * beta.to_degrees(), twist: gamma.to_degrees() }
 }
 
 /// The angles `(α, β, γ)` (radians) with `q = R_x(α) · R_z(β) · R_y(γ)`, for `|β| < 90°`.
@@ -86,6 +57,18 @@ pub struct JointLimits {
     pub flexion: (f64, f64),
     pub abduction: (f64, f64),
     pub twist: (f64, f64),
+}
+
+impl JointLimits {
+    /// `angles`, each clamped into its range.
+    pub fn clamp(&self, angles: &JointAngles) -> JointAngles {
+        let clamp = |v: f64, (lo, hi): (f64, f64)| v.clamp(lo, hi);
+        JointAngles {
+            flexion: clamp(angles.flexion, self.flexion),
+            abduction: clamp(angles.abduction, self.abduction),
+            twist: clamp(angles.twist, self.twist),
+        }
+    }
 }
 
 const fn lim(flexion: (f64, f64), abduction: (f64, f64), twist: (f64, f64)) -> JointLimits {
@@ -161,9 +144,9 @@ impl KeyPose {
         Self { name: name.to_string(), joints: vec![JointAngles::default(); BONE_NAMES.len()] }
     }
 
-    /// Local bone rotations of the right hand ([`JointAngles::right_hand_rotation`]).
+    /// Local bone rotations of the right hand ([`right_hand_rotation`]).
     pub fn right_hand_rotations(&self) -> Vec<UnitQuaternion<f64>> {
-        self.joints.iter().enumerate().map(|(bone, angles)| angles.right_hand_rotation(bone)).collect()
+        self.joints.iter().enumerate().map(|(bone, angles)| right_hand_rotation(bone, angles)).collect()
     }
 
     /// The pose for `asset`'s side, with the root at the identity.

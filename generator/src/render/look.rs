@@ -1,11 +1,11 @@
-//! From the scene parameters the labels record ([`crate::scene::SceneParams`], physical
+//! From the scene parameters the labels record ([`dataset_spec::SceneParams`], physical
 //! quantities drawn per sequence) to the material and world values the worker applies
 //! ([`SkinParams`], [`WorldParams`]). Kept in Rust so that Blender makes no decisions and the
 //! mapping is tested without it.
 
 use std::path::PathBuf;
 
-use crate::scene::{Environment, Skin, Sleeve, WhiteBalance};
+use dataset_spec::{Environment, Skin, Sleeve, WhiteBalance};
 
 use super::{SkinParams, SleeveParams, WorldParams};
 

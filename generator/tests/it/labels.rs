@@ -4,13 +4,14 @@
 
 use std::sync::OnceLock;
 
+use dataset_spec::FrameLabels;
 use handmesh::penetration::penetrations_into;
 use handmesh::{Solid, TriMesh};
 use nalgebra::Vector3;
 use synthgen::assets::{is_fingertip, HandAsset, HandSide};
 use synthgen::labels::contact::PUSH_RATE;
 use synthgen::labels::visibility::JOINT_DEPTH_TOLERANCE;
-use synthgen::labels::{FrameLabels, LabelConfig, LabelGenerator};
+use synthgen::labels::{LabelConfig, LabelGenerator, LabelledFrame};
 use synthgen::motion::keyframes::{ease, KeyPoseLibrary};
 use synthgen::motion::{MotionContext, SequencePlan};
 use synthgen::poses::{default_key_poses, KeyPose};
@@ -43,7 +44,7 @@ fn generator<'a>(seed: u64, config: &'a LabelConfig) -> LabelGenerator<'a> {
     LabelGenerator::new(seed, config, &f.rig, [&f.assets[0], &f.assets[1]], &f.library).unwrap()
 }
 
-fn frames(seed: u64, config: &LabelConfig, sequences: std::ops::Range<u32>) -> Vec<FrameLabels> {
+fn frames(seed: u64, config: &LabelConfig, sequences: std::ops::Range<u32>) -> Vec<LabelledFrame> {
     let g = generator(seed, config);
     sequences.flat_map(|s| g.sequence_frames(s).map(Result::unwrap).collect::<Vec<_>>()).collect()
 }
@@ -81,6 +82,7 @@ fn joints_stay_within_limits_and_move_smoothly() {
     let mut largest = 0f64;
     for pair in all.windows(2) {
         let [a, b] = pair else { unreachable!() };
+        let (a, b) = (&a.labels, &b.labels);
         for h in 0..2 {
             let pose = KeyPose { name: "frame".into(), joints: b.hands[h].joint_angles.clone() };
             assert_eq!(pose.limit_violation(), None, "sequence {} frame {} hand {h}", b.sequence, b.frame);
@@ -111,7 +113,7 @@ fn hands_never_interpenetrate() {
     let f = fixture();
     let (mut checked, mut pushed) = (0, 0);
     for frame in &all {
-        if frame.collision_push_m > 0.0 {
+        if frame.labels.collision_push_m > 0.0 {
             pushed += 1;
         }
         let (a, b) = (aabb(&frame.vertices[0]), aabb(&frame.vertices[1]));
@@ -122,7 +124,7 @@ fn hands_never_interpenetrate() {
         let solid = |h: usize| Solid::new(&TriMesh::new(frame.vertices[h].clone(), f.assets[h].mesh.triangles.clone())).unwrap();
         let (left, right) = (solid(0), solid(1));
         let inside = penetrations_into(&left, &right).len() + penetrations_into(&right, &left).len();
-        assert_eq!(inside, 0, "sequence {} frame {}: {inside} vertices inside the other hand", frame.sequence, frame.frame);
+        assert_eq!(inside, 0, "sequence {} frame {}: {inside} vertices inside the other hand", frame.labels.sequence, frame.labels.frame);
     }
     eprintln!("{} frames, {checked} with overlapping boxes checked exactly, {pushed} pushed apart", all.len());
     assert!(pushed >= 30, "the hands should often touch and be pushed apart; only {pushed} of {} frames", all.len());
@@ -153,8 +155,8 @@ fn hands_move_through_their_contacts_as_smoothly_as_without_them() {
     let fastest = |frames: &[[Vec<[f32; 3]>; 2]]| frames.windows(2).map(|w| largest_move(&w[0], &w[1])).fold(0.0, f64::max);
     let labelled: Vec<[Vec<[f32; 3]>; 2]> = all.iter().map(|l| l.vertices.clone()).collect();
     let (free_speed, speed) = (fastest(&free), fastest(&labelled));
-    let pushed = all.iter().filter(|l| l.collision_push_m > 0.0).count();
-    let change = all.windows(2).map(|w| (w[1].collision_push_m - w[0].collision_push_m).abs()).fold(0.0, f64::max);
+    let pushed = all.iter().filter(|l| l.labels.collision_push_m > 0.0).count();
+    let change = all.windows(2).map(|w| (w[1].labels.collision_push_m - w[0].labels.collision_push_m).abs()).fold(0.0, f64::max);
     eprintln!(
         "{pushed} of 300 frames pushed; largest vertex move {:.1} mm, without pushes {:.1} mm; push changes by up to {:.1} mm",
         1000.0 * speed,
@@ -177,7 +179,8 @@ fn a_push_moves_each_arm_rigidly_and_both_by_opposite_amounts() {
     let context = MotionContext::new(&c.motion, &f.library, [&f.assets[0], &f.assets[1]]).unwrap();
     let plan = SequencePlan::new(2, 0);
     let mut pushed = 0;
-    for labels in frames(2, &c, 0..1) {
+    for frame in frames(2, &c, 0..1) {
+        let labels = &frame.labels;
         let states = plan.hands_at(&context, labels.frame, &Vector3::zeros());
         let moved: [Vector3<f64>; 2] = std::array::from_fn(|h| {
             let (root, free) = (labels.hands[h].root, states[h].pose.root.to_homogeneous());
@@ -203,13 +206,13 @@ fn keypoints_and_hands_are_in_the_stereo_views() {
     for frame in &all {
         let mut keypoints_in = true;
         let mut vertices_in = true;
-        for cam in &frame.cameras {
+        for (cam, verts_2d) in frame.labels.cameras.iter().zip(&frame.verts_2d) {
             let inside =
                 |p: &Option<[f64; 2]>| p.is_some_and(|[x, y]| x >= 0.0 && y >= 0.0 && x <= f64::from(cam.width) && y <= f64::from(cam.height));
             keypoints_in &= cam.keypoints_2d.iter().flatten().all(inside);
             for h in 0..2 {
-                let n = cam.verts_2d[h].iter().filter(|p| inside(p)).count();
-                vertices_in &= n * 2 > cam.verts_2d[h].len();
+                let n = verts_2d[h].iter().filter(|p| inside(p)).count();
+                vertices_in &= n * 2 > verts_2d[h].len();
                 visible_keypoints += cam.keypoints_visible[h].iter().filter(|&&v| v).count();
             }
         }
@@ -237,7 +240,7 @@ fn visibility_matches_brute_force_ray_casting() {
     let f = fixture();
     for k in [0u32, 17, 39] {
         let frame = g.frame(0, k).unwrap();
-        for (ci, cam) in frame.cameras.iter().enumerate() {
+        for (ci, (cam, verts_2d)) in frame.labels.cameras.iter().zip(&frame.verts_2d).enumerate() {
             let t = cam.t_cam_world;
             let to_cam = |p: &[f32; 3]| -> [f64; 3] {
                 let p = p.map(f64::from);
@@ -251,7 +254,7 @@ fn visibility_matches_brute_force_ray_casting() {
             let mut tested = 0;
             for h in 0..2 {
                 for v in (0..frame.vertices[h].len()).step_by(13) {
-                    let Some([x, y]) = cam.verts_2d[h][v] else { continue };
+                    let Some([x, y]) = verts_2d[h][v] else { continue };
                     if !(x >= 0.0 && y >= 0.0 && x <= f64::from(cam.width) && y <= f64::from(cam.height)) {
                         assert!(!cam.verts_visible[h][v]);
                         continue;
@@ -332,13 +335,13 @@ fn labels_only_render_writes_a_readable_dataset() {
             assert_eq!(sample.joints().unwrap(), expected.keypoints.map(|h| h.to_vec()));
             let labels: FrameLabels = sample.labels().unwrap();
             assert_eq!((labels.sequence, labels.frame), (sequence, k as u32));
-            assert_eq!(labels.hands[1].key_poses, expected.hands[1].key_poses);
-            for (a, b) in labels.cameras.iter().zip(&expected.cameras) {
+            assert_eq!(labels.hands[1].key_poses, expected.labels.hands[1].key_poses);
+            for (a, b) in labels.cameras.iter().zip(&expected.labels.cameras) {
                 assert_eq!((&a.verts_visible, &a.keypoints_visible, &a.name), (&b.verts_visible, &b.keypoints_visible, &b.name));
             }
             // Every field, through the same JSON parser (serde_json may round floats by an ulp on parsing).
             let stored: serde_json::Value = sample.labels().unwrap();
-            let expected_json = dataset_spec::codec::encode_labels(&expected).unwrap();
+            let expected_json = dataset_spec::codec::encode_labels(&expected.labels).unwrap();
             assert_eq!(stored, dataset_spec::codec::decode_labels::<serde_json::Value>(&expected_json).unwrap());
         }
         reader.finish().unwrap();

@@ -8,12 +8,11 @@
 use std::path::Path;
 use std::process::Command;
 
-use dataset_spec::{DatasetManifest, Member, RgbFormat, ShardReader};
+use dataset_spec::{DatasetManifest, FrameLabels, Member, RgbFormat, ShardReader};
 use nalgebra::Point2;
 use parry3d::math::Vector;
 use parry3d::query::{Ray, RayCast};
 use synthgen::labels::visibility::JOINT_DEPTH_TOLERANCE;
-use synthgen::labels::FrameLabels;
 use synthgen::rig::{unproject, Rig};
 
 /// `synthgen render` of `frames` frames in 2-frame sequences, tiny and noisy, plus `extra` flags.

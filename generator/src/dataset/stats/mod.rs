@@ -29,13 +29,12 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use dataset_spec::{listing_path, DatasetManifest, Sample, ShardEntry, ShardIndex, ShardReader, HANDS, JOINTS_PER_HAND};
+use dataset_spec::{listing_path, DatasetManifest, FrameLabels, JointAngles, Sample, ShardEntry, ShardIndex, ShardReader, HANDS, JOINTS_PER_HAND};
 use serde::Serialize;
 
 use super::DatasetError;
 use crate::assets::BONE_NAMES;
-use crate::labels::FrameLabels;
-use crate::poses::{JointAngles, JointLimits, JOINT_LIMITS};
+use crate::poses::{JointLimits, JOINT_LIMITS};
 
 /// Closest-vertex distance (m) between the two hands under which a frame counts as a contact.
 /// The template's edges are a few millimetres long, so two touching skins have vertices this

@@ -4,11 +4,11 @@
 
 use std::path::Path;
 
-use dataset_spec::{shard_path, ShardReader};
+use dataset_spec::{shard_path, SampleKey, ShardReader, ShardWriter};
 use serde_json::Value;
 use synthgen::dataset::stats::{dataset_stats, figure, ShardSelection, CONTACT_DISTANCE_M};
 
-use super::util::{path_str, synthgen, write_dataset};
+use super::util::{members, path_str, sample, synthgen, write_dataset};
 
 /// A labels-only dataset of 24 frames in 3 sequences (no Blender; it takes about a second).
 fn labels_only_dataset(out: &Path) {
@@ -203,10 +203,17 @@ fn stats_names_a_damaged_shard_and_leaves_the_old_figure_alone() {
 
 #[test]
 fn stats_names_the_sample_whose_labels_are_not_the_generators() {
-    // The dataset-stage stand-in writes only {sequence, frame} as labels.
+    // The dataset-stage stand-in with only {sequence, frame} as the labels of its first shard.
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
     write_dataset(root, 4, 2);
+    let mut writer = ShardWriter::create(root, 0, &members()).unwrap();
+    for frame in 0..2 {
+        let mut partial = sample(SampleKey::new(0, frame).unwrap(), &members());
+        partial.set_labels(&serde_json::json!({"sequence": 0, "frame": frame})).unwrap();
+        writer.write_sample(&partial).unwrap();
+    }
+    writer.finish().unwrap();
     let (ok, stdout, stderr) = synthgen(&["index", path_str(root)]);
     assert!(ok, "{stdout}{stderr}");
     let (ok, stdout, stderr) = synthgen(&["stats", path_str(root), "--json"]);

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use dataset_spec::{HandPoints, HandTriangles, Member, RgbFormat, Sample, SampleKey, ShardInfo, ShardWriter, Templates, VERTS_PER_HAND};
+use dataset_spec::{FrameLabels, HandPoints, HandTriangles, Member, RgbFormat, Sample, SampleKey, ShardInfo, ShardWriter, Templates, VERTS_PER_HAND};
 use image::{GrayImage, RgbImage};
 use synthgen::dataset::{open_output, DatasetDescription, DatasetPlan, OutputState};
 
@@ -80,7 +80,8 @@ pub fn sample(key: SampleKey, members: &[Member]) -> Sample {
         s.set_depth(0, &dataset_spec::DepthMap { width: WIDTH, height: HEIGHT, metres }).unwrap();
         s.set_verts(&posed_verts(key)).unwrap();
         s.set_joints(&joints()).unwrap();
-        s.set_labels(&serde_json::json!({"sequence": key.sequence(), "frame": key.frame()})).unwrap();
+        // A blank record but for the key's numbers, which `verify` checks against the key.
+        s.set_labels(&FrameLabels { sequence: key.sequence(), frame: key.frame(), ..FrameLabels::default() }).unwrap();
         s
     };
     for member in members {
