@@ -1,5 +1,6 @@
 //! Evaluation metrics in millimetres: MPVE (both hands and each hand), PA-MPVPE (after a
-//! similarity Procrustes alignment per hand) and MPJPE, accumulated sample by sample on the
+//! similarity Procrustes alignment per hand), the split of MPVE into where each hand is (its
+//! centroid's error along each axis) and its shape about that centroid, and MPJPE, accumulated sample by sample on the
 //! host in a [`MetricSums`]; and the physical-plausibility metrics of refinement (penetration
 //! depth, intersection volume) in a [`PlausibilitySums`]. Their reports are the JSON that
 //! `eval` prints.
@@ -57,6 +58,8 @@ pub struct MetricSums {
     samples: usize,
     mpve: [f64; 2],
     pa_mpvpe: [f64; 2],
+    centred_mpve: [f64; 2],
+    centroid_error: [[f64; 3]; 2],
     mpjpe: f64,
     joint_samples: usize,
 }
@@ -73,6 +76,12 @@ pub struct MeshMetrics {
     pub mpve_right_mm: f64,
     /// MPVE after aligning each hand by a similarity transform.
     pub pa_mpvpe_mm: f64,
+    /// MPVE after moving each predicted hand's centroid onto the true one: the error of the
+    /// hand's shape and orientation, without its placement.
+    pub centred_mpve_mm: f64,
+    /// Mean absolute error of each hand's centroid along x, y and z of the rig frame (right,
+    /// down, forward: z is the depth from the headset).
+    pub centroid_error_mm: [f64; 3],
     /// Mean per-joint error of the scored hands, when joints were given.
     pub mpjpe_mm: Option<f64>,
 }
@@ -135,6 +144,10 @@ impl MetricSums {
             let (ph, gh) = (&p[range.clone()], &g[range]);
             self.mpve[h] += mean_distance(ph, gh);
             self.pa_mpvpe[h] += mean_distance(&procrustes_align(ph, gh), gh);
+            let n = ph.len().max(1) as f64;
+            let shift = gh.iter().sum::<Vector3<f64>>() / n - ph.iter().sum::<Vector3<f64>>() / n;
+            self.centred_mpve[h] += mean_distance(&ph.iter().map(|p| p + shift).collect::<Vec<_>>(), gh);
+            (0..3).for_each(|k| self.centroid_error[h][k] += shift[k].abs());
         }
         self.samples += 1;
     }
@@ -164,6 +177,8 @@ impl MetricSums {
             mpve_left_mm: (self.hands == Hands::Both).then(|| mm(self.mpve[0])),
             mpve_right_mm: mm(self.mpve[1]),
             pa_mpvpe_mm: over_scored(&self.pa_mpvpe),
+            centred_mpve_mm: over_scored(&self.centred_mpve),
+            centroid_error_mm: std::array::from_fn(|k| over_scored(&self.centroid_error.map(|hand| hand[k]))),
             mpjpe_mm: (self.joint_samples > 0).then(|| self.mpjpe / self.joint_samples as f64 * 1000.0),
         }
     }
@@ -242,6 +257,11 @@ mod tests {
         assert!(r.mpve_left_mm.is_some_and(|l| (l - 3.5).abs() < 1e-4), "{r:?}");
         assert!((r.mpve_right_mm - 2.5).abs() < 1e-4);
         assert!((r.mpve_mm - 3.0).abs() < 1e-4);
+        // Centroids: left off by (1.5, 2, 0) mm, right by (0, 1.5, 2); about them the left
+        // hand's vertices are off by |(1.5, −2, 0)| = 2.5 mm, the right hand's by 2.5 mm.
+        assert!((r.centred_mpve_mm - 2.5).abs() < 1e-4, "{r:?}");
+        let expected = [0.75, 1.75, 1.0];
+        assert!(r.centroid_error_mm.iter().zip(expected).all(|(e, x)| (e - x).abs() < 1e-4), "{r:?}");
         assert_eq!(sums.samples(), 1);
         assert_eq!(r.mpjpe_mm, None);
 

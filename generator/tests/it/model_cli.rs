@@ -113,10 +113,12 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
     assert_eq!(report["samples"], 4);
     assert_eq!(report["frame"], "rig", "{report}");
     for metrics in [&report, &report["mean_mesh"]] {
-        for field in ["mpve_mm", "mpve_left_mm", "mpve_right_mm", "pa_mpvpe_mm", "mpjpe_mm"] {
+        for field in ["mpve_mm", "mpve_left_mm", "mpve_right_mm", "pa_mpvpe_mm", "centred_mpve_mm", "mpjpe_mm"] {
             let value = metrics[field].as_f64().unwrap_or(f64::NAN);
             assert!(value.is_finite() && value > 0.0, "{field}: {report}");
         }
+        let axes = metrics["centroid_error_mm"].as_array().map(|a| a.iter().filter_map(|v| v.as_f64()).collect::<Vec<_>>());
+        assert!(axes.as_ref().is_some_and(|a| a.len() == 3 && a.iter().all(|v| v.is_finite() && *v >= 0.0)), "{report}");
     }
     assert!(report.get("refined").is_none(), "{report}");
     let curve = image::open(run.join("loss.png")).unwrap();
