@@ -133,7 +133,7 @@ impl SoftAttentionFusion {
         let b = bn / views;
         let regions = per_view.reshape([b, views, k, c]).max_dim(1).reshape([b, k, c]);
         let regions = if self.image_position {
-            let grid = pixel_positions(1, h, w, &mask.device()).reshape([2, h * w]).transpose(); // [H'W', 2]
+            let grid = pixel_positions(h, w, &mask.device()).transpose(); // [H'W', 2]
             let centres = mask.clone().reshape([bn * k, h * w]).matmul(grid); // [B·N·K, 2]
             let centres = centres.reshape([b, views, k, 2]).swap_dims(1, 2).reshape([b, k, 2 * views]);
             Tensor::cat(vec![regions, centres], 2)
@@ -148,13 +148,13 @@ impl SoftAttentionFusion {
 /// both in [−1, 1].
 ///
 /// # Shapes
-/// returns `[batch, 2, h, w]`
-pub(crate) fn pixel_positions(batch: usize, h: usize, w: usize, device: &Device) -> Tensor<4> {
+/// returns `[2, h·w]` (row-major cells)
+pub(crate) fn pixel_positions(h: usize, w: usize, device: &Device) -> Tensor<2> {
     let centre = |i: usize, n: usize| (2 * i + 1) as f32 / n as f32 - 1.0;
     let u = (0..h).flat_map(|_| (0..w).map(|x| centre(x, w)));
     let v = (0..h).flat_map(|y| (0..w).map(move |_| centre(y, h)));
     let grid: Vec<f32> = u.chain(v).collect();
-    Tensor::<4>::from_data(TensorData::new(grid, [1, 2, h, w]), device).repeat_dim(0, batch)
+    Tensor::<2>::from_data(TensorData::new(grid, [2, h * w]), device)
 }
 
 #[cfg(test)]

@@ -202,7 +202,7 @@ pub fn attention_loss(masks: Tensor<5>, batch: &Batch, anchors: &RegionAnchors) 
     let (u, v) = (axis(0, width), axis(1, height));
     let inside =
         u.clone().abs().lower_equal_elem(1.0).float() * v.clone().abs().lower_equal_elem(1.0).float() * depth.greater_elem(MIN_DEPTH).float();
-    let grid = crate::fusion::pixel_positions(1, h, w, &masks.device()).reshape([1, 1, 2, h * w]);
+    let grid = crate::fusion::pixel_positions(h, w, &masks.device()).reshape([1, 1, 2, h * w]);
     let cells = |i: usize| grid.clone().slice([0..1, 0..1, i..i + 1, 0..h * w]); // [1, 1, 1, H'W']
     let (sigma_u, sigma_v) = (2.0 / w as f32, 2.0 / h as f32);
     let d2 = (u - cells(0)).div_scalar(sigma_u).square() + (v - cells(1)).div_scalar(sigma_v).square(); // [B, N, 2K, H'W']
