@@ -252,7 +252,7 @@ pub fn train(options: &TrainOptions, device: &Device, mut on_event: impl FnMut(T
             threads: options.loader.threads,
         },
     )?;
-    let mut log = MetricsLog::open(out)?;
+    let mut log = MetricsLog::open_at(out, trainer.step)?;
     let checkpoint = |trainer: &mut Trainer| -> Result<(), ModelError> {
         trainer.save(out)?;
         plot_loss_curve(&read_metrics(out)?, &out.join(RunFiles::LOSS_CURVE))

@@ -164,10 +164,19 @@ pub struct MetricsLog {
 }
 
 impl MetricsLog {
-    /// Opens (appending, so a resumed run continues the log) `dir/metrics.jsonl`.
-    pub fn open(dir: &Path) -> Result<Self, ModelError> {
+    /// Opens `dir/metrics.jsonl` to continue a run whose checkpoint is at `step`. Records past it
+    /// (steps a killed run took after its last checkpoint, which the resumed run takes again) are
+    /// dropped first, so the log holds each step once.
+    pub fn open_at(dir: &Path, step: u64) -> Result<Self, ModelError> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         let path = dir.join(RunFiles::METRICS);
+        if path.exists() {
+            let logged = read_metrics(dir)?;
+            if logged.iter().any(|m| m.step > step) {
+                let kept: String = logged.iter().filter(|m| m.step <= step).map(|m| serde_json::to_string(m).expect("serialisable") + "\n").collect();
+                dataset_spec::write_atomic(&path, kept.as_bytes())?;
+            }
+        }
         let file = OpenOptions::new().create(true).append(true).open(&path).map_err(io_err(&path))?;
         Ok(Self { file, path })
     }

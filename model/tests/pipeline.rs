@@ -190,7 +190,8 @@ fn checkpoint_save_then_load_gives_identical_outputs() {
     };
     for model in [ModelConfig::SpectralGraphormer(graphormer(SpectralFilter::default())), config.model.clone()] {
         let mut trainer = Trainer::new(TrainConfig { model, ..config.clone() }, set.clone(), labels(&set, Some(pca(&set, 4))), 0, &device).unwrap();
-        let mut log = MetricsLog::open(dir.path()).unwrap();
+        // A new run in the same directory (step 0) starts the log afresh.
+        let mut log = MetricsLog::open_at(dir.path(), trainer.step).unwrap();
         for _ in 0..2 {
             log.append(&trainer.step(&b)).unwrap();
         }
@@ -217,10 +218,10 @@ fn checkpoint_save_then_load_gives_identical_outputs() {
         assert!(resumed.is_saved_in(dir.path()) && !resumed.is_saved_in(&dir.path().join("other")));
         assert_eq!([RunFiles::CONFIG, RunFiles::TEMPLATES].map(inode), constants);
         assert_eq!(Trainer::resume(dir.path(), &device).unwrap().step, 3);
+        let log = std::fs::read_to_string(dir.path().join("metrics.jsonl")).unwrap();
+        assert_eq!(log.lines().count(), 2);
+        assert!(log.lines().all(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["loss"].is_number()));
     }
-    let log = std::fs::read_to_string(dir.path().join("metrics.jsonl")).unwrap();
-    assert_eq!(log.lines().count(), 4);
-    assert!(log.lines().all(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["loss"].is_number()));
 }
 
 /// `eval --refine`'s step on a known case: two closed spheres (2 cm radius) as the "hands",

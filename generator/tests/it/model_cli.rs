@@ -102,10 +102,19 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
     let logged: Vec<serde_json::Value> = log.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(logged.iter().map(|m| m["step"].as_u64().unwrap()).collect::<Vec<_>>(), [1, 2, 3]);
     assert!(logged.iter().all(|m| m["seconds"].as_f64().unwrap() > 0.0), "{log}");
+    // A run killed after step 4 but before its checkpoint logged a step it takes again on resume:
+    // the log keeps the resumed run's record alone.
+    let stale = log.lines().last().unwrap().replacen("\"step\":3", "\"step\":4", 1);
+    std::fs::write(run.join("metrics.jsonl"), format!("{log}{stale}\n")).unwrap();
+    train("4", &config);
+    let log = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let steps: Vec<u64> = log.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["step"].as_u64().unwrap()).collect();
+    assert_eq!(steps, [1, 2, 3, 4], "{log}");
+    assert!(!log.ends_with(&format!("{stale}\n")), "the stale step-4 record is gone: {log}");
     // Resuming with another configuration is refused rather than silently ignored.
     let other = dir.path().join("other.toml");
     std::fs::write(&other, std::fs::read_to_string(&config).unwrap().replace("learning_rate = 0.0001", "learning_rate = 0.001")).unwrap();
-    let stderr = synthgen_fails(&["model", "train", "--steps", "4", "--data"], &[&data, Path::new("--out"), &run, Path::new("--config"), &other]);
+    let stderr = synthgen_fails(&["model", "train", "--steps", "5", "--data"], &[&data, Path::new("--out"), &run, Path::new("--config"), &other]);
     assert!(stderr.contains("other.toml") && stderr.contains("differs"), "{stderr}");
 
     let report: serde_json::Value =
@@ -177,7 +186,7 @@ fn the_model_trains_resumes_and_evaluates_on_a_rendered_dataset() {
     std::fs::write(run.join("state.json"), r#"{"step": 3}"#).unwrap();
     let stderr = synthgen_fails(&["model", "eval", "--data"], &[&data, Path::new("--run"), &run]);
     assert!(stderr.contains("run format 1") && stderr.contains("rig frame") && stderr.contains("train a new run"), "{stderr}");
-    let stderr = synthgen_fails(&["model", "train", "--steps", "4", "--data"], &[&data, Path::new("--out"), &run]);
+    let stderr = synthgen_fails(&["model", "train", "--steps", "5", "--data"], &[&data, Path::new("--out"), &run]);
     assert!(stderr.contains("run format 1"), "{stderr}");
     // A GPU backend this binary was built without names the feature to build with.
     let stderr = synthgen_fails(&["model", "eval", "--device", "cuda", "--data"], &[&data, Path::new("--run"), &run]);
