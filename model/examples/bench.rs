@@ -23,6 +23,7 @@ fn main() {
     let config = TrainConfig {
         model: ModelConfig::SpectralGraphormer(GraphormerConfig {
             backbone: ResNetDepth::ResNet18,
+            dilate_last_stage: false,
             template,
             fusion: FusionConfig { channels: 64, ..FusionConfig::default() },
             encoder: EncoderConfig::with_widths(&[64, 32, 16], &[2, 2, 2], &[32, 16, 3], 2),

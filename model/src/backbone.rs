@@ -48,10 +48,11 @@ impl ResNetDepth {
     }
 }
 
-fn conv(cin: usize, cout: usize, k: usize, stride: usize, device: &Device) -> Conv2d {
-    let p = k / 2;
+fn conv(cin: usize, cout: usize, k: usize, stride: usize, dilation: usize, device: &Device) -> Conv2d {
+    let p = dilation * (k / 2);
     Conv2dConfig::new([cin, cout], [k, k])
         .with_stride([stride, stride])
+        .with_dilation([dilation, dilation])
         .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
         .with_bias(false)
         .init(device)
@@ -78,16 +79,17 @@ pub struct Block {
 }
 
 impl Block {
-    fn new(cin: usize, width: usize, stride: usize, bottleneck: bool, norm: NormKind, device: &Device) -> Self {
+    /// `dilation` spaces the taps of the block's 3×3 convolutions (1: ordinary).
+    fn new(cin: usize, width: usize, stride: usize, dilation: usize, bottleneck: bool, norm: NormKind, device: &Device) -> Self {
         let cout = if bottleneck { width * 4 } else { width };
         let downsample = (stride != 1 || cin != cout).then(|| Downsample {
             conv: Conv2dConfig::new([cin, cout], [1, 1]).with_stride([stride, stride]).with_bias(false).init(device),
             bn: Norm::new(norm, cout, device),
         });
         let (conv1, conv2, conv3) = if bottleneck {
-            (conv(cin, width, 1, 1, device), conv(width, width, 3, stride, device), Some(conv(width, cout, 1, 1, device)))
+            (conv(cin, width, 1, 1, 1, device), conv(width, width, 3, stride, dilation, device), Some(conv(width, cout, 1, 1, 1, device)))
         } else {
-            (conv(cin, width, 3, stride, device), conv(width, width, 3, 1, device), None)
+            (conv(cin, width, 3, stride, dilation, device), conv(width, width, 3, 1, dilation, device), None)
         };
         Self {
             conv1,
@@ -132,24 +134,30 @@ pub struct ResNet {
 
 impl ResNet {
     /// A randomly initialised trunk of `depth` with a `norm` layer after every convolution
-    /// (ImageNet weights load with [`crate::pretrained::load_torchvision`]).
-    pub fn new(depth: ResNetDepth, norm: NormKind, device: &Device) -> Self {
+    /// (ImageNet weights load with [`crate::pretrained::load_torchvision`]). `dilate_last_stage`
+    /// gives the last stage stride 1 and dilation 2 instead of stride 2 (torchvision's
+    /// `replace_stride_with_dilation` for that stage, DeepLab's output stride 16): the same
+    /// weights, a feature map twice as fine, the last stage four times the work.
+    pub fn new(depth: ResNetDepth, norm: NormKind, dilate_last_stage: bool, device: &Device) -> Self {
         let bottleneck = depth.bottleneck();
         let expansion = if bottleneck { 4 } else { 1 };
         let mut cin = 64;
-        let mut stage = |width: usize, count: usize, stride: usize| -> Vec<Block> {
+        // As torchvision: a dilated stage's first block keeps the previous dilation (1).
+        let mut stage = |width: usize, count: usize, stride: usize, dilation: usize| -> Vec<Block> {
             (0..count)
                 .map(|i| {
-                    let b = Block::new(cin, width, if i == 0 { stride } else { 1 }, bottleneck, norm, device);
+                    let (stride, dilation) = if i == 0 { (stride, 1) } else { (1, dilation) };
+                    let b = Block::new(cin, width, stride, dilation, bottleneck, norm, device);
                     cin = width * expansion;
                     b
                 })
                 .collect()
         };
         let [n1, n2, n3, n4] = depth.blocks();
-        let (layer1, layer2, layer3, layer4) = (stage(64, n1, 1), stage(128, n2, 2), stage(256, n3, 2), stage(512, n4, 2));
+        let (layer1, layer2, layer3) = (stage(64, n1, 1, 1), stage(128, n2, 2, 1), stage(256, n3, 2, 1));
+        let layer4 = if dilate_last_stage { stage(512, n4, 1, 2) } else { stage(512, n4, 2, 1) };
         Self {
-            conv1: conv(3, 64, 7, 2, device),
+            conv1: conv(3, 64, 7, 2, 1, device),
             bn1: Norm::new(norm, 64, device),
             relu: Relu::new(),
             maxpool: MaxPool2dConfig::new([3, 3]).with_strides([2, 2]).with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1)).init(),
@@ -161,7 +169,8 @@ impl ResNet {
     }
 
     /// # Shapes
-    /// `[B, 3, H, W]` → `[B, C, H / 32, W / 32]` (C = 512 or 2048)
+    /// `[B, 3, H, W]` → `[B, C, H / 32, W / 32]` (C = 512 or 2048; `H / 16, W / 16` with the
+    /// last stage dilated)
     pub fn forward(&self, images: Tensor<4>) -> Tensor<4> {
         let mut x = self.maxpool.forward(self.relu.forward(self.bn1.forward(self.conv1.forward(images))));
         for block in self.layer1.iter().chain(&self.layer2).chain(&self.layer3).chain(&self.layer4) {
@@ -180,16 +189,28 @@ mod tests {
     fn resnet50_trunk_has_torchvision_parameter_count() {
         let device = Device::flex();
         // torchvision resnet50 without fc: 25,557,032 − (2048·1000 + 1000).
-        assert_eq!(parameter_count(&ResNet::new(ResNetDepth::ResNet50, NormKind::Batch, &device)), 23_508_032);
+        assert_eq!(parameter_count(&ResNet::new(ResNetDepth::ResNet50, NormKind::Batch, false, &device)), 23_508_032);
         // torchvision resnet18 without fc: 11,689,512 − 513,000.
-        assert_eq!(parameter_count(&ResNet::new(ResNetDepth::ResNet18, NormKind::Batch, &device)), 11_176_512);
+        assert_eq!(parameter_count(&ResNet::new(ResNetDepth::ResNet18, NormKind::Batch, false, &device)), 11_176_512);
     }
 
     #[test]
     fn feature_map_is_a_32nd_of_the_input() {
         let device = Device::flex();
-        let net = ResNet::new(ResNetDepth::ResNet18, NormKind::Batch, &device);
+        let net = ResNet::new(ResNetDepth::ResNet18, NormKind::Batch, false, &device);
         let out = net.forward(Tensor::zeros([2, 3, 64, 64], &device));
         assert_eq!(out.dims(), [2, 512, 2, 2]);
+    }
+
+    #[test]
+    fn a_dilated_last_stage_halves_the_stride_with_the_same_parameters() {
+        let device = Device::flex();
+        for depth in [ResNetDepth::ResNet18, ResNetDepth::ResNet50] {
+            let plain = ResNet::new(depth, NormKind::Batch, false, &device);
+            let dilated = ResNet::new(depth, NormKind::Batch, true, &device);
+            assert_eq!(parameter_count(&dilated), parameter_count(&plain));
+            let out = dilated.forward(Tensor::zeros([1, 3, 128, 96], &device));
+            assert_eq!(out.dims(), [1, depth.out_channels(), 8, 6]);
+        }
     }
 }

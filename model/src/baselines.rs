@@ -104,7 +104,7 @@ impl Metro {
         let channels = config.backbone.out_channels();
         let last = config.encoder.blocks.last().map_or(channels + 3, |b| b.out);
         Ok(Self {
-            backbone: ResNet::new(config.backbone, NormKind::Batch, device),
+            backbone: ResNet::new(config.backbone, NormKind::Batch, false, device),
             encoder: Encoder::new(&config.encoder, channels + 3, tokens.len(), device)?,
             to_xyz: zeroed(&LinearConfig::new(last, 3).init(device)),
             upsample,
@@ -337,7 +337,7 @@ impl Parametric {
             *last = zeroed(last);
         }
         Ok(Self {
-            backbone: ResNet::new(config.backbone, NormKind::Batch, device),
+            backbone: ResNet::new(config.backbone, NormKind::Batch, false, device),
             mlp,
             relu: Relu::new(),
             mean: Tensor::from_data(TensorData::new(pca.mean.clone(), [d]), device),

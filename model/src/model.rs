@@ -20,6 +20,11 @@ use crate::ModelError;
 pub struct GraphormerConfig {
     /// The image backbone (the paper's ResNet-50).
     pub backbone: ResNetDepth,
+    /// Its last stage dilated instead of strided, so the fusion works on a map twice as fine
+    /// (26 × 26 instead of 10 × 10 at 128 px): the disparity between the views, which is
+    /// where the depth is, spans about a cell of the coarse map at 40 cm on the default rig.
+    /// Off in the paper.
+    pub dilate_last_stage: bool,
     /// What the templates are precomputed with (clusters K, subsampling, levels, filter).
     pub template: TemplateConfig,
     /// The soft-attention fusion of the views' feature maps into region features.
@@ -39,6 +44,7 @@ impl Default for GraphormerConfig {
     fn default() -> Self {
         Self {
             backbone: ResNetDepth::ResNet50,
+            dilate_last_stage: false,
             template: TemplateConfig::default(),
             fusion: FusionConfig::default(),
             encoder: EncoderConfig::default(),
@@ -275,7 +281,7 @@ impl SpectralGraphormer {
             templates.hands.iter().map(|h| SpectralDecoder::new(h, filter, 3, device)).collect()
         };
         Ok(Self {
-            backbone: ResNet::new(config.backbone, config.norm, device),
+            backbone: ResNet::new(config.backbone, config.norm, config.dilate_last_stage, device),
             fusion: SoftAttentionFusion::new(&config.fusion, config.backbone.out_channels(), tokens.regions(), config.norm, device),
             encoder: Encoder::new(&config.encoder, config.fusion.region_channels() + 3, tokens.len(), device)?.with_zero_output(),
             decoders,

@@ -166,7 +166,7 @@ mod tests {
         let device = Device::default();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("resnet18.safetensors");
-        let source = ResNet::new(ResNetDepth::ResNet18, crate::norm::NormKind::Batch, &device);
+        let source = ResNet::new(ResNetDepth::ResNet18, crate::norm::NormKind::Batch, false, &device);
         torchvision_file(&source, &path);
         let names = keys(&path);
         for key in
@@ -176,14 +176,14 @@ mod tests {
         }
         assert!(!names.iter().any(|k| k.contains("gamma") || k.contains("downsample.conv")), "{names:?}");
 
-        let mut target = ResNet::new(ResNetDepth::ResNet18, crate::norm::NormKind::Batch, &device);
+        let mut target = ResNet::new(ResNetDepth::ResNet18, crate::norm::NormKind::Batch, false, &device);
         let applied = load_torchvision(&mut target, &path).unwrap();
         assert_eq!(applied, names.len());
         let x = Tensor::<4>::random([1, 3, 64, 64], burn::tensor::Distribution::Default, &device);
         let (a, b) = (source.forward(x.clone()).into_data(), target.forward(x).into_data());
         assert_eq!(a.try_to_vec::<f32>().unwrap(), b.try_to_vec::<f32>().unwrap());
 
-        let mut wrong = ResNet::new(ResNetDepth::ResNet50, crate::norm::NormKind::Batch, &device);
+        let mut wrong = ResNet::new(ResNetDepth::ResNet50, crate::norm::NormKind::Batch, false, &device);
         let err = load_torchvision(&mut wrong, &path).unwrap_err().to_string();
         assert!(err.contains("resnet18.safetensors") && err.contains("does not match the backbone"), "{err}");
         assert!(err.contains("layer1.0.conv3.weight") || err.contains("Shape mismatch"), "{err}");

@@ -38,6 +38,7 @@ fn tiny_encoder() -> EncoderConfig {
 fn graphormer(filter: SpectralFilter) -> GraphormerConfig {
     GraphormerConfig {
         backbone: ResNetDepth::ResNet18,
+        dilate_last_stage: false,
         template: template_config(filter),
         fusion: FusionConfig { channels: 16, ..FusionConfig::default() },
         encoder: tiny_encoder(),
