@@ -1,6 +1,7 @@
 //! Which burn device a run computes on. The backends are cargo features of this crate (`flex`
-//! for the CPU, `cuda`, `wgpu`), so a binary can only offer the ones it was built with; asking
-//! for another says which feature to build with instead of failing somewhere inside burn.
+//! for the CPU, `tch` for libtorch's CPU kernels, `cuda`, `wgpu`), so a binary can only offer
+//! the ones it was built with; asking for another says which feature to build with instead of
+//! failing somewhere inside burn.
 
 use burn::prelude::Device;
 use serde::{Deserialize, Serialize};
@@ -11,6 +12,9 @@ use serde::{Deserialize, Serialize};
 pub enum ComputeDevice {
     /// burn's `flex` CPU backend (multi-threaded, SIMD).
     Cpu,
+    /// libtorch's CPU kernels (oneDNN convolutions, MKL) through burn-tch: PyTorch's own speed
+    /// on the CPU, for a build linked against an installed PyTorch.
+    Torch,
     /// The first NVIDIA GPU, through CUDA.
     Cuda,
     /// The default GPU adapter through wgpu (Vulkan, Metal, DX12).
@@ -22,6 +26,7 @@ impl ComputeDevice {
     pub fn feature(self) -> &'static str {
         match self {
             ComputeDevice::Cpu => "model",
+            ComputeDevice::Torch => "tch",
             ComputeDevice::Cuda => "cuda",
             ComputeDevice::Wgpu => "wgpu",
         }
@@ -30,6 +35,7 @@ impl ComputeDevice {
     fn name(self) -> &'static str {
         match self {
             ComputeDevice::Cpu => "cpu",
+            ComputeDevice::Torch => "torch",
             ComputeDevice::Cuda => "cuda",
             ComputeDevice::Wgpu => "wgpu",
         }
@@ -41,6 +47,11 @@ impl ComputeDevice {
         match self {
             #[cfg(feature = "flex")]
             ComputeDevice::Cpu => Ok(Device::flex()),
+            // Deprecated upstream in favour of the CubeCL backends, none of which matches
+            // libtorch on the CPU yet (model/README.md has the measurements).
+            #[cfg(feature = "tch")]
+            #[allow(deprecated)]
+            ComputeDevice::Torch => Ok(Device::libtorch()),
             #[cfg(feature = "cuda")]
             ComputeDevice::Cuda => Ok(Device::cuda(0)),
             #[cfg(feature = "wgpu")]
@@ -53,15 +64,23 @@ impl ComputeDevice {
 
 /// A device this build was compiled without.
 #[derive(Debug, thiserror::Error)]
-#[error(
-    "--device {}: this synthgen was built without the `{}` feature; build it with `cargo build --release -p synthgen --features {}`",
-    kind.name(),
-    kind.feature(),
-    kind.feature()
-)]
+#[error("--device {}: this synthgen was built without the `{}` feature; build it with {}", kind.name(), kind.feature(), kind.build_command())]
 pub struct DeviceError {
     /// The device asked for (`--device`).
     pub kind: ComputeDevice,
+}
+
+impl ComputeDevice {
+    /// The command that builds a synthgen offering this device.
+    fn build_command(self) -> String {
+        match self {
+            // It needs PyTorch installed first, which the script does.
+            ComputeDevice::Torch => {
+                "`scripts/libtorch.sh` (it installs PyTorch 2.9.0 and runs `cargo build --release -p synthgen --features tch`; the binary is target/tch/release/synthgen)".to_owned()
+            }
+            _ => format!("`cargo build --release -p synthgen --features {}`", self.feature()),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -74,6 +93,11 @@ mod tests {
         {
             let error = ComputeDevice::Cuda.device().unwrap_err().to_string();
             assert!(error.contains("--device cuda") && error.contains("--features cuda"), "{error}");
+        }
+        #[cfg(not(feature = "tch"))]
+        {
+            let error = ComputeDevice::Torch.device().unwrap_err().to_string();
+            assert!(error.contains("--device torch") && error.contains("scripts/libtorch.sh") && error.contains("--features tch"), "{error}");
         }
         #[cfg(feature = "flex")]
         assert!(ComputeDevice::Cpu.device().is_ok());

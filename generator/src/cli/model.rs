@@ -25,7 +25,7 @@ use synthgen::assets::obj_io::write_meshes;
 use synthgen::assets::{HandAsset, HandSide};
 use synthgen::download::{verify, Checksum, Download, Downloader, Fetched};
 
-/// Train, evaluate and run the bundled model (`--device cpu|cuda|wgpu`).
+/// Train, evaluate and run the bundled model (`--device cpu|torch|cuda|wgpu`).
 #[derive(Debug, Args)]
 pub struct ModelArgs {
     #[command(subcommand)]
@@ -242,8 +242,9 @@ struct TrainArgs {
 /// Where the network computes.
 #[derive(Debug, Args)]
 struct DeviceArgs {
-    /// `cuda` and `wgpu` need a binary built with that cargo feature
-    /// (`cargo build --release -p synthgen --features cuda`).
+    /// `torch`, `cuda` and `wgpu` need a binary built with that cargo feature
+    /// (`cargo build --release -p synthgen --features cuda`; `torch` is feature `tch`,
+    /// see model/README.md).
     #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
     device: DeviceArg,
 }
@@ -252,6 +253,8 @@ struct DeviceArgs {
 enum DeviceArg {
     /// burn's CPU backend (flex).
     Cpu,
+    /// libtorch's CPU kernels (feature `tch`, linked against an installed PyTorch 2.9).
+    Torch,
     /// The first NVIDIA GPU.
     Cuda,
     /// The default GPU adapter through wgpu (Vulkan, Metal, DX12).
@@ -262,6 +265,7 @@ impl DeviceArgs {
     fn device(&self) -> Result<Device> {
         let kind = match self.device {
             DeviceArg::Cpu => ComputeDevice::Cpu,
+            DeviceArg::Torch => ComputeDevice::Torch,
             DeviceArg::Cuda => ComputeDevice::Cuda,
             DeviceArg::Wgpu => ComputeDevice::Wgpu,
         };
