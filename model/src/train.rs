@@ -106,9 +106,16 @@ impl TrainConfig {
     /// 46 mm at step 150 against 83 mm with neither (model/README.md). The attention term at
     /// 0.1 tells the masks where the hands are, which from scratch nothing else does: on 480
     /// one-frame placements it is what first moved the held-out error off the mean mesh's.
+    /// The backbone's last stage is dilated (a 26 × 26 fusion map at 128 px): on those
+    /// placements the held-out error at step 400 fell from 76.4 to 67.5 mm.
     pub fn cpu_small() -> Self {
-        let mut graphormer =
-            GraphormerConfig { backbone: ResNetDepth::ResNet18, regions_per_hand: true, norm: NormKind::Group, ..GraphormerConfig::default() };
+        let mut graphormer = GraphormerConfig {
+            backbone: ResNetDepth::ResNet18,
+            dilate_last_stage: true,
+            regions_per_hand: true,
+            norm: NormKind::Group,
+            ..GraphormerConfig::default()
+        };
         graphormer.fusion.channels = 64;
         graphormer.encoder = EncoderConfig { dropout: 0.0, ..EncoderConfig::with_widths(&[64, 32, 16], &[2, 2, 2], &[32, 16, 3], 1) };
         Self {

@@ -207,18 +207,19 @@ fn a_tiny_network_memorises_a_handful_of_frames() {
     );
     synthgen(&["index"], &[&data]);
     let steps = 150;
-    // The preset's tiny network with BatchNorm at 64 px, the batch holding every frame
-    // (batch statistics the same at every step): that tolerates a peak rate ten times the
-    // preset's (random batches collapse at it, model/README.md) and so memorises faster than
-    // the preset at 128 px (16 mm against the mean mesh's 102 at step 100, 13 at step 150;
-    // the preset, 33 mm at step 100, measured without its attention term); the decay ends
-    // with the run.
+    // The preset's tiny network with BatchNorm at 64 px and the last stage strided, the
+    // batch holding every frame (batch statistics the same at every step): that tolerates a
+    // peak rate ten times the preset's (random batches collapse at it, model/README.md) and so
+    // memorises faster than the preset at 128 px (16 mm against the mean mesh's 102 at step
+    // 100, 13 at step 150; the preset, 33 mm at step 100, measured without its attention term
+    // and its dilated stage); the decay ends with the run.
     let mut config: toml::Value = toml::from_str(&synthgen(&["model", "config", "--preset", "cpu-small"], &[])).unwrap();
     let table = config.as_table_mut().unwrap();
     table.insert("batch_size".into(), 4.into());
     table.insert("learning_rate".into(), 1e-3.into());
     table.insert("image_size".into(), 64.into());
     table["model"].as_table_mut().unwrap().insert("norm".into(), "batch".into());
+    table["model"].as_table_mut().unwrap().insert("dilate_last_stage".into(), false.into());
     table["schedule"].as_table_mut().unwrap().insert("decay_steps".into(), steps.into());
     let file = dir.path().join("tiny.toml");
     std::fs::write(&file, toml::to_string(&config).unwrap()).unwrap();
