@@ -14,7 +14,7 @@
 #            --views 2 --steps 5 --threads 2 (it prints "median S s/step")
 # DEVICES    environment: the synthgen devices to time (default "cpu torch"), STEPS (default 8).
 set -euo pipefail
-[ $# -ge 5 ] && [ "$4" = "--" ] || { sed -n '2,17p' "$0" >&2; exit 2; }
+[ $# -ge 5 ] && [ "$4" = "--" ] || { sed -n '2,15p' "$0" >&2; exit 2; }
 synthgen=$1 data=$2 config=$3
 shift 4
 steps=${STEPS:-8}

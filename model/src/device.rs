@@ -41,6 +41,17 @@ impl ComputeDevice {
         }
     }
 
+    /// The command that builds a synthgen offering this device.
+    fn build_command(self) -> String {
+        match self {
+            // It needs PyTorch installed first, which the script does.
+            ComputeDevice::Torch => {
+                "`scripts/libtorch.sh` (it installs PyTorch 2.9.0 and runs `cargo build --release -p synthgen --features tch`; the binary is target/tch/release/synthgen)".to_owned()
+            }
+            _ => format!("`cargo build --release -p synthgen --features {}`", self.feature()),
+        }
+    }
+
     /// The device, or an error naming the feature this build lacks.
     pub fn device(self) -> Result<Device, DeviceError> {
         let missing = Err(DeviceError { kind: self });
@@ -68,19 +79,6 @@ impl ComputeDevice {
 pub struct DeviceError {
     /// The device asked for (`--device`).
     pub kind: ComputeDevice,
-}
-
-impl ComputeDevice {
-    /// The command that builds a synthgen offering this device.
-    fn build_command(self) -> String {
-        match self {
-            // It needs PyTorch installed first, which the script does.
-            ComputeDevice::Torch => {
-                "`scripts/libtorch.sh` (it installs PyTorch 2.9.0 and runs `cargo build --release -p synthgen --features tch`; the binary is target/tch/release/synthgen)".to_owned()
-            }
-            _ => format!("`cargo build --release -p synthgen --features {}`", self.feature()),
-        }
-    }
 }
 
 #[cfg(test)]
