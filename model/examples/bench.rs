@@ -48,8 +48,9 @@ fn main() {
             ),
         },
     };
-    let mut trainer = Trainer::new(config, set.clone(), LabelModels { mean_mesh: MeanMesh::of_templates(&set), joints: None, pca: None }, 0, &device)
-        .expect("model");
+    let mut trainer =
+        Trainer::new(config, set.clone(), LabelModels { mean_mesh: MeanMesh::of_templates(&set), joints: None, pca: None, rig: None }, 0, &device)
+            .expect("model");
     trainer.step(&batch);
     let steps = 10;
     let start = Instant::now();

@@ -24,6 +24,7 @@ use burn::prelude::*;
 use dataset_spec::{listing_path, FrameLabels, HandPoints, Matrix4Rows, Sample, ShardIndex, ShardReader};
 use image::imageops::FilterType;
 use nalgebra::{Matrix3, Matrix4, Point3};
+use serde::{Deserialize, Serialize};
 
 use crate::loss::{Batch, Cameras};
 
@@ -225,12 +226,6 @@ pub struct RigPoints {
     pub joints: HandPoints,
 }
 
-/// Vertices and keypoints of `sample` in its rig frame (without decoding any image).
-pub fn rig_points(sample: &Sample) -> Result<RigPoints, DataError> {
-    let labels: FrameLabels = sample.labels()?;
-    points_in_rig(sample, &labels.head)
-}
-
 fn points_in_rig(sample: &Sample, head: &Matrix4Rows) -> Result<RigPoints, DataError> {
     let (_, world_to_rig) = head_pose(sample, head)?;
     let to_rig = |points: HandPoints| -> HandPoints {
@@ -263,28 +258,73 @@ impl Example {
             views: labels.cameras.len(),
             size,
         };
-        for (c, camera) in labels.cameras.iter().enumerate() {
-            if camera.distortion != "pinhole" {
-                return Err(sample_error(
-                    sample,
-                    format!("camera {c} is {}: the reprojection loss projects pinhole cameras only", camera.distortion),
-                ));
-            }
-            let k = &camera.k;
-            let rgb = sample.rgb(c as u8)?;
-            let (w, h) = rgb.dimensions();
-            let (sx, sy) = (f64::from(size) / f64::from(w), f64::from(size) / f64::from(h));
-            example.intrinsics.extend([k[0][0] * sx, k[1][1] * sy, k[0][2] * sx, k[1][2] * sy].map(|v| v as f32));
-            // x_cam = T_cam_world · head · x_rig.
-            let t = matrix(&camera.t_cam_world) * rig_to_world;
-            for r in 0..3 {
-                example.rotation.extend((0..3).map(|j| t[(r, j)] as f32));
-            }
-            example.translation.extend((0..3).map(|r| t[(r, 3)] as f32));
-            example.images.extend(network_view(&rgb, size));
+        for (c, camera) in rig_cameras(sample, &labels, &rig_to_world)?.cameras.iter().enumerate() {
+            example.intrinsics.extend(camera.intrinsics.map(|v| v * size as f32));
+            example.rotation.extend(camera.rotation.iter().flatten());
+            example.translation.extend(camera.translation);
+            example.images.extend(network_view(&sample.rgb(c as u8)?, size));
         }
         Ok(example)
     }
+}
+
+/// One camera of a sample as the network sees it, in the sample's rig frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RigCamera {
+    /// Rig → camera rotation, row-major.
+    pub rotation: [[f32; 3]; 3],
+    /// Rig → camera translation (metres).
+    pub translation: [f32; 3],
+    /// fx, fy, cx, cy as fractions of the image's width and height: the network resizes the
+    /// whole image to a square, so these times its side are the intrinsics at any size.
+    pub intrinsics: [f32; 4],
+}
+
+/// A sample's cameras in its rig frame, in the rig's camera order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RigCameras {
+    /// One per view.
+    pub cameras: Vec<RigCamera>,
+}
+
+impl RigCameras {
+    /// The largest difference of any rotation entry, translation (metres) or normalised
+    /// intrinsic between two rigs of the same camera count; `None` for different counts.
+    pub fn max_difference(&self, other: &RigCameras) -> Option<f32> {
+        let flat = |r: &RigCameras| -> Vec<f32> {
+            r.cameras
+                .iter()
+                .flat_map(|c| c.rotation.iter().flatten().chain(&c.translation).chain(&c.intrinsics).copied().collect::<Vec<_>>())
+                .collect()
+        };
+        (self.cameras.len() == other.cameras.len()).then(|| flat(self).iter().zip(flat(other)).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max))
+    }
+}
+
+/// The cameras of `sample` in its rig frame (`x_cam = T_cam_world · head · x_rig`), refusing
+/// any that is not a pinhole: the reprojection loss and the triangulation project pinholes
+/// only.
+pub(crate) fn rig_cameras(sample: &Sample, labels: &FrameLabels, rig_to_world: &Matrix4<f64>) -> Result<RigCameras, DataError> {
+    let cameras = labels.cameras.iter().enumerate().map(|(c, camera)| {
+        if camera.distortion != "pinhole" {
+            return Err(sample_error(sample, format!("camera {c} is {}: the reprojection loss projects pinhole cameras only", camera.distortion)));
+        }
+        let (k, w, h) = (&camera.k, f64::from(camera.width), f64::from(camera.height));
+        let t = matrix(&camera.t_cam_world) * rig_to_world;
+        Ok(RigCamera {
+            rotation: std::array::from_fn(|r| std::array::from_fn(|j| t[(r, j)] as f32)),
+            translation: std::array::from_fn(|r| t[(r, 3)] as f32),
+            intrinsics: [k[0][0] / w, k[1][1] / h, k[0][2] / w, k[1][2] / h].map(|v| v as f32),
+        })
+    });
+    Ok(RigCameras { cameras: cameras.collect::<Result<_, _>>()? })
+}
+
+/// A sample's 3D labels and cameras in its rig frame, without decoding any image.
+pub fn rig_labels(sample: &Sample) -> Result<(RigPoints, RigCameras), DataError> {
+    let labels: FrameLabels = sample.labels()?;
+    let (rig_to_world, _) = head_pose(sample, &labels.head)?;
+    Ok((points_in_rig(sample, &labels.head)?, rig_cameras(sample, &labels, &rig_to_world)?))
 }
 
 /// An RGB image as the network's `[3, size, size]` input: resized (the whole image, so the

@@ -28,18 +28,22 @@ pub struct FusionConfig {
     /// N, the rig's camera count the image positions are laid out for; a dataset with
     /// another count is refused ([`crate::run::check_dataset_views`]).
     pub views: usize,
+    /// Appends each region's point triangulated from its mask centres with the training
+    /// split's rig ([`crate::triangulation`]), 3 more channels; needs `image_position`.
+    /// Off in the paper.
+    pub triangulate: bool,
 }
 
 impl Default for FusionConfig {
     fn default() -> Self {
-        Self { channels: 256, separate_mask_branch: true, image_position: true, views: 2 }
+        Self { channels: 256, separate_mask_branch: true, image_position: true, views: 2, triangulate: false }
     }
 }
 
 impl FusionConfig {
     /// Channels of each region feature.
     pub fn region_channels(&self) -> usize {
-        self.channels + if self.image_position { 2 * self.views } else { 0 }
+        self.channels + if self.image_position { 2 * self.views } else { 0 } + if self.triangulate { 3 } else { 0 }
     }
 }
 
@@ -168,7 +172,7 @@ mod tests {
         // Two branches of (3×3 2048→256 + BN, 3×3 256→256 + BN) and a 1×1 256→7.
         assert_eq!(crate::summary::parameter_count(&fusion), 10_621_703);
         let small = SoftAttentionFusion::new(
-            &FusionConfig { channels: 8, separate_mask_branch: false, image_position: true, views: 2 },
+            &FusionConfig { channels: 8, separate_mask_branch: false, image_position: true, views: 2, triangulate: false },
             16,
             3,
             NormKind::Group,

@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::baselines::{PcaAccumulator, PcaModel};
-use crate::data::{rig_points, DataError, ShardList};
+use crate::data::{rig_labels, DataError, RigCameras, ShardList};
 use crate::joints::{HandLabels, JointRegressor};
 use crate::model::ModelConfig;
 use crate::template::TemplateSet;
@@ -13,6 +13,10 @@ use crate::ModelError;
 
 /// The parametric baseline's PCA reads every 4th training sample (the paper fits it on 25 %).
 pub const PCA_SAMPLE_EVERY: usize = 4;
+
+/// How far (rotation entries, metres, fractions of the image) a training sample's cameras may
+/// lie from the first sample's for a triangulating network: float noise of the label writer.
+const RIG_TOLERANCE: f32 = 1e-4;
 
 /// Vertices of both hands (left first), rig frame, metres.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -44,6 +48,10 @@ pub struct LabelModels {
     pub joints: Option<JointRegressor>,
     /// The parametric baseline's shape space; `None` for the other networks.
     pub pca: Option<PcaModel>,
+    /// The training split's cameras in the rig frame, which the triangulating network
+    /// ([`crate::fusion::FusionConfig::triangulate`]) is built on; `None` for runs built
+    /// without a dataset (parameter counts, benchmarks).
+    pub rig: Option<RigCameras>,
 }
 
 /// Why the label models cannot be fitted.
@@ -79,9 +87,22 @@ impl LabelModels {
         let mut kept: Vec<[Vec<[f32; 3]>; 2]> = Vec::new();
         let mut kept_joints: Vec<[Vec<[f32; 3]>; 2]> = Vec::new();
         let joint_every = (list.samples as usize / joint_samples.max(1)).max(1);
+        let mut rig: Option<RigCameras> = None;
         for sample in list.samples() {
             let sample = sample?;
-            let points = rig_points(&sample)?;
+            let (points, cameras) = rig_labels(&sample)?;
+            match &rig {
+                None => rig = Some(cameras),
+                Some(first) if model.triangulates() => {
+                    if first.max_difference(&cameras).is_none_or(|d| d > RIG_TOLERANCE) {
+                        let reason = format!(
+                            "its cameras differ from the split's first sample's in the rig frame (by more than {RIG_TOLERANCE}): a triangulating network is built on one fixed rig"
+                        );
+                        return Err(DataError::Sample { key: sample.key().to_string(), reason }.into());
+                    }
+                }
+                Some(_) => {}
+            }
             let vertices = points.vertices.iter().map(Vec::len).sum();
             if sum.is_empty() {
                 sum = vec![[0.0; 3]; vertices];
@@ -109,6 +130,6 @@ impl LabelModels {
         let hand = |h: usize| kept.iter().zip(&kept_joints).map(|(v, j)| HandLabels { vertices: &v[h], joints: &j[h] }).collect::<Vec<_>>();
         let joints = JointRegressor::fit([&hand(0), &hand(1)])?;
         let pca = pca.map(PcaAccumulator::finish).transpose()?;
-        Ok(Self { mean_mesh, joints: Some(joints), pca })
+        Ok(Self { mean_mesh, joints: Some(joints), pca, rig })
     }
 }

@@ -42,6 +42,7 @@ pub mod summary;
 pub mod template;
 pub mod train;
 pub mod transformer;
+pub mod triangulation;
 
 use std::path::PathBuf;
 
@@ -86,6 +87,22 @@ pub enum ModelError {
         len: usize,
         /// Vertices of both templates.
         expected: usize,
+    },
+    /// A triangulating network built without the training split's cameras.
+    #[error(
+        "a triangulating network (`fusion.triangulate`) needs the training split's cameras in the rig frame: build it from a dataset (`--data`)"
+    )]
+    MissingRig,
+    /// `fusion.triangulate` without the image positions it triangulates.
+    #[error("`fusion.triangulate` needs `fusion.image_position = true`: it triangulates the image positions")]
+    TriangulateWithoutPositions,
+    /// A triangulating network on a rig of another camera count than its image positions.
+    #[error("`fusion.views` is {views}, the training split's rig has {cameras} cameras")]
+    RigViews {
+        /// `fusion.views`.
+        views: usize,
+        /// Cameras of the training split's rig.
+        cameras: usize,
     },
     /// The parametric baseline built without its PCA shape space.
     #[error("the parametric baseline needs a PCA model fitted on training meshes")]
@@ -162,7 +179,7 @@ pub enum ModelError {
     Refine(#[from] handmesh::penetration::CollisionError),
     /// A run directory written by another run format.
     #[error(
-        "{}: written by run format {found}, this synthgen reads format {expected} (targets and predictions in the rig frame of each frame, offsets from the training mean mesh, a right-hand PCA for the parametric baseline, each view's image position in the region features); train a new run with `synthgen model train --out NEW_DIR`",
+        "{}: written by run format {found}, this synthgen reads format {expected} (targets and predictions in the rig frame of each frame, offsets from the training mean mesh, a right-hand PCA for the parametric baseline, each view's image position in the region features, the training split's rig in `rig.json`); train a new run with `synthgen model train --out NEW_DIR`",
         dir.display()
     )]
     RunFormat {

@@ -181,6 +181,17 @@ impl RegionAnchors {
             membership: Tensor::from_data(TensorData::new(membership, [regions, 2 * k]), device),
         }
     }
+
+    /// Each region's point on `vertices`: the mean of the anchors it covers, where its masks
+    /// are trained to centre.
+    ///
+    /// # Shapes
+    /// `vertices`: `[B, V_left + V_right, 3]` → `[B, R, 3]`
+    pub fn region_points(&self, vertices: Tensor<3>) -> Tensor<3> {
+        let b = vertices.dims()[0];
+        let share = self.membership.clone() / self.membership.clone().sum_dim(1).clamp_min(1.0); // [R, 2K]
+        share.matmul(self.centroids.clone()).unsqueeze_dim::<3>(0).repeat_dim(0, b).matmul(vertices)
+    }
 }
 
 /// KL(target ‖ mask) averaged over regions and views, where a region's target on a view is

@@ -5,13 +5,16 @@ use serde::{Deserialize, Serialize};
 
 use crate::backbone::{ResNet, ResNetDepth};
 use crate::baselines::{Metro, MetroConfig, Parametric, ParametricConfig};
+use crate::data::RigCameras;
 use crate::decoder::SpectralDecoder;
 use crate::fusion::{FusionConfig, SoftAttentionFusion};
 use crate::label_models::{LabelModels, MeanMesh};
+use crate::loss::RegionAnchors;
 use crate::norm::NormKind;
 use crate::template::{TemplateConfig, TemplateSet};
 use crate::train::Freeze;
 use crate::transformer::{Encoder, EncoderConfig};
+use crate::triangulation::Triangulation;
 use crate::ModelError;
 
 /// Settings of the Spectral Graphormer.
@@ -111,6 +114,11 @@ impl ModelConfig {
             ModelConfig::Parametric(_) => Hands::Right,
             _ => Hands::Both,
         }
+    }
+
+    /// Whether the network triangulates its regions with the training split's rig.
+    pub fn triangulates(&self) -> bool {
+        matches!(self, ModelConfig::SpectralGraphormer(c) if c.fusion.triangulate)
     }
 
     /// The image backbone.
@@ -258,14 +266,23 @@ pub struct SpectralGraphormer {
     pub encoder: Encoder,
     /// One per hand, or a single shared one.
     pub decoders: Vec<SpectralDecoder>,
+    /// Each region's rig-frame point from its mask centres, where the fusion triangulates.
+    pub triangulation: Option<Triangulation>,
     tokens: TokenTemplate,
     base: Tensor<3>,
 }
 
 impl SpectralGraphormer {
-    /// The network on `templates`, predicting offsets from `mean`. The encoder's last block
-    /// starts at zero and the decoder as interpolation along the template hierarchy.
-    pub fn new(config: &GraphormerConfig, templates: &TemplateSet, mean: &MeanMesh, device: &Device) -> Result<Self, ModelError> {
+    /// The network on `templates`, predicting offsets from `mean`, triangulating (where its
+    /// fusion does) with `rig`. The encoder's last block starts at zero and the decoder as
+    /// interpolation along the template hierarchy.
+    pub fn new(
+        config: &GraphormerConfig,
+        templates: &TemplateSet,
+        mean: &MeanMesh,
+        rig: Option<&RigCameras>,
+        device: &Device,
+    ) -> Result<Self, ModelError> {
         check_templates(&config.template, templates)?;
         let tokens = TokenTemplate::new(templates, config.regions_per_hand, device);
         let filter = &config.template.filter;
@@ -280,13 +297,27 @@ impl SpectralGraphormer {
         } else {
             templates.hands.iter().map(|h| SpectralDecoder::new(h, filter, 3, device)).collect()
         };
+        let base = base_mesh(mean, templates, device)?;
+        let triangulation = match (config.fusion.triangulate, rig) {
+            (false, _) => None,
+            (true, _) if !config.fusion.image_position => return Err(ModelError::TriangulateWithoutPositions),
+            (true, None) => return Err(ModelError::MissingRig),
+            (true, Some(rig)) if rig.cameras.len() != config.fusion.views => {
+                return Err(ModelError::RigViews { views: config.fusion.views, cameras: rig.cameras.len() })
+            }
+            (true, Some(rig)) => {
+                let reference = RegionAnchors::new(templates, config.regions_per_hand, device).region_points(base.clone());
+                Some(Triangulation::new(rig, reference, device))
+            }
+        };
         Ok(Self {
             backbone: ResNet::new(config.backbone, config.norm, config.dilate_last_stage, device),
             fusion: SoftAttentionFusion::new(&config.fusion, config.backbone.out_channels(), tokens.regions(), config.norm, device),
             encoder: Encoder::new(&config.encoder, config.fusion.region_channels() + 3, tokens.len(), device)?.with_zero_output(),
             decoders,
+            triangulation,
             tokens,
-            base: base_mesh(mean, templates, device)?,
+            base,
         })
     }
 
@@ -305,6 +336,16 @@ impl SpectralGraphormer {
         let views = images.dims()[1];
         let backbone = self.backbone.forward(fold_views(images)); // [B·N, C_backbone, h, w]
         let (regions, masks) = self.fusion.forward(backbone.clone(), views); // [B, K, C]
+        let regions = match &self.triangulation {
+            Some(triangulation) => {
+                // The positions as data: the rays are a fixed geometry, and near-parallel ones
+                // would send huge gradients into the masks.
+                let [b, r, c] = regions.dims();
+                let centres = regions.clone().slice([0..b, 0..r, c - 2 * views..c]).detach();
+                Tensor::cat(vec![regions, triangulation.forward(centres)], 2)
+            }
+            None => regions,
+        };
         let blocks = self.encoder.forward_blocks(self.tokens.tokens(regions.clone())); // last [B, V', 3]
         Stages { backbone, regions, masks, blocks }
     }
@@ -338,8 +379,8 @@ impl SpectralGraphormer {
 pub struct Stages {
     /// Volumetric features `[B·N, C_backbone, h, w]`.
     pub backbone: Tensor<4>,
-    /// Region features `[B, R, C]` (R = K, or 2K with regions per hand; the last 2N channels
-    /// the image position in each view, where on).
+    /// Region features `[B, R, C]` (R = K, or 2K with regions per hand; then 2N channels of
+    /// the image position in each view and 3 triangulated, where on).
     pub regions: Tensor<3>,
     /// Attention masks `[B, N, R, H', W']`.
     pub masks: Tensor<5>,
@@ -382,7 +423,9 @@ impl HandNet {
     /// output starts from, and for the parametric baseline its PCA ([`crate::baselines::PcaModel::fit`]).
     pub fn new(config: &ModelConfig, templates: &TemplateSet, labels: &LabelModels, device: &Device) -> Result<Self, ModelError> {
         Ok(match config {
-            ModelConfig::SpectralGraphormer(c) => HandNet::SpectralGraphormer(SpectralGraphormer::new(c, templates, &labels.mean_mesh, device)?),
+            ModelConfig::SpectralGraphormer(c) => {
+                HandNet::SpectralGraphormer(SpectralGraphormer::new(c, templates, &labels.mean_mesh, labels.rig.as_ref(), device)?)
+            }
             ModelConfig::Metro(c) => HandNet::Metro(Metro::new(c, templates, &labels.mean_mesh, device)?),
             ModelConfig::Parametric(c) => {
                 let pca = labels.pca.as_ref().ok_or(ModelError::MissingPca)?;

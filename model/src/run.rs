@@ -6,11 +6,11 @@
 use std::path::{Path, PathBuf};
 
 use burn::prelude::{Device, Tensor, TensorData};
-use dataset_spec::{DatasetManifest, Templates};
+use dataset_spec::{listing_path, DatasetManifest, Templates};
 use handmesh::{RefineConfig, RefineReport, TriMesh};
 
 use crate::curve::plot_loss_curve;
-use crate::data::{batch, network_view, DataError, Loader, LoaderConfig, ShardList};
+use crate::data::{batch, network_view, rig_labels, DataError, Loader, LoaderConfig, RigCameras, ShardList};
 use crate::evaluate::{evaluate, refine_prediction};
 use crate::label_models::{LabelModelError, LabelModels};
 use crate::metrics::EvalReport;
@@ -130,6 +130,14 @@ pub fn dataset_template_meshes(data: &Path) -> Result<[TriMesh; 2], RunError> {
     let manifest = DatasetManifest::read(data).map_err(dataset)?;
     let meshes = Templates::read(data, &manifest.templates).map_err(dataset)?;
     Ok(std::array::from_fn(|h| TriMesh::new(meshes.verts[h].clone(), meshes.faces[h].clone())))
+}
+
+/// The cameras of a dataset's first sample in its rig frame: the rig a network built for a
+/// parameter count triangulates with (training fits it on the whole split, [`LabelModels::fit`]).
+pub fn dataset_rig(data: &Path) -> Result<RigCameras, RunError> {
+    let list = ShardList::open(data, None)?;
+    let sample = list.samples().next().ok_or_else(|| DataError::Empty(listing_path(data, None)))??;
+    Ok(rig_labels(&sample)?.1)
 }
 
 /// The precomputed templates of two meshes, from (or into) the user cache.

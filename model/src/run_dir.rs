@@ -32,6 +32,8 @@ impl RunFiles {
     pub const PCA: &'static str = "pca.json";
     /// The training split's mean mesh, rig frame: the network's base and eval's reference.
     pub const MEAN_MESH: &'static str = "mean_mesh.json";
+    /// The training split's cameras in the rig frame (a triangulating network's geometry).
+    pub const RIG: &'static str = "rig.json";
     /// One [`StepMetrics`] per line.
     pub const METRICS: &'static str = "metrics.jsonl";
     /// The template precomputation the network was built on (so a run infers on its own).
@@ -42,13 +44,14 @@ impl RunFiles {
     pub const LOSS_CURVE: &'static str = "loss.png";
 }
 
-/// The layout and conventions of a run directory, recorded in `state.json`. Format 4: the
+/// The layout and conventions of a run directory, recorded in `state.json`. Format 5: the
+/// training split's rig in `rig.json`, which a triangulating network is built on. Format 4: the
 /// Spectral Graphormer's region features carry each view's image position (`C + 2N`
 /// channels, N = `model.fusion.views`), not their max over the views. Format 3: the
 /// parametric baseline's PCA is of the right hand alone. Format 2: targets, metrics and
 /// predictions in the rig frame of each frame, outputs offsets from `mean_mesh.json`.
 /// Format 1 (no field): the sequence's world frame.
-pub const RUN_FORMAT: u32 = 4;
+pub const RUN_FORMAT: u32 = 5;
 
 /// `state.json`: the step a checkpoint holds, and its run format.
 #[derive(Serialize, Deserialize)]
@@ -99,6 +102,7 @@ pub(crate) fn read_label_models(dir: &Path) -> Result<LabelModels, ModelError> {
         mean_mesh: read_json(&dir.join(RunFiles::MEAN_MESH))?,
         joints: read_optional(dir, RunFiles::JOINTS)?,
         pca: read_optional(dir, RunFiles::PCA)?,
+        rig: read_optional(dir, RunFiles::RIG)?,
     })
 }
 

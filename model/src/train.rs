@@ -268,6 +268,9 @@ impl Trainer {
             if let Some(joints) = &self.labels.joints {
                 write_json(&dir.join(RunFiles::JOINTS), joints)?;
             }
+            if let Some(rig) = &self.labels.rig {
+                write_json(&dir.join(RunFiles::RIG), rig)?;
+            }
         }
         let model_path = dir.join(RunFiles::MODEL);
         self.model.valid().save_file(&model_path).map_err(|e| ModelError::Record { path: model_path, source: e.into() })?;

@@ -4,6 +4,7 @@
 use burn::prelude::*;
 use synthgen_model::backbone::ResNetDepth;
 use synthgen_model::baselines::{MetroConfig, ParametricConfig, PcaModel};
+use synthgen_model::data::{RigCamera, RigCameras};
 use synthgen_model::fusion::FusionConfig;
 use synthgen_model::label_models::{LabelModels, MeanMesh};
 use synthgen_model::loss::{Batch, Cameras};
@@ -13,6 +14,7 @@ use synthgen_model::template::testmesh::{mirrored, tube};
 use synthgen_model::template::{SpectralFilter, TemplateConfig, TemplateSet};
 use synthgen_model::train::{TrainConfig, Trainer};
 use synthgen_model::transformer::EncoderConfig;
+use synthgen_model::ModelError;
 
 /// burn's CPU generator, which draws initial weights and dropout masks, is one per process:
 /// tests that build networks take turns, so that a seeded test draws only its own numbers.
@@ -77,7 +79,7 @@ fn batch(set: &TemplateSet, device: &Device) -> Batch {
 
 /// Label models with the templates as the mean mesh (the batch's hands are 40 cm away from it).
 fn labels(set: &TemplateSet, pca: Option<PcaModel>) -> LabelModels {
-    LabelModels { mean_mesh: MeanMesh::of_templates(set), joints: None, pca }
+    LabelModels { mean_mesh: MeanMesh::of_templates(set), joints: None, pca, rig: None }
 }
 
 fn pca(set: &TemplateSet, count: usize) -> PcaModel {
@@ -85,6 +87,50 @@ fn pca(set: &TemplateSet, count: usize) -> PcaModel {
         .map(|i| set.hands[1].positions.iter().flat_map(|p| [p[0], p[1] * (1.0 + 0.05 * i as f32), p[2] + 0.4 + 0.01 * i as f32]).collect())
         .collect();
     PcaModel::fit(&meshes, count).unwrap()
+}
+
+/// The batch's cameras as a rig: both 3 cm off the rig origin along x, f = the image side.
+fn batch_rig() -> RigCameras {
+    let camera = |x: f32| RigCamera {
+        rotation: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        translation: [x, 0.0, 0.0],
+        intrinsics: [1.0, 1.0, 0.5, 0.5],
+    };
+    RigCameras { cameras: vec![camera(0.03), camera(-0.03)] }
+}
+
+#[test]
+fn a_triangulating_network_needs_its_rig_and_trains_on_it() {
+    let _turn = generator_turn();
+    let device = Device::default();
+    let set = templates(SpectralFilter::default());
+    let mut config = GraphormerConfig { regions_per_hand: true, ..graphormer(SpectralFilter::default()) };
+    config.fusion.triangulate = true;
+    let build = |config: &GraphormerConfig, rig: Option<RigCameras>| {
+        HandNet::new(&ModelConfig::SpectralGraphormer(config.clone()), &set, &LabelModels { rig, ..labels(&set, None) }, &device)
+    };
+    assert!(matches!(build(&config, None), Err(ModelError::MissingRig)));
+    let three = RigCameras { cameras: [batch_rig().cameras, vec![batch_rig().cameras[0].clone()]].concat() };
+    assert!(matches!(build(&config, Some(three)), Err(ModelError::RigViews { views: 2, cameras: 3 })));
+    let mut blind = config.clone();
+    blind.fusion.image_position = false;
+    assert!(matches!(build(&blind, Some(batch_rig())), Err(ModelError::TriangulateWithoutPositions)));
+
+    // Three more channels per region, finite, and the network still starts at its base mesh
+    // and trains.
+    let net = build(&config, Some(batch_rig())).unwrap();
+    let HandNet::SpectralGraphormer(graphormer_net) = &net else { unreachable!() };
+    let b = batch(&set, &device);
+    let regions = graphormer_net.stages(b.images.clone()).regions;
+    assert_eq!(regions.dims(), [2, 6, 16 + 4 + 3]);
+    assert!(regions.into_data().try_into_vec::<f32>().unwrap().iter().all(|v| v.is_finite()));
+    assert_eq!(graphormer_net.coarse(b.images.clone()).abs().max().into_scalar::<f32>(), 0.0);
+    let train =
+        TrainConfig { model: ModelConfig::SpectralGraphormer(config), learning_rate: 1e-3, batch_size: 2, image_size: 64, ..TrainConfig::default() };
+    let mut trainer = Trainer::new(train, set.clone(), LabelModels { rig: Some(batch_rig()), ..labels(&set, None) }, 0, &device).unwrap();
+    let first = trainer.step(&b).vertices;
+    let last = (0..20).map(|_| trainer.step(&b).vertices).last().unwrap();
+    assert!(last < 0.8 * first, "3D loss {first} → {last}");
 }
 
 #[test]

@@ -10,6 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use synthgen_model::backbone::ResNetDepth;
 use synthgen_model::baselines::{GlobalPooling, MetroConfig, ParametricConfig, PcaModel};
+use synthgen_model::data::{RigCamera, RigCameras};
 use synthgen_model::device::ComputeDevice;
 use synthgen_model::evaluate::REFINE_MAX_SIZE_RATIO;
 use synthgen_model::label_models::{LabelModels, MeanMesh};
@@ -393,7 +394,8 @@ pub fn run(args: ModelArgs) -> Result<()> {
                 ModelConfig::Parametric(c) => Some(PcaModel::zeros(templates.hands[1].positions.iter().flatten().copied().collect(), c.components)),
                 _ => None,
             };
-            let net = HandNet::new(&config, &templates, &LabelModels { mean_mesh, joints: None, pca }, &Device::default())?;
+            let rig = config.triangulates().then(|| rig_or_default(data.as_deref())).transpose()?;
+            let net = HandNet::new(&config, &templates, &LabelModels { mean_mesh, joints: None, pca, rig }, &Device::default())?;
             print!("{}", Summary::of(&net, &config).render());
             Ok(())
         }
@@ -536,6 +538,25 @@ fn fetch_weights(args: FetchWeightsArgs) -> Result<()> {
 
 /// A dataset's template meshes, or without one the embedded hands (what `render` writes as
 /// a dataset's templates).
+/// The dataset's rig, or without one the default rig (a parameter count does not depend on it).
+fn rig_or_default(data: Option<&Path>) -> Result<RigCameras> {
+    if let Some(data) = data {
+        return Ok(run::dataset_rig(data)?);
+    }
+    let rig = synthgen::rig::preset(synthgen::rig::DEFAULT_PRESET)?;
+    let cameras = rig.cameras().iter().map(|camera| {
+        let cam_from_rig = camera.rig_from_camera().inverse().to_homogeneous();
+        let k = camera.intrinsics();
+        let (w, h) = (f64::from(k.width), f64::from(k.height));
+        RigCamera {
+            rotation: std::array::from_fn(|r| std::array::from_fn(|j| cam_from_rig[(r, j)] as f32)),
+            translation: std::array::from_fn(|r| cam_from_rig[(r, 3)] as f32),
+            intrinsics: [k.fx / w, k.fy / h, k.cx / w, k.cy / h].map(|v| v as f32),
+        }
+    });
+    Ok(RigCameras { cameras: cameras.collect() })
+}
+
 fn meshes_or_embedded(data: Option<&Path>) -> Result<[TriMesh; 2]> {
     match data {
         Some(data) => Ok(run::dataset_template_meshes(data)?),
