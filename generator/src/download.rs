@@ -72,8 +72,11 @@ impl Hasher {
 /// One file to fetch.
 #[derive(Clone, Debug)]
 pub struct Download {
+    /// Where to fetch it from (HTTP or HTTPS).
     pub url: String,
+    /// The file's final path; the partial download is kept beside it ([`partial_path`]).
     pub dest: PathBuf,
+    /// What the whole file must hash to before it is given its final name.
     pub checksum: Checksum,
     /// Bytes, where the source states them.
     pub size: Option<u64>,
@@ -85,26 +88,83 @@ pub enum Fetched {
     /// The destination already held a verified copy: nothing was downloaded.
     Present,
     /// Downloaded: `bytes` fetched in this run, `resumed` from a partial file of an earlier one.
-    Downloaded { bytes: u64, resumed: bool },
+    Downloaded {
+        /// Bytes received in this run; less than the file's size when it was resumed.
+        bytes: u64,
+        /// Whether a partial file left by an earlier run was continued.
+        resumed: bool,
+    },
 }
 
 /// Why a download failed.
 #[derive(Debug, thiserror::Error)]
 pub enum DownloadError {
+    /// The server answered with a status other than 200 (or 206 to a range request). 5xx and
+    /// 429 are retried first; any other status fails at once.
     #[error("{url}: HTTP {status}")]
-    Status { url: String, status: u16 },
+    Status {
+        /// The URL requested.
+        url: String,
+        /// The HTTP status code of the last answer.
+        status: u16,
+    },
+    /// No answer or body could be received (connection refused or reset, DNS, TLS, timeout),
+    /// on the last of the attempts.
     #[error("fetching {url}")]
-    Transport { url: String, source: Box<ureq::Error> },
+    Transport {
+        /// The URL requested.
+        url: String,
+        /// The client's error.
+        source: Box<ureq::Error>,
+    },
+    /// A local file or directory could not be created, read, written or removed.
     #[error("{}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// The body ended before the length the server stated, on the last of the attempts; the
+    /// partial file is kept for the next run to resume.
     #[error("{url}: the connection ended after {received} of {expected} bytes")]
-    Incomplete { url: String, received: u64, expected: u64 },
+    Incomplete {
+        /// The URL requested.
+        url: String,
+        /// Bytes received in that attempt.
+        received: u64,
+        /// Bytes the server's `Content-Length` announced for that attempt.
+        expected: u64,
+    },
+    /// The verified file could not be renamed into place durably, or a small file (the Poly
+    /// Haven record) not written atomically.
     #[error(transparent)]
     Persist(#[from] dataset_spec::Error),
+    /// The downloaded file does not hash to its [`Checksum`]; it was deleted.
     #[error("{url}: the download hashes to {actual}, expected {expected}; it was deleted, not kept as {}", dest.display())]
-    Checksum { url: String, dest: PathBuf, expected: String, actual: String },
+    Checksum {
+        /// The URL it was fetched from.
+        url: String,
+        /// The final path it would have been kept as.
+        dest: PathBuf,
+        /// The checksum expected, in words (`MD5 …`, `SHA-256 starting …`).
+        expected: String,
+        /// The file's actual digest, hex.
+        actual: String,
+    },
+    /// The downloaded file hashes correctly but its size differs from the listed one; it was
+    /// deleted.
     #[error("{url}: {actual} bytes downloaded, the source lists {expected}; deleted, not kept as {}", dest.display())]
-    Size { url: String, dest: PathBuf, expected: u64, actual: u64 },
+    Size {
+        /// The URL it was fetched from.
+        url: String,
+        /// The final path it would have been kept as.
+        dest: PathBuf,
+        /// The size in bytes the source lists ([`Download::size`]).
+        expected: u64,
+        /// The size in bytes of the downloaded file.
+        actual: u64,
+    },
 }
 
 impl DownloadError {

@@ -1,3 +1,6 @@
+//! The `synthgen` command line: parses the arguments ([`cli`]), runs the command and prints an
+//! error with its chain of causes; the work itself is in the library crate.
+
 use std::process::ExitCode;
 
 use clap::Parser;

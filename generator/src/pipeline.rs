@@ -65,11 +65,16 @@ impl PixelSource for RenderPool {
 /// What turns labels into pixels: the source of pixels, the rig it was set up with, the
 /// environment maps by id, and where the source's files land before they go into a shard.
 pub struct PixelStage<'a> {
+    /// What renders the requests: a [`RenderPool`], or a fake in tests.
     pub source: &'a dyn PixelSource,
+    /// The rig whose cameras the source was set up with, in the same order; each frame's
+    /// camera poses come from it and the frame's head pose.
     pub rig: &'a Rig,
+    /// Environment maps by id (the ids the labels record), resolved to files.
     pub hdris: &'a BTreeMap<String, PathBuf>,
     /// Background plates by id.
     pub plates: &'a BTreeMap<String, PathBuf>,
+    /// The RGB encoding the source writes and the shards store; JPEG files go in as written.
     pub image_format: RgbFormat,
     /// A scratch directory; every frame's files are removed once they are in its sample.
     pub staging: PathBuf,

@@ -22,21 +22,55 @@ pub const RECORD: &str = "polyhaven.json";
 /// Why the maps cannot be listed.
 #[derive(Debug, thiserror::Error)]
 pub enum PolyHavenError {
+    /// A request to the API failed (an HTTP error status, or a transport error after the
+    /// retries), or the record could not be read or written.
     #[error(transparent)]
     Download(#[from] DownloadError),
+    /// An API answer that does not parse as the expected JSON, or lists a map id that is not a
+    /// plain file name.
     #[error("{url}: the answer is not what Poly Haven's API returns ({problem})")]
-    Answer { url: String, problem: String },
+    Answer {
+        /// The API URL that gave the answer.
+        url: String,
+        /// The JSON parse error, or which map id is refused.
+        problem: String,
+    },
+    /// The map has no file at the resolution and format asked for.
     #[error("{url}: map `{id}` has no {resolution} {format} file (it has: {available})")]
-    NoFile { url: String, id: String, resolution: String, format: String, available: String },
+    NoFile {
+        /// The `/files/{id}` URL that was asked.
+        url: String,
+        /// The map's Poly Haven id.
+        id: String,
+        /// The resolution asked for, e.g. `4k`.
+        resolution: String,
+        /// The format asked for, `hdr` or `exr`.
+        format: String,
+        /// Every `resolution format` pair the map does have, comma-separated.
+        available: String,
+    },
+    /// The listing is empty: no maps at all, or none in the category.
     #[error("no map{} is listed by {url}", category.as_ref().map(|c| format!(" of category `{c}`")).unwrap_or_default())]
-    NoMaps { url: String, category: Option<String> },
+    NoMaps {
+        /// The `/assets` URL that was asked.
+        url: String,
+        /// The category asked for, if any.
+        category: Option<String>,
+    },
+    /// The record file in the output directory exists but is not a record of fetched maps.
     #[error("{}: not a record of fetched maps ({problem}); move it away to start a new one", path.display())]
-    Record { path: PathBuf, problem: String },
+    Record {
+        /// The record file, [`RECORD`] in the output directory.
+        path: PathBuf,
+        /// The JSON parse error.
+        problem: String,
+    },
 }
 
 /// What `GET /assets` says of one map.
 #[derive(Clone, Debug, Deserialize)]
 pub struct ListedMap {
+    /// The map's display name (e.g. "Abandoned Bakery"); empty where the API gives none.
     #[serde(default)]
     pub name: String,
     /// Author name → what they did.
@@ -47,13 +81,18 @@ pub struct ListedMap {
 /// One map to fetch: its id, listing and file.
 #[derive(Clone, Debug)]
 pub struct MapFile {
+    /// Poly Haven's id of the map, a plain lowercase name such as `abandoned_bakery`.
     pub id: String,
+    /// What the listing said of the map, kept for the record.
     pub listed: ListedMap,
     /// The name in the output directory: `{id}_{resolution}.{format}`, as Poly Haven names
     /// its files.
     pub file_name: String,
+    /// The file's download URL.
     pub url: String,
+    /// The file's MD5 as the API lists it, hex; the download is checked against it.
     pub md5: String,
+    /// The file's size in bytes as the API lists it.
     pub size: u64,
 }
 
@@ -127,19 +166,26 @@ fn check_id(url: &str, id: &str) -> Result<(), PolyHavenError> {
 /// Where one fetched map came from, as the record keeps it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RecordEntry {
+    /// Poly Haven's id of the map.
     pub id: String,
+    /// The map's display name.
     pub name: String,
     /// The map's page.
     pub source: String,
     /// The file's download URL.
     pub url: String,
+    /// The file's MD5, hex, as listed and verified.
     pub md5: String,
+    /// The file's size in bytes.
     pub size: u64,
+    /// Author name → what they did, as listed, for attribution.
     pub authors: BTreeMap<String, String>,
+    /// SPDX identifier of the licence: always `CC0-1.0`, Poly Haven's licence for every asset.
     pub licence: String,
 }
 
 impl RecordEntry {
+    /// The entry of a fetched map: its listing, file and page, under CC0.
     pub fn new(map: &MapFile) -> Self {
         Self {
             id: map.id.clone(),

@@ -34,13 +34,22 @@ impl Default for SceneConfig {
 /// Why a scene configuration is unusable.
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
+    /// `sleeve_probability` (the value given) is outside [0, 1] or not a number.
     #[error("scene config: sleeve_probability = {0}: expected a probability in [0, 1]")]
     SleeveProbability(f64),
+    /// An environment map or plate id is empty or listed twice.
     #[error("scene config: {kind} id {id:?} is empty or repeated")]
-    Id { kind: &'static str, id: String },
+    Id {
+        /// Which list it is in: `hdri` or `plate`.
+        kind: &'static str,
+        /// The offending id, as the config lists it.
+        id: String,
+    },
 }
 
 impl SceneConfig {
+    /// Checks that `sleeve_probability` is in [0, 1] and that the ids of each list are
+    /// non-empty and distinct.
     pub fn validate(&self) -> Result<(), SceneError> {
         if !(0.0..=1.0).contains(&self.sleeve_probability) {
             return Err(SceneError::SleeveProbability(self.sleeve_probability));

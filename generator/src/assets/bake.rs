@@ -23,7 +23,9 @@ use serde::Serialize;
 use super::makehuman::MakeHumanSource;
 use super::{AssetError, Bone, HandAsset, HandSide, Keypoint, ShapeTarget, Skeleton, SkinInfluences, BONE_NAMES};
 
+/// Vertex count of each baked hand, which fixes the label index space.
 pub const TARGET_VERTICES: usize = 4023;
+/// Edges of the forearm cut after decimation (the mesh's one boundary loop).
 pub const TARGET_BOUNDARY_EDGES: usize = 28;
 /// Every vertex of the forearm cut carries at least this much weight of the hand bones.
 const CUT_MIN_WEIGHT: f64 = 0.95;
@@ -53,20 +55,31 @@ pub fn target_files() -> Vec<String> {
 /// Measured properties of a bake, printed by `assets bake-hands`.
 #[derive(Clone, Debug, Serialize)]
 pub struct BakeReport {
+    /// Quads of the MakeHuman body cut off as the hand and forearm.
     pub region_quads: usize,
+    /// Edges of the forearm edge loop the cut follows.
     pub cut_loop_edges: usize,
+    /// Vertices after one Catmull–Clark subdivision of the region.
     pub subdivided_vertices: usize,
+    /// Vertices of the baked hand ([`TARGET_VERTICES`]).
     pub vertices: usize,
+    /// Triangles of the baked hand.
     pub triangles: usize,
+    /// Edge count of each boundary loop of the baked hand (one, the forearm cut).
     pub boundary_loops: Vec<usize>,
     /// Symmetric Hausdorff distance to the once-subdivided MakeHuman surface.
     pub hausdorff_mm: f64,
+    /// Connected UV charts of the subdivided surface, kept apart by seams.
     pub uv_charts: usize,
 }
 
+/// The result of [`bake`]: both default hands and what was measured on the way.
 pub struct Baked {
+    /// The right hand, baked from MakeHuman's right arm.
     pub right: HandAsset,
+    /// The left hand, the mirror image of the right ([`mirror`]).
     pub left: HandAsset,
+    /// Measured properties of the right hand's bake (the left is the same by symmetry).
     pub report: BakeReport,
 }
 

@@ -18,7 +18,7 @@
 //! [`detect`] gives the first scheme that maps all 21 keypoints, as a [`JointMapping`]
 //! (role → bone index). A fingertip is the head of its tip joint where the rig has one
 //! (WebXR's `*-tip`, Mixamo's `…4`), and otherwise the skin vertex farthest along the
-//! finger's last bone, as for the baked MakeHuman hands ([`super::bake::keypoints`]).
+//! finger's last bone, as for the baked MakeHuman hands (`bake::keypoints`).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;

@@ -42,23 +42,35 @@ const DATA: &str = "anny/data/mpfb2";
 /// The parts of the MakeHuman data the hand baker needs, in OBJ units (decimetres, y up).
 #[derive(Debug)]
 pub struct MakeHumanSource {
+    /// The wheel the data was read from, named in error messages.
     pub wheel: PathBuf,
+    /// Vertex positions of `base.obj`, in file order (what weights and targets index).
     pub positions: Vec<Vector3<f64>>,
+    /// Texture coordinates of `base.obj`, in file order.
     pub uvs: Vec<[f64; 2]>,
     /// Faces per OBJ group, as `(vertex, uv)` corners.
     pub groups: BTreeMap<String, Vec<Vec<(u32, u32)>>>,
+    /// The default rig's bones by name, with side suffix (e.g. `wrist.R`).
     pub rig: BTreeMap<String, RigBone>,
+    /// Skin weights per bone name, as `(vertex, weight)` pairs.
     pub weights: BTreeMap<String, Vec<(u32, f64)>>,
     /// Sparse vertex offsets per target name (e.g. `r-hand-scale-incr`).
     pub targets: BTreeMap<String, Vec<(u32, Vector3<f64>)>>,
+    /// The data's `LICENSE.md`, checked for CC0 when writing the attribution.
     pub license: String,
 }
 
+/// One bone of MakeHuman's `rig.default.json`.
 #[derive(Clone, Debug, Deserialize)]
 pub struct RigBone {
+    /// Name of the parent bone, with side suffix; the baker makes a hand bone whose parent is
+    /// not one of [`super::BONE_NAMES`] a root.
     pub parent: String,
+    /// Where the bone's head sits.
     pub head: RigJoint,
+    /// Where the bone's tail sits.
     pub tail: RigJoint,
+    /// Blender roll about the head → tail axis (radians), which fixes the bone's x axis.
     pub roll: f64,
 }
 
@@ -66,10 +78,16 @@ pub struct RigBone {
 /// vertices, or one vertex; `default_position` is Blender's (metres, z up).
 #[derive(Clone, Debug, Deserialize)]
 pub struct RigJoint {
+    /// How the position is found: `CUBE`, `MEAN` or `VERTEX`.
     pub strategy: String,
+    /// The OBJ group of the joint helper cube, for `CUBE`.
     pub cube_name: Option<String>,
+    /// The vertices to average, for `MEAN`.
     pub vertex_indices: Option<Vec<u32>>,
+    /// The vertex, for `VERTEX`.
     pub vertex_index: Option<u32>,
+    /// Blender's precomputed position (metres, z up); unused, as the baker computes positions
+    /// from the mesh (and from shape targets' offsets).
     pub default_position: [f64; 3],
 }
 

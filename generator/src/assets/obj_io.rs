@@ -45,8 +45,11 @@ fn frame_along(head: Vector3<f64>, tail: Vector3<f64>) -> UnitQuaternion<f64> {
 /// fan-triangulated, and each triangle corner's texture coordinate ([0, 0] where none).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ObjGeometry {
+    /// Vertex positions in `v` order, as the file gives them (not welded).
     pub positions: Vec<[f32; 3]>,
+    /// Triangles as indices into `positions`, in the file's winding.
     pub triangles: Vec<[u32; 3]>,
+    /// Texture coordinate of each triangle corner, parallel to `triangles`.
     pub corner_uvs: Vec<[[f32; 2]; 3]>,
 }
 

@@ -10,12 +10,14 @@ use super::{HandAsset, Keypoint};
 /// after its rest transform (identity = rest pose), plus where the root bone goes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
+    /// Local rotation of each bone, in the order of [`super::Skeleton::bones`].
     pub rotations: Vec<UnitQuaternion<f64>>,
     /// Model space → world for the whole hand (applied above the root bone).
     pub root: Isometry3<f64>,
 }
 
 impl Pose {
+    /// The rest pose of a skeleton of `bones` bones, with the root at the identity.
     pub fn rest(bones: usize) -> Self {
         Self { rotations: vec![UnitQuaternion::identity(); bones], root: Isometry3::identity() }
     }
@@ -38,13 +40,16 @@ impl Pose {
 /// Rest-pose shape: a weight per shape target (0 = the template as baked).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Shape {
+    /// Weight of each of the asset's shape targets, in their order; missing ones count as 0.
     pub target_weights: Vec<f32>,
 }
 
 /// A hand after posing: world-space vertices and keypoints, and bone frames.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PosedHand {
+    /// World position of each mesh vertex (metres), in the asset's vertex order.
     pub vertices: Vec<[f32; 3]>,
+    /// World position of each keypoint (metres), in the order of [`super::KEYPOINT_NAMES`].
     pub keypoints: [[f32; 3]; 21],
     /// World transform of each bone frame.
     pub bones: Vec<Isometry3<f64>>,

@@ -11,25 +11,41 @@ pub enum DatasetError {
     /// A frame count (`--frames`) that is not a positive whole number with an optional
     /// `k`/`M`/`G` suffix.
     #[error("bad frame count {text:?}: {reason} (expected a positive whole number such as 200, 10k, 2.5k or 1M)")]
-    BadFrames { text: String, reason: String },
+    BadFrames {
+        /// The count as given.
+        text: String,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// Counts that the format cannot hold (zero frames per sequence, too many sequences).
     #[error("cannot plan the dataset")]
     Plan(#[source] dataset_spec::Error),
     /// A task index or count (flag or scheduler variable) that is not usable.
     #[error("bad task assignment: {detail}")]
-    BadTask { detail: String },
+    BadTask {
+        /// What is wrong, naming the flag or variable and its value.
+        detail: String,
+    },
     /// The output directory holds a dataset with a different description.
     #[error(
         "{} holds a dataset of a different configuration; nothing was changed. Differing fields: {}. \
          Use another --out directory, or delete that one to start over",
         root.display(), fields.iter().map(FieldDifference::to_string).collect::<Vec<_>>().join(", ")
     )]
-    ConfigMismatch { root: PathBuf, fields: Vec<FieldDifference> },
+    ConfigMismatch {
+        /// The output directory.
+        root: PathBuf,
+        /// Every field in which its `dataset.json` differs from this run's.
+        fields: Vec<FieldDifference>,
+    },
     /// A file or directory could not be read or written.
     #[error("{}: {what}", path.display())]
     Io {
+        /// The file or directory.
         path: PathBuf,
+        /// What could not be done, e.g. `cannot create the output directory`.
         what: &'static str,
+        /// The operating system's error.
         #[source]
         source: std::io::Error,
     },
@@ -38,20 +54,40 @@ pub enum DatasetError {
     Format(#[from] dataset_spec::Error),
     /// A dataset without `shardindex.json` where one is needed.
     #[error("{} has no shardindex.json; run `synthgen index {}` first", root.display(), root.display())]
-    NoIndex { root: PathBuf },
+    NoIndex {
+        /// The dataset's root directory.
+        root: PathBuf,
+    },
     /// A sample whose labels do not fit the statistics (`synthgen stats`): cameras other than
     /// the earlier frames', a skeleton of another size.
     #[error("{}sample {key}: {detail}", file.as_ref().map(|f| format!("{}, ", f.display())).unwrap_or_default())]
-    Labels { file: Option<PathBuf>, key: dataset_spec::SampleKey, detail: String },
+    Labels {
+        /// The shard holding the sample, once known (added by the caller that read it).
+        file: Option<PathBuf>,
+        /// The sample's key.
+        key: dataset_spec::SampleKey,
+        /// What does not fit.
+        detail: String,
+    },
     /// Statistics counted over different camera layouts do not add up.
     #[error("{}: {detail}", root.display())]
-    Layout { root: PathBuf, detail: String },
+    Layout {
+        /// The dataset's root directory.
+        root: PathBuf,
+        /// What does not add up, e.g. the two camera counts.
+        detail: String,
+    },
     /// The statistics figure could not be drawn.
     #[error("drawing the statistics figure")]
     Figure(#[source] Box<dyn std::error::Error + Send + Sync>),
     /// A test-split size outside what the dataset allows.
     #[error("bad test split {text:?}: {reason}")]
-    BadSplit { text: String, reason: String },
+    BadSplit {
+        /// The size as given: a count of sequences or a fraction.
+        text: String,
+        /// What is wrong with it.
+        reason: String,
+    },
 }
 
 impl DatasetError {

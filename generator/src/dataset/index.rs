@@ -1,6 +1,6 @@
 //! Indexing the shards present in a dataset directory, in parallel, with progress.
 //!
-//! The pieces are `dataset_spec`'s ([`list_shards`], [`read_shard`],
+//! The pieces are `dataset_spec`'s ([`list_shards`](dataset_spec::list_shards), [`read_shard`],
 //! [`IndexReport::from_reads`]; its `build_index` reads one shard after another and reports
 //! nothing while it works): at the paper's scale (1000 shards of hundreds of MB) reading is
 //! the whole cost, so this reads shards on several threads and reports each one as it is done.

@@ -78,8 +78,11 @@ fn point(p: &[f32; 3]) -> V3 {
 
 /// One hand for collision handling.
 pub struct CollisionHand<'a> {
+    /// The posed mesh's vertices in the world frame (m).
     pub vertices: &'a [[f32; 3]],
+    /// The mesh's triangles, as indices into `vertices`.
     pub triangles: &'a [[u32; 3]],
+    /// The vertices grouped by bone, for the bounding-sphere prefilter.
     pub clusters: &'a BoneClusters,
     /// The mesh's boundary loops (the forearm cut), capped for the inside test.
     pub boundary_loops: &'a [Vec<u32>],
@@ -88,6 +91,8 @@ pub struct CollisionHand<'a> {
 /// Why a frame's collision cannot be resolved.
 #[derive(Debug, thiserror::Error)]
 pub enum CollisionError {
+    /// Some frame's hands still interpenetrate at [`MAX_SEPARATION`] along every one of
+    /// [`PUSH_AXES`], or the sequence's plan keeps needing more separation round after round.
     #[error("the hands still interpenetrate when pushed MAX_SEPARATION (1 m) apart along any of the tried axes; the posed meshes are broken")]
     Unresolvable,
 }

@@ -41,23 +41,42 @@ use visibility::{HandGeometry, Keypoints, OneRing};
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LabelConfig {
+    /// How the hands and head move: sequence length, key pose segments, head motion.
     pub motion: MotionConfig,
+    /// What each sequence's scene draws from: HDRIs, sleeves, plates.
     pub scene: SceneConfig,
 }
 
 /// Why a label generator cannot be built or a frame not made.
 #[derive(Debug, thiserror::Error)]
 pub enum LabelError {
+    /// The motion config is out of range, or a hand asset lacks a bone or shape target that
+    /// motion needs, or the key pose set is empty.
     #[error(transparent)]
     Motion(#[from] MotionError),
+    /// The scene config has a sleeve probability outside [0, 1], or an empty or repeated id.
     #[error(transparent)]
     Scene(#[from] SceneError),
+    /// The contact plan of a sequence ([`contact::plan`]) cannot keep its hands apart: a frame
+    /// stays interpenetrating however far the hands are pushed.
     #[error("planning where the hands of sequence {sequence} touch")]
-    Collision { sequence: u32, source: collision::CollisionError },
+    Collision {
+        /// The sequence being planned.
+        sequence: u32,
+        /// Why the frame's collision cannot be resolved.
+        source: collision::CollisionError,
+    },
+    /// The hand assets were not given as `[left, right]`.
     #[error("the hand assets must be [left, right]")]
     Sides,
+    /// [`LabelGenerator::frame`] was asked for a frame at or past the sequence length.
     #[error("frame {frame} is beyond the {length} frames of a sequence")]
-    Frame { frame: u32, length: u32 },
+    Frame {
+        /// The frame asked for, from 0.
+        frame: u32,
+        /// Frames per sequence (`motion.sequence_length`).
+        length: u32,
+    },
 }
 
 /// A pose as the labels record it: its 4×4 matrix, row by row.

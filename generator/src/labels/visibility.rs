@@ -11,7 +11,7 @@
 //! Building the grid is one pass over the triangles, cheaper than building a
 //! BVH of posed meshes every frame (which is what a general BVH would need, the
 //! meshes deform). The narrow phase uses the common origin too: three dot
-//! products with precomputed edge-plane normals decide a hit ([`Prepared`]).
+//! products with precomputed edge-plane normals decide a hit (`Prepared`).
 //!
 //! Projections of a triangle's corners bound its image exactly for a pinhole
 //! camera; for a fisheye the edges bow slightly, covered by a margin of a few
@@ -71,7 +71,9 @@ const TILE: f64 = 4.0;
 
 /// One hand as the visibility pass sees it: world vertices and triangles.
 pub struct HandGeometry<'a> {
+    /// The posed mesh's vertices in the world frame (m).
     pub vertices: &'a [[f32; 3]],
+    /// The mesh's triangles, as indices into `vertices`.
     pub triangles: &'a [[u32; 3]],
     /// Triangles around each vertex (CSR), to skip a vertex's own one-ring.
     pub one_ring: &'a OneRing,
@@ -85,6 +87,7 @@ pub struct OneRing {
 }
 
 impl OneRing {
+    /// The one-rings of a mesh of `vertices` vertices with these triangles.
     pub fn new(vertices: usize, triangles: &[[u32; 3]]) -> Self {
         let mut start = vec![0u32; vertices + 1];
         for t in triangles {
@@ -116,8 +119,14 @@ impl OneRing {
 pub struct CameraView {
     /// Pixel of each vertex (rig convention: pixel centres at integers), `None` where the camera model has no image of it.
     pub vertex_pixels: [Vec<Option<Point2<f64>>>; 2],
+    /// Whether each vertex `[hand][vertex]` is seen: on the image and not hidden by either hand
+    /// (see the module docs).
     pub vertex_visible: [Vec<bool>; 2],
+    /// Pixel of each keypoint `[hand][keypoint]` (rig convention), `None` where the camera model
+    /// has no image of it; may lie off the image.
     pub keypoint_pixels: [[Option<Point2<f64>>; 21]; 2],
+    /// Whether each keypoint `[hand][keypoint]` is seen: fingertips by the vertex rule, joint
+    /// centres by the single-crossing rule (see the module docs).
     pub keypoint_visible: [[bool; 21]; 2],
 }
 
@@ -297,6 +306,8 @@ impl Grid {
 
 /// The keypoints of both hands, with which of them are mesh vertices (fingertips).
 pub struct Keypoints<'a> {
+    /// World positions (m) of the 21 keypoints `[hand][keypoint]`, in the order of
+    /// [`crate::assets::KEYPOINT_NAMES`].
     pub positions: [&'a [[f32; 3]; 21]; 2],
     /// For each keypoint the mesh vertex it is, if it is one.
     pub vertex: [&'a [Option<u32>; 21]; 2],

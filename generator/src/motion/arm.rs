@@ -52,6 +52,8 @@ pub struct ArmModel {
 }
 
 impl ArmModel {
+    /// Measures `asset` at rest: forearm axis and length, palm normal, wrist joint. Fails
+    /// with [`MotionError::MissingBone`] if it has no `lowerarm01` or `wrist` bone.
     pub fn new(asset: &HandAsset) -> Result<Self, MotionError> {
         let side = asset.side.name();
         let bone = |name: &'static str| asset.skeleton.index_of(name).ok_or(MotionError::MissingBone { side, bone: name });
@@ -130,6 +132,8 @@ pub struct ArmPlan {
 }
 
 impl ArmPlan {
+    /// Draws one hand's parameters for a sequence: the wrist's rest point and amplitudes,
+    /// its meeting point, and the elbow swivel and forearm roll with their waves.
     pub fn sample<R: Rng>(rng: &mut R) -> Self {
         let centre = V3::new(rng.random_range(0.09..0.17), rng.random_range(0.20..0.30), rng.random_range(0.28..0.40));
         let amplitude = V3::new(rng.random_range(0.05..0.11), rng.random_range(0.04..0.09), rng.random_range(0.05..0.10));

@@ -26,6 +26,7 @@ use crate::random::{stream, Tag};
 /// The key poses, as right-hand local rotations, ready to interpolate.
 #[derive(Clone, Debug)]
 pub struct KeyPoseLibrary {
+    /// Name of each key pose, indexed by [`KeyPoseBlend`]'s `from` and `to`.
     pub names: Vec<String>,
     rotations: Vec<Vec<UnitQuaternion<f64>>>,
 }
@@ -47,10 +48,12 @@ impl KeyPoseLibrary {
         })
     }
 
+    /// Number of key poses.
     pub fn len(&self) -> usize {
         self.names.len()
     }
 
+    /// Whether there are no key poses; never true for a library made by [`KeyPoseLibrary::new`].
     pub fn is_empty(&self) -> bool {
         self.names.is_empty()
     }

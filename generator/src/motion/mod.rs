@@ -3,7 +3,7 @@
 //! Everything here is a pure function of `(seed, sequence, frame)`:
 //! [`SequencePlan::new`] draws a sequence's parameters (shape of each hand,
 //! wrist trajectories, forearm roll, elbow swivel, how much the hands come
-//! together, head motion) from counter-based streams ([`random`]), and
+//! together, head motion) from counter-based streams ([`crate::random`]), and
 //! [`SequencePlan::hands_at`] / [`SequencePlan::head_at`] evaluate them at a
 //! frame in O(1). Nothing carries state from one frame to the next, so a frame
 //! computed alone is bitwise what it is inside its sequence.
@@ -93,12 +93,33 @@ impl ShapeParams {
 /// Why motion cannot be generated for an asset or configuration.
 #[derive(Debug, thiserror::Error)]
 pub enum MotionError {
+    /// A hand asset lacks the `-decr` or `-incr` target of a shape parameter ([`check_asset`]).
     #[error("{side} hand asset has no shape target `{target}`; expected NAME-decr and NAME-incr for each of {SHAPE_PARAMETERS:?}")]
-    MissingShapeTarget { side: &'static str, target: String },
+    MissingShapeTarget {
+        /// Which hand, `left` or `right`.
+        side: &'static str,
+        /// The missing target, e.g. `scale-incr`.
+        target: String,
+    },
+    /// A hand asset lacks `lowerarm01` or `wrist`, which [`arm::ArmModel`] measures the forearm between.
     #[error("{side} hand asset has no bone `{bone}`, which the arm model needs")]
-    MissingBone { side: &'static str, bone: &'static str },
+    MissingBone {
+        /// Which hand, `left` or `right`.
+        side: &'static str,
+        /// The missing bone's name.
+        bone: &'static str,
+    },
+    /// A [`MotionConfig`] field is out of range ([`MotionConfig::validate`]).
     #[error("motion config: {field} = {value}: {expected}")]
-    Config { field: &'static str, value: String, expected: &'static str },
+    Config {
+        /// The field's name as in the config file.
+        field: &'static str,
+        /// The value given, formatted.
+        value: String,
+        /// The range it must lie in, in words.
+        expected: &'static str,
+    },
+    /// The key pose set has no poses to draw from.
     #[error("the key pose set is empty")]
     NoKeyPoses,
 }
@@ -117,6 +138,8 @@ pub fn check_asset(asset: &HandAsset) -> Result<(), MotionError> {
 }
 
 impl MotionConfig {
+    /// Checks that both frame counts are at least 1, the head rotation is within 0–30° and the
+    /// head translation within 0–0.2 m.
     pub fn validate(&self) -> Result<(), MotionError> {
         let bad = |field, value: String, expected| Err(MotionError::Config { field, value, expected });
         if self.sequence_length == 0 {
@@ -140,7 +163,9 @@ impl MotionConfig {
 pub struct HandState {
     /// Local rotations and root (model → world) for the asset's side.
     pub pose: Pose,
+    /// The hand's shape parameters, fixed over the sequence.
     pub shape: ShapeParams,
+    /// The key poses the hand is between and how far along, as recorded in the labels.
     pub blend: KeyPoseBlend,
 }
 
@@ -155,7 +180,9 @@ struct HeadPlan {
 /// Everything random about one sequence, drawn once from `(seed, sequence)`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SequencePlan {
+    /// The dataset's seed.
     pub seed: u64,
+    /// Index of the sequence in the dataset.
     pub sequence: u32,
     shapes: [ShapeParams; 2],
     arms: [ArmPlan; 2],
@@ -166,12 +193,16 @@ pub struct SequencePlan {
 
 /// Frame-independent data of a generator: the config, both assets' arm geometry, the key poses.
 pub struct MotionContext<'a> {
+    /// The motion config, already validated.
     pub config: &'a MotionConfig,
+    /// The key poses the hands move between.
     pub key_poses: &'a KeyPoseLibrary,
+    /// Arm geometry of each hand asset, index 0 left, 1 right.
     pub arms: [ArmModel; 2],
 }
 
 impl<'a> MotionContext<'a> {
+    /// Validates `config`, checks both assets (index 0 left, 1 right) and measures their arms.
     pub fn new(config: &'a MotionConfig, key_poses: &'a KeyPoseLibrary, assets: [&HandAsset; 2]) -> Result<Self, MotionError> {
         config.validate()?;
         for asset in assets {
@@ -182,6 +213,8 @@ impl<'a> MotionContext<'a> {
 }
 
 impl SequencePlan {
+    /// Draws the plan of sequence `sequence` of the dataset with `seed`; the same pair
+    /// always gives the same plan.
     pub fn new(seed: u64, sequence: u32) -> Self {
         let seq = u64::from(sequence);
         // One person per sequence: a shared shape with a little difference between the hands.

@@ -14,15 +14,18 @@ use serde::{Deserialize, Serialize};
 /// One term `a · sin(ω t + φ)`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Term {
+    /// The factor `a`; a wave's amplitudes sum to 1.
     pub amplitude: f64,
     /// Radians per frame.
     pub omega: f64,
+    /// The phase `φ` at frame 0, radians.
     pub phase: f64,
 }
 
 /// A sum of sinusoids with amplitudes summing to 1, so its value lies in [−1, 1].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Wave {
+    /// The sinusoids summed.
     pub terms: Vec<Term>,
 }
 

@@ -17,12 +17,23 @@ use crate::assets::HandAsset;
 /// Candidates drawn per requested sampled pose; farthest-point sampling picks among them.
 const CANDIDATES_PER_POSE: usize = 20;
 
+/// Why a key pose set cannot be made.
 #[derive(Debug, Error)]
 pub enum GenerateError {
+    /// The named pose (the value) still penetrates itself with all its angles halved.
     #[error("named pose {0:?} penetrates itself on the default hand even at half its angles; its angles need adjusting")]
     NamedPosePenetrates(String),
+    /// The random candidates ran out before enough of them were free of self-penetration.
     #[error("only {found} self-penetration-free poses among {tried} candidates; {wanted} were asked for")]
-    TooFewCandidates { found: usize, tried: usize, wanted: usize },
+    TooFewCandidates {
+        /// Sampled poses accepted.
+        found: usize,
+        /// Candidates drawn.
+        tried: usize,
+        /// Sampled poses needed (the count less the named poses).
+        wanted: usize,
+    },
+    /// The posed mesh could not be made into a solid for the self-penetration test.
     #[error("checking self-penetration")]
     Collision(#[source] handmesh::inside::SolidError),
 }

@@ -19,7 +19,7 @@ use crate::assets::skinning::Pose;
 use crate::assets::{HandAsset, HandSide, BONE_NAMES};
 
 /// Bone `bone`'s local rotation in the right hand for `angles`: `R_x(±flexion) ·
-/// R_z(±abduction) · R_y(twist)`, the signs those of the rig's axes ([`axis_signs`]).
+/// R_z(±abduction) · R_y(twist)`, the signs those of the rig's axes (`axis_signs`).
 pub fn right_hand_rotation(bone: usize, angles: &JointAngles) -> UnitQuaternion<f64> {
     let (sx, sz) = axis_signs(bone);
     compose((sx * angles.flexion).to_radians(), (sz * angles.abduction).to_radians(), angles.twist.to_radians())
@@ -54,8 +54,11 @@ fn compose(alpha: f64, beta: f64, gamma: f64) -> UnitQuaternion<f64> {
 /// Range of each degree of freedom of one bone, in degrees.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct JointLimits {
+    /// `(min, max)` flexion; negative is extension.
     pub flexion: (f64, f64),
+    /// `(min, max)` abduction, with the signs of [`JointAngles::abduction`].
     pub abduction: (f64, f64),
+    /// `(min, max)` twist about the bone's long axis.
     pub twist: (f64, f64),
 }
 
@@ -133,6 +136,7 @@ fn axis_signs(bone: usize) -> (f64, f64) {
 /// One key pose: angles for every bone of the skeleton.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct KeyPose {
+    /// Identifies the pose in the set, e.g. `fist` or `sample_42`; [`KeyPoseSet::get`] looks it up.
     pub name: String,
     /// Per bone, in the order of [`BONE_NAMES`].
     pub joints: Vec<JointAngles>,
@@ -175,17 +179,34 @@ impl KeyPose {
 pub struct KeyPoseSet {
     /// How the set was made, so `poses generate` can reproduce it.
     pub seed: u64,
+    /// Number of poses asked for, the named ones included.
     pub count: usize,
+    /// The program and version that made the set (`synthgen VERSION poses generate`).
     pub generator: String,
+    /// The named poses first, then the sampled ones.
     pub poses: Vec<KeyPose>,
 }
 
+/// Why a key pose file cannot be used or a pose cannot be found in it.
 #[derive(Debug, Error)]
 pub enum PoseError {
+    /// A key pose file is not valid JSON of a [`KeyPoseSet`], has a pose without 22 bones,
+    /// or has an angle outside [`JOINT_LIMITS`].
     #[error("{path}: {problem}")]
-    Invalid { path: String, problem: String },
+    Invalid {
+        /// The file, as given to [`KeyPoseSet::from_json`].
+        path: String,
+        /// What is wrong, in words.
+        problem: String,
+    },
+    /// No pose of the set has the name asked for.
     #[error("no key pose named {name:?}{}", suggestion.as_ref().map(|s| format!("; did you mean {s:?}?")).unwrap_or_default())]
-    Unknown { name: String, suggestion: Option<String> },
+    Unknown {
+        /// The name asked for.
+        name: String,
+        /// The set's closest name by edit distance, if the set has any pose.
+        suggestion: Option<String>,
+    },
 }
 
 impl KeyPoseSet {
@@ -204,10 +225,12 @@ impl KeyPoseSet {
         Ok(set)
     }
 
+    /// The set as pretty-printed JSON with a final newline, the form of `poses/key_poses.json`.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("poses serialise") + "\n"
     }
 
+    /// The pose named `name`, or [`PoseError::Unknown`] with the nearest name as a suggestion.
     pub fn get(&self, name: &str) -> Result<&KeyPose, PoseError> {
         self.poses.iter().find(|p| p.name == name).ok_or_else(|| PoseError::Unknown {
             name: name.to_string(),

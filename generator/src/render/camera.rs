@@ -99,18 +99,24 @@ pub struct BlenderCamera {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type")]
 pub enum BlenderCameraData {
+    /// A pinhole camera (`type = 'PERSP'`).
     #[serde(rename = "PERSP")]
     Perspective {
         /// Focal length in millimetres.
         lens: f64,
         /// Sensor width in millimetres.
         sensor_width: f64,
+        /// Always horizontal, so that `lens` and both shifts are relative to the image width.
         sensor_fit: SensorFit,
+        /// Principal point offset in units of the image width: `((W − 1)/2 − cx) / W`.
         shift_x: f64,
+        /// Principal point offset, also in units of the width: `(cy − (H − 1)/2) / W`.
         shift_y: f64,
     },
+    /// An equidistant fisheye (`type = 'PANO'`, Cycles' panoramic camera).
     #[serde(rename = "PANO")]
     Panoramic {
+        /// Always the equidistant fisheye.
         panorama_type: PanoramaType,
         /// Radians.
         fisheye_fov: f64,
@@ -124,6 +130,7 @@ pub enum BlenderCameraData {
 /// `Camera.sensor_fit`; only horizontal is used (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum SensorFit {
+    /// The sensor width spans the image width, whatever the image's aspect.
     #[serde(rename = "HORIZONTAL")]
     Horizontal,
 }
@@ -131,6 +138,8 @@ pub enum SensorFit {
 /// `Camera.panorama_type`; only the equidistant fisheye is used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PanoramaType {
+    /// Distance from the image centre proportional to the ray's angle from the optical axis,
+    /// `fisheye_fov / 2` at the inscribed image circle.
     #[serde(rename = "FISHEYE_EQUIDISTANT")]
     FisheyeEquidistant,
 }
@@ -139,7 +148,9 @@ pub enum PanoramaType {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("camera `{camera}` cannot be rendered exactly by Cycles: {reason}")]
 pub struct BlenderError {
+    /// The rig camera's name.
     pub camera: String,
+    /// The condition that fails, with the values found and those needed.
     pub reason: String,
 }
 

@@ -21,7 +21,10 @@ const MANIFEST: &str = include_str!("../../hdri/manifest.toml");
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum HdriSource {
     /// A file in Blender's `datafiles/studiolights/world`.
-    Blender { file: String },
+    Blender {
+        /// The file's name there, from the manifest, e.g. `city.exr`.
+        file: String,
+    },
     /// A file the user named (through a directory).
     File(PathBuf),
 }
@@ -29,36 +32,79 @@ pub enum HdriSource {
 /// One environment map.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct HdriEntry {
+    /// What the scene sampler draws and the labels record: the manifest's id for Blender's
+    /// maps, `DIRNAME/STEM` for a user's file.
     pub id: String,
+    /// Where its file is.
     pub source: HdriSource,
 }
 
 /// Why the environment maps cannot be listed or found.
 #[derive(Debug, thiserror::Error)]
 pub enum HdriError {
+    /// The embedded manifest does not parse: a fault of the synthgen build, not of the input.
     #[error("the embedded hdri/manifest.toml is invalid")]
     Manifest(#[from] toml::de::Error),
+    /// A manifest entry has a `source` other than `blender`.
     #[error("hdri/manifest.toml: source {kind:?} of `{id}` is unknown; expected \"blender\"")]
-    Source { id: String, kind: String },
+    Source {
+        /// The entry's id.
+        id: String,
+        /// The `source` value found.
+        kind: String,
+    },
+    /// A directory given with `--hdri-dir` or `--plate-dir` cannot be resolved or listed.
     #[error("cannot list HDRI directory {}", dir.display())]
     ReadDir {
+        /// The directory as given.
         dir: PathBuf,
+        /// The file system's error.
         #[source]
         source: std::io::Error,
     },
+    /// A directory holds no file with any of the accepted extensions.
     #[error("directory {} holds no {} file", dir.display(), extensions.join(" or ."))]
-    EmptyDir { dir: PathBuf, extensions: &'static [&'static str] },
+    EmptyDir {
+        /// The directory as given.
+        dir: PathBuf,
+        /// The accepted extensions, without the dot and matched in any case, e.g. `hdr`, `exr`.
+        extensions: &'static [&'static str],
+    },
+    /// Two maps, or two plates, get the same id, e.g. files of the same stem in directories of
+    /// the same name.
     #[error("HDRI id `{id}` is given twice ({first} and {second}); rename one of the files or directories")]
-    DuplicateId { id: String, first: String, second: String },
+    DuplicateId {
+        /// The id they share.
+        id: String,
+        /// The first with it: `Blender's FILE` for a default map, else the file's path.
+        first: String,
+        /// The second, in the same form.
+        second: String,
+    },
+    /// There are no maps at all: the defaults are turned off and no directory was given.
     #[error("no environment maps: --no-default-hdris needs at least one --hdri-dir")]
     None,
+    /// A map's file is not there when the paths are resolved for the Blender that renders.
     #[error("environment map `{id}`: {} does not exist{hint}", path.display())]
-    Missing { id: String, path: PathBuf, hint: &'static str },
+    Missing {
+        /// The map's id, as in the labels.
+        id: String,
+        /// Where the file was expected.
+        path: PathBuf,
+        /// Appended to the message: a hint for Blender's own maps, empty for a user's file.
+        hint: &'static str,
+    },
+    /// A map or plate does not decode in full; Blender would render it as its magenta
+    /// "missing texture" without an error.
     #[error("{what} `{id}`: {} does not decode as an image; replace or remove the file", path.display())]
     Undecodable {
+        /// What the file is: `environment map` or `background plate`.
         what: &'static str,
+        /// Its id, as in the labels.
         id: String,
+        /// The file that failed to decode.
         path: PathBuf,
+        /// The decoder's error.
         #[source]
         source: Box<image::ImageError>,
     },

@@ -64,25 +64,52 @@ impl PoolConfig {
 #[derive(Debug)]
 pub enum PoolEvent {
     /// A worker process started (its scene is being built).
-    WorkerStarted { slot: usize, pid: u32, log: PathBuf },
+    WorkerStarted {
+        /// The worker slot, below [`PoolConfig::workers`]; a slot starts a new worker when it
+        /// recycles one or retries a frame.
+        slot: usize,
+        /// The new process's id.
+        pid: u32,
+        /// Its log file, `worker-N.log` for slot N, appended to by every worker of the slot.
+        log: PathBuf,
+    },
     /// A frame's files are written.
-    FrameRendered { slot: usize, done: FrameDone },
+    FrameRendered {
+        /// The slot whose worker rendered it.
+        slot: usize,
+        /// The worker's report: render times and memory.
+        done: FrameDone,
+    },
     /// A try at a frame failed; it is retried on a fresh worker.
-    FrameFailed { slot: usize, frame_id: u64, attempt: u32, error: WorkerError },
+    FrameFailed {
+        /// The slot whose worker failed; that worker is killed.
+        slot: usize,
+        /// The [`FrameRequest::frame_id`] of the frame.
+        frame_id: u64,
+        /// Which try failed, counting from 1.
+        attempt: u32,
+        /// Why it failed.
+        error: WorkerError,
+    },
 }
 
 /// Why rendering stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
+    /// A frame failed [`PoolConfig::max_attempts`] times, each try on a fresh worker.
     #[error("frame {frame_id} failed {attempts} times on fresh Blender workers; see the worker log {}", log.display())]
     FrameFailed {
+        /// The [`FrameRequest::frame_id`] of the frame.
         frame_id: u64,
+        /// How many tries were made.
         attempts: u32,
+        /// The log of the slot that made the last try.
         log: PathBuf,
         /// The last failure.
         #[source]
         last: WorkerError,
     },
+    /// [`PoolConfig::workers`] is 0.
     #[error("the render pool has no workers; use at least one")]
     NoWorkers,
 }
@@ -90,6 +117,7 @@ pub enum RenderError {
 /// Totals over one [`RenderPool::render`] call.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PoolSummary {
+    /// Frames rendered; failed tries are not counted.
     pub frames: u64,
     /// Sum over frames and cameras of the workers' `render()` times, seconds.
     pub render_s: f64,
@@ -125,6 +153,7 @@ impl RenderPool {
         RenderPool { blender, script, setup, config }
     }
 
+    /// The configuration the pool runs with.
     pub fn config(&self) -> &PoolConfig {
         &self.config
     }

@@ -34,6 +34,7 @@ const MAX_REPLY_BYTES: u32 = 16 << 20;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "UPPERCASE")]
 pub enum Device {
+    /// The CPU, with [`RenderSettings::threads`] threads.
     Cpu,
     /// NVIDIA GPUs through CUDA.
     Cuda,
@@ -52,6 +53,8 @@ pub struct RenderSettings {
     pub adaptive_min_samples: u32,
     /// Denoise with OpenImageDenoise.
     pub denoise: bool,
+    /// Where Cycles renders; for a GPU type the worker fails at setup if Cycles finds no such
+    /// device.
     pub device: Device,
     /// CPU threads of this worker; the pool splits the machine's threads between workers.
     pub threads: u32,
@@ -77,7 +80,9 @@ pub struct RenderSettings {
 pub struct InvalidSetting {
     /// The field of [`RenderSettings`] (the CLI flag of the same name).
     pub setting: &'static str,
+    /// The rejected value, as text.
     pub value: String,
+    /// The accepted range, in words, e.g. `0.01 to 10 pixels`.
     pub expected: &'static str,
 }
 
@@ -173,7 +178,9 @@ pub struct CameraSetup {
 /// Per-pixel factors `z / ray length` of each pixel's viewing ray.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ZFromRay {
+    /// Columns of `factors`: the camera's image width in pixels.
     pub width: u32,
+    /// Rows of `factors`: the camera's image height in pixels.
     pub height: u32,
     /// Row-major from the top-left pixel; 0 where the camera sees nothing.
     pub factors: Vec<f32>,
@@ -182,9 +189,11 @@ pub struct ZFromRay {
 /// Everything a worker needs before its first frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SceneSetup {
+    /// Cycles settings; [`super::pool::RenderPool::new`] replaces `threads` with its split.
     pub render: RenderSettings,
     /// Left hand first, then right.
     pub meshes: Vec<MeshSetup>,
+    /// The rig's cameras, in its order; every [`FrameRequest::cameras`] follows this order.
     pub cameras: Vec<CameraSetup>,
 }
 
@@ -205,13 +214,19 @@ pub struct SkinParams {
     pub pore_strength: f32,
     /// Offset of the noise in rest-pose space, metres: a different skin per sequence.
     pub noise_offset: [f32; 3],
+    /// Principled BSDF roughness of the skin, 0–1.
     pub roughness: f32,
     /// Principled BSDF `Specular IOR Level` (0.5 is the physical default).
     pub specular_ior_level: f32,
+    /// Principled BSDF index of refraction of the skin's surface.
     pub ior: f32,
+    /// Principled BSDF `Subsurface Weight`, 0–1: the share of diffuse light that scatters
+    /// beneath the surface.
     pub subsurface_weight: f32,
     /// Mean free path per RGB channel, multiplied by `subsurface_scale` (metres).
     pub subsurface_radius: [f32; 3],
+    /// Principled BSDF `Subsurface Scale`, the factor on `subsurface_radius` (0.001 for a
+    /// radius given in millimetres).
     pub subsurface_scale: f32,
     /// Optional albedo image, mapped through the mesh's UVs and multiplied with the tone.
     pub albedo_texture: Option<PathBuf>,
@@ -219,6 +234,7 @@ pub struct SkinParams {
     pub albedo_texture_weight: f32,
     /// Fingernail albedo (linear RGB) and roughness, where [`MeshSetup::nail_weight`] is 1.
     pub nail_color: [f32; 3],
+    /// Principled BSDF roughness of the fingernails, 0–1.
     pub nail_roughness: f32,
     /// Fabric over the forearm, or bare skin.
     pub sleeve: Option<SleeveParams>,
@@ -231,6 +247,7 @@ pub struct SleeveParams {
     pub cuff_m: f32,
     /// Linear RGB albedo of the fabric.
     pub color: [f32; 3],
+    /// Principled BSDF roughness of the fabric, 0–1.
     pub roughness: f32,
 }
 
@@ -269,6 +286,8 @@ pub struct WorldParams {
     pub hdri: PathBuf,
     /// XYZ Euler rotation (radians) of the HDRI's direction lookup.
     pub rotation_euler: [f32; 3],
+    /// Strength of the background shader: scales the HDRI's radiance, as light and as
+    /// background (1: as stored in the file).
     pub strength: f32,
     /// White balance of the view transform, kelvin (6500 is neutral).
     pub white_balance_temperature: f32,
@@ -306,6 +325,7 @@ pub struct CameraFrame {
     pub blender: BlenderCamera,
     /// Cycles seed for this camera's render (≤ `i32::MAX`).
     pub seed: u32,
+    /// Where the worker puts this camera's image, depth and mask.
     pub outputs: OutputPaths,
 }
 
@@ -318,6 +338,8 @@ pub struct FrameRequest {
     pub positions: Vec<Vec<[f32; 3]>>,
     /// Per mesh of the setup, in its order.
     pub skins: Vec<SkinParams>,
+    /// Environment map, its rotation and strength, white balance and plate, for every
+    /// camera.
     pub world: WorldParams,
     /// Per camera of the setup, in its order.
     pub cameras: Vec<CameraFrame>,
@@ -326,8 +348,13 @@ pub struct FrameRequest {
 /// The worker's greeting, sent once it has started.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct Hello {
+    /// The protocol version the worker script speaks; a worker whose version differs from
+    /// [`PROTOCOL_VERSION`] is refused.
     pub protocol: u32,
+    /// The worker's process id (`os.getpid()` in the script).
     pub pid: u32,
+    /// `bpy.app.version_string`, e.g. `4.5.3 LTS`; it must start with
+    /// [`super::provision::BLENDER_SERIES`].
     pub blender_version: String,
     /// Cycles devices this Blender can use, e.g. `{type: "CUDA", name: "NVIDIA H100"}`.
     pub devices: Vec<CyclesDevice>,
@@ -336,8 +363,10 @@ pub struct Hello {
 /// A Cycles compute device.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct CyclesDevice {
+    /// Cycles' device type in upper case, e.g. `CPU`, `CUDA`, `OPTIX`.
     #[serde(rename = "type")]
     pub kind: String,
+    /// The device's name as Cycles reports it, e.g. `NVIDIA H100`.
     pub name: String,
 }
 
@@ -345,17 +374,22 @@ pub struct CyclesDevice {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum Reply {
+    /// The greeting, the first message after [`MAGIC`].
     Hello(Hello),
     /// The scene is built.
     Ready {
+        /// Seconds the worker took to build the scene.
         setup_s: f64,
+        /// The worker's resident memory once the scene is built, bytes (Linux only).
         rss_bytes: Option<u64>,
     },
     /// A frame is rendered and its files are in place.
     FrameDone(FrameDone),
     /// A Python exception; the traceback is also in the worker's log.
     Error {
+        /// The exception's type and message, e.g. `ValueError: unknown message type 'x'`.
         message: String,
+        /// The full Python traceback, as `traceback.format_exc()` writes it.
         traceback: String,
     },
 }
@@ -363,6 +397,7 @@ pub enum Reply {
 /// What a worker reports about a rendered frame.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct FrameDone {
+    /// The [`FrameRequest::frame_id`] this reply answers.
     pub frame_id: u64,
     /// Seconds of each camera's `render()` call (Cycles sync, sampling, compositing, saving).
     pub render_s: Vec<f64>,

@@ -39,9 +39,15 @@ const WORKER_SCRIPT: &str = include_str!("../../blender_scripts/worker.py");
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Blender {
     /// A Python interpreter that has the `bpy` module.
-    PythonModule { python: PathBuf },
+    PythonModule {
+        /// The interpreter, e.g. `<cache>/bpy-venv/bin/python`; it runs the worker script.
+        python: PathBuf,
+    },
     /// A Blender executable, run headless (`-b`).
-    Executable { path: PathBuf },
+    Executable {
+        /// The `blender` program; its version is checked when a worker starts.
+        path: PathBuf,
+    },
 }
 
 impl Blender {
@@ -169,8 +175,14 @@ impl BlenderInfo {
 /// Why Blender could not be found or installed.
 #[derive(Debug, thiserror::Error)]
 pub enum ProvisionError {
+    /// The path given with `--blender` or `SYNTHGEN_BLENDER` does not exist.
     #[error("the Blender named by --blender or SYNTHGEN_BLENDER, {}, does not exist", path.display())]
-    ExplicitMissing { path: PathBuf },
+    ExplicitMissing {
+        /// The path as given.
+        path: PathBuf,
+    },
+    /// Blender has to be installed, but none of [`Provisioner::python_candidates`] is CPython
+    /// 3.11, which the `bpy` wheels need.
     #[error(
         "Blender is not installed and cannot be installed: no CPython {PYTHON_VERSION} was found \
          (tried {tried}). Install CPython {PYTHON_VERSION} with its venv module (Debian/Ubuntu: \
@@ -178,30 +190,76 @@ pub enum ProvisionError {
          `pyenv install 3.11`) and run again, or pass --blender PATH (or set SYNTHGEN_BLENDER) to a \
          Blender {BLENDER_SERIES} executable"
     )]
-    NoPython { tried: String },
+    NoPython {
+        /// The candidates tried, comma-separated (`nothing` when there were none).
+        tried: String,
+    },
+    /// `python -m venv` could not create the environment, usually for want of the venv module.
     #[error(
         "`{python} -m venv {}` failed ({status}); install Python's venv module \
          (Debian/Ubuntu: `apt-get install python3.11-venv`) and run again; output in {}",
         venv.display(), log.display()
     )]
-    Venv { python: String, venv: PathBuf, status: String, log: PathBuf },
+    Venv {
+        /// The interpreter that ran it, as named among the candidates.
+        python: String,
+        /// The scratch folder the environment was created in, `bpy-venv.installing-PID`.
+        venv: PathBuf,
+        /// Its exit status, as text.
+        status: String,
+        /// The install log, `<cache>/bpy-install.log`, with the command's output.
+        log: PathBuf,
+    },
+    /// `pip install` of [`BPY_REQUIREMENT`] failed in the new environment, usually for want of
+    /// network access or disk space.
     #[error(
         "`pip install {BPY_REQUIREMENT}` into {} failed ({status}); it needs network access to PyPI \
          (about 370 MB) and 1 GB of disk. Output in {}. Alternatively pass --blender PATH (or set \
          SYNTHGEN_BLENDER) to a Blender {BLENDER_SERIES} executable",
         venv.display(), log.display()
     )]
-    Pip { venv: PathBuf, status: String, log: PathBuf },
+    Pip {
+        /// The scratch folder of the environment, `bpy-venv.installing-PID`.
+        venv: PathBuf,
+        /// Its exit status, as text.
+        status: String,
+        /// The install log, `<cache>/bpy-install.log`, with the command's output.
+        log: PathBuf,
+    },
+    /// `import bpy` failed in the environment that pip has just installed into.
     #[error("`import bpy` fails in the freshly installed {} ({status}); output in {}", venv.display(), log.display())]
-    Import { venv: PathBuf, status: String, log: PathBuf },
+    Import {
+        /// The scratch folder of the environment, `bpy-venv.installing-PID`.
+        venv: PathBuf,
+        /// Its exit status, as text.
+        status: String,
+        /// The install log, `<cache>/bpy-install.log`, with the command's output.
+        log: PathBuf,
+    },
+    /// [`Blender::probe`] found no line of JSON in the program's output, or the program
+    /// exited with an error.
     #[error("`{}` did not report its Blender version ({status}); its error output ends with:\n{stderr}", program.display())]
-    Probe { program: PathBuf, status: String, stderr: String },
+    Probe {
+        /// The program that was run ([`Blender::program`]).
+        program: PathBuf,
+        /// Its exit status, as text.
+        status: String,
+        /// The last 2000 characters of its error output.
+        stderr: String,
+    },
+    /// The user's cache directory is unknown, so there is nowhere to install Blender.
     #[error("no cache directory: neither XDG_CACHE_HOME nor HOME is set; set one of them or pass --blender")]
     NoCacheDir,
+    /// A file or folder in the cache could not be read, written or moved, or a program could
+    /// not be started.
     #[error("{what} {}", path.display())]
     Io {
+        /// What failed, e.g. `cannot write`; the message puts it before the path.
         what: &'static str,
+        /// The file or folder concerned (the program, or the install log when an installer
+        /// step could not be started).
         path: PathBuf,
+        /// The operating system's error.
         #[source]
         source: io::Error,
     },

@@ -28,8 +28,8 @@ pub fn arm_coordinate(asset: &HandAsset) -> Vec<f32> {
 }
 
 /// Per vertex, 1 on a fingernail and 0 elsewhere: vertices skinned mostly to a distal
-/// phalanx (`finger1-3` … `finger5-3`), past [`NAIL_START`] of its length, within
-/// [`NAIL_HALF_ANGLE_DEG`] of its dorsal direction. Flexion about a bone's x axis curls the
+/// phalanx (`finger1-3` … `finger5-3`), past `NAIL_START` of its length, within
+/// `NAIL_HALF_ANGLE_DEG` of its dorsal direction. Flexion about a bone's x axis curls the
 /// finger toward the palm, i.e. toward the bone's +z, so the back of the finger is −z (for
 /// the mirrored left hand too, whose bone frames are the mirrored ones).
 pub fn nail_weight(asset: &HandAsset) -> Vec<f32> {

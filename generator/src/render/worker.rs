@@ -16,38 +16,94 @@ use super::provision::{Blender, BLENDER_SERIES};
 /// tracebacks are.
 #[derive(Debug, thiserror::Error)]
 pub enum WorkerError {
+    /// The Blender program could not be started at all (missing, not executable).
     #[error("cannot start Blender worker `{}`", program.display())]
     Spawn {
+        /// What was run: a Blender executable, or a Python interpreter that has `bpy`.
         program: PathBuf,
+        /// The operating system's error.
         #[source]
         source: io::Error,
     },
+    /// The worker's log could not be created or opened for appending; nothing was started.
     #[error("cannot open worker log {}", log.display())]
     Log {
+        /// The log file, e.g. `worker-N.log` in the pool's log directory.
         log: PathBuf,
+        /// The file system's error.
         #[source]
         source: io::Error,
     },
+    /// The worker process ended (or closed its stdout) while a reply was awaited or a
+    /// message written.
     #[error("Blender worker exited ({status}) {during}; see its log {}", log.display())]
-    Exited { status: String, during: &'static str, log: PathBuf },
+    Exited {
+        /// How it ended: `exit status 1`, or the signal that killed it.
+        status: String,
+        /// What synthgen was doing, e.g. `while rendering`; it completes the message.
+        during: &'static str,
+        /// The worker's log, with Blender's output and any Python traceback.
+        log: PathBuf,
+    },
+    /// The pipe failed while the process still ran, or a reply was not a valid message (too
+    /// long a header, JSON that does not parse as a [`Reply`]).
     #[error("lost the connection to the Blender worker {during}; see its log {}", log.display())]
     Io {
+        /// What synthgen was doing, e.g. `while rendering`; it completes the message.
         during: &'static str,
+        /// The worker's log, with Blender's output and any Python traceback.
         log: PathBuf,
+        /// The I/O error; `InvalidData` for a malformed reply.
         #[source]
         source: io::Error,
     },
+    /// The worker answered with a reply of the wrong kind, or a `frame_done` for another
+    /// frame.
     #[error("Blender worker sent {got} {during}, expected {expected}; see its log {}", log.display())]
-    Protocol { got: String, expected: &'static str, during: &'static str, log: PathBuf },
+    Protocol {
+        /// The reply received, in its `Debug` form.
+        got: String,
+        /// The reply that was wanted, e.g. `ready`.
+        expected: &'static str,
+        /// What synthgen was doing, e.g. `while rendering`; it completes the message.
+        during: &'static str,
+        /// The worker's log, with Blender's output and any Python traceback.
+        log: PathBuf,
+    },
+    /// The worker's greeting reports a Blender outside [`BLENDER_SERIES`] or another protocol
+    /// version: the Blender or the worker script does not match this synthgen.
     #[error(
         "the Blender worker runs Blender {found}, but synthgen needs {BLENDER_SERIES} (protocol {expected_protocol}, \
          worker has {protocol}); pass a Blender {BLENDER_SERIES} with --blender, or unset it to use synthgen's own"
     )]
-    Version { found: String, protocol: u32, expected_protocol: u32 },
+    Version {
+        /// The worker's `bpy.app.version_string`, e.g. `4.5.3 LTS`.
+        found: String,
+        /// The protocol version the worker script speaks.
+        protocol: u32,
+        /// This synthgen's [`protocol::PROTOCOL_VERSION`].
+        expected_protocol: u32,
+    },
+    /// The worker script raised a Python exception and replied with an error.
     #[error("Blender worker failed {during}: {message}; traceback in its log {}", log.display())]
-    Python { message: String, during: &'static str, log: PathBuf },
+    Python {
+        /// The exception's type and message, e.g. `RuntimeError: ...`.
+        message: String,
+        /// What synthgen was doing, e.g. `while rendering`; it completes the message.
+        during: &'static str,
+        /// The worker's log, with Blender's output and any Python traceback.
+        log: PathBuf,
+    },
+    /// No reply came within the timeout, so the worker was killed.
     #[error("Blender worker did not answer within {} s {during}, so it was stopped; see its log {}", timeout.as_secs(), log.display())]
-    Hung { during: &'static str, timeout: Duration, log: PathBuf },
+    Hung {
+        /// What synthgen was doing, e.g. `while rendering`; it completes the message.
+        during: &'static str,
+        /// The wait that ran out, as given to [`Worker::spawn`].
+        timeout: Duration,
+        /// The worker's log, with Blender's output and any Python traceback.
+        log: PathBuf,
+    },
 }
 
 /// What the thread reading a worker's stdout passes on.

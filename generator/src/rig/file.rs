@@ -36,8 +36,11 @@ use super::{InvalidRig, Mounting, Rig};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RigSpec {
+    /// The rig's name, recorded with the dataset; must not be blank.
     pub name: String,
+    /// What the cameras are fixed to, and so which frame their poses are in.
     pub mounting: Mounting,
+    /// The cameras in view order (the order of every label and image); at least one.
     pub cameras: Vec<CameraSpec>,
 }
 
@@ -45,11 +48,14 @@ pub struct RigSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSpec {
+    /// Unique within the rig and used in file names: 1 to 64 characters from `[A-Za-z0-9_-]`.
     pub name: String,
     /// `pinhole` or `fisheye_equidistant`; a string so that an unknown name is reported with
     /// its camera.
     pub model: String,
+    /// Focal lengths, principal point and image size, in pixels.
     pub intrinsics: IntrinsicsSpec,
+    /// The camera's pose in the rig frame (the head frame, or the world frame for static rigs).
     pub rig_from_camera: PoseSpec,
 }
 
@@ -57,11 +63,18 @@ pub struct CameraSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IntrinsicsSpec {
+    /// Horizontal focal length in pixels; > 0.
     pub fx: f64,
+    /// Vertical focal length in pixels; > 0.
     pub fy: f64,
+    /// Principal point, horizontal, in OpenCV pixels (pixel centres at integers), in
+    /// `[-0.5, width - 0.5]`.
     pub cx: f64,
+    /// Principal point, vertical, in OpenCV pixels, in `[-0.5, height - 0.5]`.
     pub cy: f64,
+    /// Image width in pixels; at least 1.
     pub width: u32,
+    /// Image height in pixels; at least 1.
     pub height: u32,
     /// Fisheye only: the full opening angle of the image circle in degrees.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -83,29 +96,46 @@ pub struct PoseSpec {
 /// error's source chain.
 #[derive(Debug, thiserror::Error)]
 pub enum RigFileError {
+    /// The file does not exist or cannot be read as UTF-8 text.
     #[error("cannot read rig file {}", path.display())]
     Read {
+        /// The rig file.
         path: PathBuf,
+        /// The operating system's error.
         #[source]
         source: std::io::Error,
     },
+    /// The file's extension is neither `.toml` nor `.json`.
     #[error("rig file {} must end in .toml or .json", path.display())]
-    UnknownFormat { path: PathBuf },
+    UnknownFormat {
+        /// The rig file.
+        path: PathBuf,
+    },
+    /// The TOML does not parse, or does not have the shape of a [`RigSpec`] (a missing or
+    /// unknown key, a wrong type).
     #[error("rig file {} is not a valid TOML rig description", path.display())]
     Toml {
+        /// The rig file.
         path: PathBuf,
+        /// The parser's error, with its line and column.
         #[source]
         source: toml::de::Error,
     },
+    /// The JSON does not parse, or does not have the shape of a [`RigSpec`].
     #[error("rig file {} is not a valid JSON rig description", path.display())]
     Json {
+        /// The rig file.
         path: PathBuf,
+        /// The parser's error, with its line and column.
         #[source]
         source: serde_json::Error,
     },
+    /// The file has the right shape but its values fail validation ([`RigSpec::validate`]).
     #[error("rig file {} describes an invalid rig", path.display())]
     Invalid {
+        /// The rig file.
         path: PathBuf,
+        /// What is wrong, naming the camera and field.
         #[source]
         source: InvalidRig,
     },
@@ -114,7 +144,9 @@ pub enum RigFileError {
 /// The on-disk formats of a rig file, chosen by extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RigFormat {
+    /// `.toml`, the format `synthgen rigs show` prints by default.
     Toml,
+    /// `.json`.
     Json,
 }
 

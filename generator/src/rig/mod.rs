@@ -109,11 +109,17 @@ impl FromStr for CameraModelKind {
 /// see the module docs) and the image size.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Intrinsics {
+    /// Horizontal focal length in pixels.
     pub fx: f64,
+    /// Vertical focal length in pixels.
     pub fy: f64,
+    /// Principal point, horizontal, in pixels (the centre of the left pixel column is 0).
     pub cx: f64,
+    /// Principal point, vertical, in pixels (the centre of the top pixel row is 0).
     pub cy: f64,
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
 }
 
@@ -148,10 +154,12 @@ impl Camera {
         &self.name
     }
 
+    /// How the camera maps directions to pixels, with the fisheye's opening angle.
     pub fn model(&self) -> CameraModel {
         self.model
     }
 
+    /// Focal lengths, principal point and image size, in pixels.
     pub fn intrinsics(&self) -> &Intrinsics {
         &self.intrinsics
     }
@@ -193,10 +201,12 @@ pub struct Rig {
 }
 
 impl Rig {
+    /// The preset's or rig file's name, recorded with the dataset.
     pub fn name(&self) -> &str {
         &self.name
     }
 
+    /// What the cameras are fixed to, and so which frame [`Camera::rig_from_camera`] is in.
     pub fn mounting(&self) -> Mounting {
         self.mounting
     }
@@ -246,12 +256,28 @@ impl Rig {
 /// the file.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum InvalidRig {
+    /// The rig's name is empty or only whitespace.
     #[error("the rig name is empty")]
     EmptyName,
+    /// The rig lists no cameras.
     #[error("rig `{rig}` has no cameras; add at least one [[cameras]] entry")]
-    NoCameras { rig: String },
+    NoCameras {
+        /// The rig's name.
+        rig: String,
+    },
+    /// Two cameras of the rig have the same name.
     #[error("camera name `{name}` is used by cameras {first} and {second}; camera names must be unique")]
-    DuplicateCamera { name: String, first: usize, second: usize },
+    DuplicateCamera {
+        /// The repeated name.
+        name: String,
+        /// The index (from 0, in file order) of the first camera with the name.
+        first: usize,
+        /// The index of the later camera that repeats it.
+        second: usize,
+    },
+    /// A field of a camera is unusable (a bad name, an unknown model, a value that is not finite
+    /// or out of range, a rotation that is not one); also a bad `scale` given to [`Rig::scaled`],
+    /// reported for camera `*`.
     #[error("camera `{camera}`: field `{field}`: {problem}")]
     Field {
         /// The camera's name, or `#index` when the name itself is the problem.

@@ -36,6 +36,7 @@ pub const DEFAULT_PRESET: &str = "stereo-headset";
 
 /// A built-in rig.
 pub struct Preset {
+    /// The name that selects it on the command line, e.g. `stereo-headset`; also the rig's name.
     pub name: &'static str,
     /// One line for `synthgen rigs list`.
     pub description: &'static str,
@@ -43,6 +44,7 @@ pub struct Preset {
 }
 
 impl Preset {
+    /// Builds the preset's rig.
     pub fn rig(&self) -> Rig {
         (self.build)()
     }
@@ -74,10 +76,18 @@ static PRESETS: [Preset; 3] = [
 /// Why a rig named on the command line could not be found or loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum RigLookupError {
+    /// The argument is neither a preset name nor a rig file (no `.toml`/`.json` extension, no
+    /// such path).
     #[error("unknown rig preset `{name}`{}; presets: {}, or give a .toml/.json rig file",
         suggestion.map(|s| format!(" (did you mean `{s}`?)")).unwrap_or_default(),
         PRESETS.iter().map(|p| p.name).collect::<Vec<_>>().join(", "))]
-    UnknownPreset { name: String, suggestion: Option<&'static str> },
+    UnknownPreset {
+        /// The name as given on the command line.
+        name: String,
+        /// The preset name closest to it, when it looks like a typo of one.
+        suggestion: Option<&'static str>,
+    },
+    /// The argument names a rig file that cannot be read or is not a valid rig.
     #[error(transparent)]
     File(#[from] RigFileError),
 }
