@@ -66,6 +66,14 @@ impl Triangulation {
     /// # Shapes
     /// `centres`: `[B, R, 2N]` (u, v in each view, view after view) → `[B, R, 3]`
     pub fn forward(&self, centres: Tensor<3>) -> Tensor<3> {
+        (self.points(centres) - self.reference.clone()).div_scalar(SCALE).clamp(-LIMIT, LIMIT)
+    }
+
+    /// Every region's point in the rig frame (metres), unclamped.
+    ///
+    /// # Shapes
+    /// `centres`: `[B, R, 2N]` → `[B, R, 3]`
+    pub fn points(&self, centres: Tensor<3>) -> Tensor<3> {
         let [b, r, uv] = centres.dims();
         let rows = b * r;
         let device = centres.device();
@@ -83,8 +91,7 @@ impl Triangulation {
             let along = (d.clone() * o.clone()).sum_dim(1);
             rhs = rhs + o - d * along;
         }
-        let point = solve_symmetric3(normal, rhs).reshape([b, r, 3]);
-        (point - self.reference.clone()).div_scalar(SCALE).clamp(-LIMIT, LIMIT)
+        solve_symmetric3(normal, rhs).reshape([b, r, 3])
     }
 }
 
