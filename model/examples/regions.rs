@@ -35,7 +35,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let triangulation = net.triangulation.as_ref().ok_or("the run does not triangulate (fusion.triangulate = false)")?;
     let anchors = RegionAnchors::new(&run.templates, config.regions_per_hand, &device);
     let mean: Vec<f32> = run.labels.mean_mesh.flat();
-    let mean = Tensor::<3>::from_data(TensorData::new(mean.clone(), [1, mean.len() / 3, 3]), &device);
+    let vertices = mean.len() / 3;
+    let mean_points = anchors.region_points(Tensor::<3>::from_data(TensorData::new(mean, [1, vertices, 3]), &device));
     let list = ShardList::open(&data, split.as_deref())?;
     let (mut network, mut reference) = (Vec::new(), Vec::new());
     let samples: Vec<_> = list.samples().collect::<Result<_, _>>()?;
@@ -49,7 +50,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let truth = anchors.region_points(batch.vertices.clone());
         let error = |points: Tensor<3>| (points - truth.clone()).abs().into_data().try_into_vec::<f32>().unwrap();
         network.extend(error(triangulation.points(centres)));
-        reference.extend(error(anchors.region_points(mean.clone()).repeat_dim(0, b)));
+        reference.extend(error(mean_points.clone().repeat_dim(0, b)));
     }
     println!("{} regions of {} samples, error in mm along x / y / z of the rig frame (median, mean):", network.len() / 3, samples.len());
     for (name, errors) in [("triangulated", &network), ("mean mesh", &reference)] {

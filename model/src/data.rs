@@ -280,6 +280,19 @@ pub struct RigCamera {
     pub intrinsics: [f32; 4],
 }
 
+impl RigCamera {
+    /// A pinhole camera from its labels: `k` in the dataset's pixel convention (SPEC.md) for
+    /// a `width × height` image, and its rig → camera pose.
+    pub fn from_labels(k: &[[f64; 3]; 3], width: u32, height: u32, cam_from_rig: &Matrix4<f64>) -> Self {
+        let (w, h) = (f64::from(width), f64::from(height));
+        RigCamera {
+            rotation: std::array::from_fn(|r| std::array::from_fn(|j| cam_from_rig[(r, j)] as f32)),
+            translation: std::array::from_fn(|r| cam_from_rig[(r, 3)] as f32),
+            intrinsics: [k[0][0] / w, k[1][1] / h, k[0][2] / w, k[1][2] / h].map(|v| v as f32),
+        }
+    }
+}
+
 /// A sample's cameras in its rig frame, in the rig's camera order.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RigCameras {
@@ -309,13 +322,7 @@ pub(crate) fn rig_cameras(sample: &Sample, labels: &FrameLabels, rig_to_world: &
         if camera.distortion != "pinhole" {
             return Err(sample_error(sample, format!("camera {c} is {}: the reprojection loss projects pinhole cameras only", camera.distortion)));
         }
-        let (k, w, h) = (&camera.k, f64::from(camera.width), f64::from(camera.height));
-        let t = matrix(&camera.t_cam_world) * rig_to_world;
-        Ok(RigCamera {
-            rotation: std::array::from_fn(|r| std::array::from_fn(|j| t[(r, j)] as f32)),
-            translation: std::array::from_fn(|r| t[(r, 3)] as f32),
-            intrinsics: [k[0][0] / w, k[1][1] / h, k[0][2] / w, k[1][2] / h].map(|v| v as f32),
-        })
+        Ok(RigCamera::from_labels(&camera.k, camera.width, camera.height, &(matrix(&camera.t_cam_world) * rig_to_world)))
     });
     Ok(RigCameras { cameras: cameras.collect::<Result<_, _>>()? })
 }

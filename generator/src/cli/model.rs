@@ -536,26 +536,23 @@ fn fetch_weights(args: FetchWeightsArgs) -> Result<()> {
     Ok(())
 }
 
-/// A dataset's template meshes, or without one the embedded hands (what `render` writes as
-/// a dataset's templates).
 /// The dataset's rig, or without one the default rig (a parameter count does not depend on it).
+/// The default rig's cameras go through the label writer's `K` ([`synthgen::rig::Intrinsics::spec_k`]), so
+/// that they are what a dataset of it records.
 fn rig_or_default(data: Option<&Path>) -> Result<RigCameras> {
     if let Some(data) = data {
         return Ok(run::dataset_rig(data)?);
     }
     let rig = synthgen::rig::preset(synthgen::rig::DEFAULT_PRESET)?;
     let cameras = rig.cameras().iter().map(|camera| {
-        let cam_from_rig = camera.rig_from_camera().inverse().to_homogeneous();
         let k = camera.intrinsics();
-        let (w, h) = (f64::from(k.width), f64::from(k.height));
-        RigCamera {
-            rotation: std::array::from_fn(|r| std::array::from_fn(|j| cam_from_rig[(r, j)] as f32)),
-            translation: std::array::from_fn(|r| cam_from_rig[(r, 3)] as f32),
-            intrinsics: [k.fx / w, k.fy / h, k.cx / w, k.cy / h].map(|v| v as f32),
-        }
+        RigCamera::from_labels(&k.spec_k(), k.width, k.height, &camera.rig_from_camera().inverse().to_homogeneous())
     });
     Ok(RigCameras { cameras: cameras.collect() })
 }
+
+/// A dataset's template meshes, or without one the embedded hands (what `render` writes as
+/// a dataset's templates).
 
 fn meshes_or_embedded(data: Option<&Path>) -> Result<[TriMesh; 2]> {
     match data {

@@ -270,7 +270,7 @@ impl<'a> LabelGenerator<'a> {
                     name: camera.name().to_string(),
                     width,
                     height,
-                    k: [[i.fx, 0.0, i.cx + 0.5], [0.0, i.fy, i.cy + 0.5], [0.0, 0.0, 1.0]],
+                    k: i.spec_k(),
                     distortion: camera.model().name().to_string(),
                     fov_max_deg: match camera.model() {
                         CameraModel::Pinhole => None,

@@ -129,6 +129,12 @@ impl Intrinsics {
         Intrinsics { fx, fy, cx: 0.5 * (f64::from(width) - 1.0), cy: 0.5 * (f64::from(height) - 1.0), width, height }
     }
 
+    /// The camera matrix `K` in the dataset's pixel convention (origin at the image corner,
+    /// SPEC.md), half a pixel from this type's pixel centres.
+    pub fn spec_k(&self) -> [[f64; 3]; 3] {
+        [[self.fx, 0.0, self.cx + 0.5], [0.0, self.fy, self.cy + 0.5], [0.0, 0.0, 1.0]]
+    }
+
     /// Whether a pixel position lies on the image (inside its outer pixel edges).
     pub fn contains(&self, pixel: &Point2<f64>) -> bool {
         pixel.x >= -0.5 && pixel.x <= f64::from(self.width) - 0.5 && pixel.y >= -0.5 && pixel.y <= f64::from(self.height) - 0.5
