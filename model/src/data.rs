@@ -26,11 +26,12 @@ use image::imageops::FilterType;
 use nalgebra::{Matrix3, Matrix4, Point3};
 use serde::{Deserialize, Serialize};
 
+use crate::augment::Augmentation;
 use crate::loss::{Batch, Cameras};
 
 /// ImageNet channel means and standard deviations (torchvision's), for RGB in [0, 1].
-const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
-const STD: [f32; 3] = [0.229, 0.224, 0.225];
+pub(crate) const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+pub(crate) const STD: [f32; 3] = [0.229, 0.224, 0.225];
 
 /// Why a dataset cannot feed the network.
 #[derive(Debug, thiserror::Error)]
@@ -99,6 +100,8 @@ pub struct LoaderConfig {
     pub seed: u64,
     /// Decoding threads.
     pub threads: usize,
+    /// What changes the training images (nothing for evaluation).
+    pub augment: Augmentation,
 }
 
 /// Batches of decoded examples from a shard list, one epoch at a time.
@@ -132,9 +135,22 @@ impl Loader {
         if config.shuffle_buffer > 0 {
             shards.shards.shuffle(&mut rng);
         }
+        // The augmentation's own stream, one seed per sample in the epoch's order: images do
+        // not depend on which thread decodes them, and the order not on the augmentation.
+        let mut augment_seeds = rng.clone();
+        augment_seeds.set_stream(1);
         std::thread::spawn(move || {
-            let decode = |chunk: Vec<Result<Sample, DataError>>| -> Result<Vec<Example>, DataError> {
-                pool.install(|| chunk.into_par_iter().map(|s| Example::from_sample(&s?, config.image_size)).collect())
+            let decode = |chunk: Vec<(Result<Sample, DataError>, u64)>| -> Result<Vec<Example>, DataError> {
+                pool.install(|| {
+                    chunk
+                        .into_par_iter()
+                        .map(|(s, seed)| {
+                            let mut example = Example::from_sample(&s?, config.image_size)?;
+                            config.augment.apply(&mut example, &mut ChaCha8Rng::seed_from_u64(seed));
+                            Ok(example)
+                        })
+                        .collect()
+                })
             };
             let batch_size = config.batch_size.max(1);
             let mut buffer: Vec<Result<Sample, DataError>> = Vec::with_capacity(config.shuffle_buffer + 1);
@@ -155,7 +171,7 @@ impl Loader {
                     None => Some(buffer.swap_remove(rng.random_range(0..buffer.len()))),
                 };
                 let done = next.is_none();
-                chunk.extend(next);
+                chunk.extend(next.map(|s| (s, augment_seeds.random::<u64>())));
                 if chunk.len() == batch_size || (done && !chunk.is_empty()) {
                     if sender.send(decode(std::mem::take(&mut chunk))).is_err() {
                         return;

@@ -14,13 +14,15 @@
 //!   back), [`evaluate`], [`curve`] (the loss plot), [`metrics`] (MPVE, PA-MPVPE, MPJPE in mm),
 //!   [`joints`] (the keypoint regressor behind MPJPE), [`summary`] (parameters per part
 //!   against the paper's numbers).
-//! - [`data`]: examples from shards and the shuffling, multi-threaded [`data::Loader`].
+//! - [`data`]: examples from shards and the shuffling, multi-threaded [`data::Loader`];
+//!   [`augment`]: the photometric augmentation it applies to training images.
 //! - [`run`]: whole runs as a library user starts them (train or resume on a dataset,
 //!   evaluate a run on a split, infer from image files); the CLI is a thin layer over it.
 //!
 //! The backend is chosen at run time by the [`burn::prelude::Device`] passed in; the crate's
 //! `flex` (default), `cuda` and `wgpu` features make backends available.
 
+pub mod augment;
 pub mod backbone;
 pub mod baselines;
 pub mod curve;

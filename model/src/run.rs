@@ -9,6 +9,7 @@ use burn::prelude::{Device, Tensor, TensorData};
 use dataset_spec::{listing_path, DatasetManifest, Templates};
 use handmesh::{RefineConfig, RefineReport, TriMesh};
 
+use crate::augment::Augmentation;
 use crate::curve::plot_loss_curve;
 use crate::data::{batch, network_view, rig_labels, DataError, Loader, LoaderConfig, RigCameras, ShardList};
 use crate::evaluate::{evaluate, refine_prediction};
@@ -258,6 +259,7 @@ pub fn train(options: &TrainOptions, device: &Device, mut on_event: impl FnMut(T
             shuffle_buffer: options.loader.shuffle_buffer,
             seed: options.seed,
             threads: options.loader.threads,
+            augment: trainer.config.augment.clone(),
         },
     )?;
     let mut log = MetricsLog::open_at(out, trainer.step)?;
@@ -330,6 +332,7 @@ pub fn evaluate_run(options: &EvalOptions, device: &Device, mut progress: impl F
             shuffle_buffer: 0,
             seed: 0,
             threads: options.loader_threads,
+            augment: Augmentation::default(),
         },
     )?;
     let mut failure = None;

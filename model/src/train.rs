@@ -8,6 +8,7 @@ use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::augment::Augmentation;
 use crate::backbone::ResNetDepth;
 use crate::label_models::LabelModels;
 use crate::loss::{losses, Batch, LossWeights, RegionAnchors, ScoredMesh};
@@ -36,6 +37,8 @@ pub struct TrainConfig {
     pub image_size: u32,
     /// Parts that keep their weights (and batch-norm statistics) during training.
     pub freeze: Freeze,
+    /// What changes the training images from epoch to epoch (nothing by default).
+    pub augment: Augmentation,
 }
 
 impl Default for TrainConfig {
@@ -48,6 +51,7 @@ impl Default for TrainConfig {
             batch_size: 16,
             image_size: 224,
             freeze: Freeze::Nothing,
+            augment: Augmentation::default(),
         }
     }
 }
@@ -151,7 +155,7 @@ impl TrainConfig {
         if !(0.0..=1.0).contains(&self.schedule.final_fraction) {
             return invalid("schedule.final_fraction", self.schedule.final_fraction.to_string(), "between 0 and 1");
         }
-        Ok(())
+        self.augment.check()
     }
 }
 

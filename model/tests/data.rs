@@ -4,6 +4,7 @@
 use burn::prelude::*;
 use dataset_spec::{build_index, CameraLabels, Counts, FrameLabels, Matrix4Rows, Member, RgbFormat, Sample, SampleKey, ShardWriter, VERTS_PER_HAND};
 use nalgebra::{Matrix4, Point3, Rotation3, Vector3};
+use synthgen_model::augment::Augmentation;
 use synthgen_model::baselines::ParametricConfig;
 use synthgen_model::data::{batch, Example, Loader, LoaderConfig, ShardList};
 use synthgen_model::label_models::LabelModels;
@@ -143,7 +144,7 @@ fn epoch_order(loader: &Loader, epoch: u64) -> Vec<Vec<(u32, u32)>> {
 fn the_loader_shuffles_across_sequences_reproducibly_and_visits_every_sample_once() {
     let dir = dataset_of("pinhole", 6, 5);
     let list = ShardList::open(dir.path(), None).unwrap();
-    let config = LoaderConfig { batch_size: 4, image_size: 32, shuffle_buffer: 12, seed: 7, threads: 2 };
+    let config = LoaderConfig { batch_size: 4, image_size: 32, shuffle_buffer: 12, seed: 7, threads: 2, augment: Augmentation::default() };
     let loader = Loader::new(list.clone(), config.clone()).unwrap();
     let first = epoch_order(&loader, 0);
     assert_eq!(first.iter().map(Vec::len).collect::<Vec<_>>(), [4, 4, 4, 4, 4, 4, 4, 2]);
@@ -160,6 +161,30 @@ fn the_loader_shuffles_across_sequences_reproducibly_and_visits_every_sample_onc
     // Without a buffer: index order.
     let ordered = Loader::new(list, LoaderConfig { shuffle_buffer: 0, ..config }).unwrap();
     assert_eq!(epoch_order(&ordered, 3).concat(), (0..6).flat_map(|s| (0..5).map(move |f| (s, f))).collect::<Vec<_>>());
+}
+
+/// Every image of an epoch, keyed by `(sequence, frame)`.
+fn epoch_images(loader: &Loader, epoch: u64) -> Vec<((u32, u32), Vec<f32>)> {
+    let mut images: Vec<_> = loader.epoch(epoch).flat_map(|b| b.unwrap()).map(|e| ((e.vertices[0] as u32, e.vertices[1] as u32), e.images)).collect();
+    images.sort_by_key(|(key, _)| *key);
+    images
+}
+
+#[test]
+fn augmentation_changes_only_the_images_anew_each_epoch_and_reproducibly() {
+    let dir = dataset_of("pinhole", 3, 4);
+    let list = ShardList::open(dir.path(), None).unwrap();
+    let plain = LoaderConfig { batch_size: 4, image_size: 32, shuffle_buffer: 6, seed: 7, threads: 2, augment: Augmentation::default() };
+    let augmented = LoaderConfig { augment: Augmentation::photometric(), ..plain.clone() };
+    let loader = Loader::new(list.clone(), augmented.clone()).unwrap();
+    let plain_loader = Loader::new(list.clone(), plain).unwrap();
+    assert_eq!(epoch_order(&loader, 2), epoch_order(&plain_loader, 2), "the augmentation leaves the order alone");
+    let (original, first) = (epoch_images(&plain_loader, 0), epoch_images(&loader, 0));
+    assert!(original.iter().zip(&first).all(|(a, b)| a.0 == b.0 && a.1 != b.1), "every image changes");
+    assert_eq!(epoch_images(&loader, 0), first, "same seed and epoch, same images");
+    let one_thread = Loader::new(list, LoaderConfig { threads: 1, ..augmented }).unwrap();
+    assert_eq!(epoch_images(&one_thread, 0), first, "the images do not depend on the decoding threads");
+    assert!(epoch_images(&loader, 1).iter().zip(&first).all(|(a, b)| a.1 != b.1), "each epoch draws anew");
 }
 
 #[test]
