@@ -47,17 +47,24 @@ pub struct BoneClusters {
     /// Cluster of each vertex.
     cluster_of: Vec<u16>,
     clusters: usize,
+    /// The vertices of each cluster, in index order.
+    members: Vec<Vec<u32>>,
 }
 
 impl BoneClusters {
     /// Clusters from the dominant bone of each vertex.
     pub fn new(dominant_bone: Vec<u16>) -> Self {
         let clusters = dominant_bone.iter().map(|&b| b as usize + 1).max().unwrap_or(0);
-        BoneClusters { cluster_of: dominant_bone, clusters }
+        let mut members = vec![Vec::new(); clusters];
+        for (v, &c) in dominant_bone.iter().enumerate() {
+            members[usize::from(c)].push(v as u32);
+        }
+        BoneClusters { cluster_of: dominant_bone, clusters, members }
     }
 
-    /// `(centre, radius)` of every cluster for these vertices, displaced by `shift`.
-    fn spheres(&self, vertices: &[[f32; 3]], shift: V3) -> Vec<(V3, f64)> {
+    /// `(centre, radius)` of every cluster for these vertices (`None` for a cluster without
+    /// vertices), the radius grown by [`SPHERE_MARGIN`].
+    fn spheres(&self, vertices: &[[f32; 3]]) -> Vec<Option<(V3, f64)>> {
         let mut sum = vec![(V3::zeros(), 0usize); self.clusters];
         for (p, &c) in vertices.iter().zip(&self.cluster_of) {
             sum[c as usize].0 += point(p);
@@ -68,7 +75,7 @@ impl BoneClusters {
         for (p, &c) in vertices.iter().zip(&self.cluster_of) {
             radius[c as usize] = radius[c as usize].max((point(p) - centres[c as usize]).norm());
         }
-        centres.into_iter().zip(radius).filter(|(c, _)| c.x.is_finite()).map(|(c, r)| (c + shift, r + SPHERE_MARGIN)).collect()
+        centres.into_iter().zip(radius).map(|(c, r)| c.x.is_finite().then_some((c, r + SPHERE_MARGIN))).collect()
     }
 }
 
@@ -97,49 +104,67 @@ pub enum CollisionError {
     Unresolvable,
 }
 
-/// The pairs of spheres (one per hand) that overlap when hand 0 is moved by `shift` and hand 1 by `-shift`.
-fn candidates(hands: &[CollisionHand; 2], shift: V3) -> [Vec<usize>; 2] {
-    let a = hands[0].clusters.spheres(hands[0].vertices, shift);
-    let b = hands[1].clusters.spheres(hands[1].vertices, -shift);
-    let mut near = [vec![false; a.len()], vec![false; b.len()]];
-    for (i, (ca, ra)) in a.iter().enumerate() {
-        for (j, (cb, rb)) in b.iter().enumerate() {
-            if (ca - cb).norm() < ra + rb {
-                near[0][i] = true;
-                near[1][j] = true;
-            }
-        }
-    }
-    let spheres = [a, b];
-    // Vertices of hand h inside any overlapping sphere of the other hand.
-    std::array::from_fn(|h| {
-        let sign = if h == 0 { 1.0 } else { -1.0 };
-        let other = 1 - h;
-        let hits: Vec<&(V3, f64)> = spheres[other].iter().zip(&near[other]).filter(|(_, n)| **n).map(|(s, _)| s).collect();
-        if hits.is_empty() {
-            return Vec::new();
-        }
-        hands[h]
-            .vertices
-            .iter()
-            .enumerate()
-            .filter(|(_, p)| {
-                let q = point(p) + shift * sign;
-                hits.iter().any(|(c, r)| (q - c).norm_squared() < r * r)
-            })
-            .map(|(v, _)| v)
-            .collect()
-    })
+/// The bone spheres of both hands' unmoved meshes: a shift moves a sphere's centre and
+/// nothing else, so one measurement computes them once for all its shifts.
+struct Prefilter {
+    spheres: [Vec<Option<(V3, f64)>>; 2],
 }
 
-/// Whether any candidate vertex of one hand, moved by its shift, lies inside the other (unmoved) solid.
-fn penetrates(hands: &[CollisionHand; 2], solids: &[WindingGrid; 2], shift: V3) -> bool {
-    let cand = candidates(hands, shift);
-    (0..2).any(|h| {
-        let sign = if h == 0 { 1.0 } else { -1.0 };
-        // Hand h moves by sign·shift and the other by −sign·shift: relative to the other, 2·sign·shift.
-        cand[h].iter().any(|&v| solids[1 - h].winding(point(&hands[h].vertices[v]) + shift * (2.0 * sign)) >= 1)
-    })
+impl Prefilter {
+    fn new(hands: &[CollisionHand; 2]) -> Self {
+        Prefilter { spheres: hands.each_ref().map(|hand| hand.clusters.spheres(hand.vertices)) }
+    }
+
+    /// The vertices of each hand inside an overlapping sphere of the other when hand 0 is
+    /// moved by `shift` and hand 1 by `-shift`. A vertex lies inside its own cluster's
+    /// sphere, so only clusters whose sphere overlaps one of the other hand's can hold any
+    /// (the vertices come in cluster order).
+    fn candidates(&self, hands: &[CollisionHand; 2], shift: V3) -> [Vec<usize>; 2] {
+        let moved = |h: usize| -> Vec<Option<(V3, f64)>> {
+            let sign = if h == 0 { 1.0 } else { -1.0 };
+            self.spheres[h].iter().map(|s| s.map(|(c, r)| (c + shift * sign, r))).collect()
+        };
+        let spheres = [moved(0), moved(1)];
+        let mut near = [vec![false; spheres[0].len()], vec![false; spheres[1].len()]];
+        for (i, a) in spheres[0].iter().enumerate() {
+            for (j, b) in spheres[1].iter().enumerate() {
+                if let (Some((ca, ra)), Some((cb, rb))) = (a, b) {
+                    if (ca - cb).norm() < ra + rb {
+                        near[0][i] = true;
+                        near[1][j] = true;
+                    }
+                }
+            }
+        }
+        std::array::from_fn(|h| {
+            let sign = if h == 0 { 1.0 } else { -1.0 };
+            let other = 1 - h;
+            let hits: Vec<(V3, f64)> = spheres[other].iter().zip(&near[other]).filter(|(_, n)| **n).filter_map(|(s, _)| *s).collect();
+            if hits.is_empty() {
+                return Vec::new();
+            }
+            let clusters = hands[h].clusters;
+            (0..clusters.clusters)
+                .filter(|&c| near[h][c])
+                .flat_map(|c| &clusters.members[c])
+                .map(|&v| v as usize)
+                .filter(|&v| {
+                    let q = point(&hands[h].vertices[v]) + shift * sign;
+                    hits.iter().any(|(c, r)| (q - c).norm_squared() < r * r)
+                })
+                .collect()
+        })
+    }
+
+    /// Whether any candidate vertex of one hand, moved by its shift, lies inside the other (unmoved) solid.
+    fn penetrates(&self, hands: &[CollisionHand; 2], solids: &[WindingGrid; 2], shift: V3) -> bool {
+        let cand = self.candidates(hands, shift);
+        (0..2).any(|h| {
+            let sign = if h == 0 { 1.0 } else { -1.0 };
+            // Hand h moves by sign·shift and the other by −sign·shift: relative to the other, 2·sign·shift.
+            cand[h].iter().any(|&v| solids[1 - h].winding(point(&hands[h].vertices[v]) + shift * (2.0 * sign)) >= 1)
+        })
+    }
 }
 
 /// The directions the hands may be pushed apart in, for hand 0 (the left; hand 1 moves the
@@ -161,14 +186,15 @@ pub const PUSH_AXES: [V3; 6] = [
 /// not. The solids are built once, for the unmoved meshes, and the query points are shifted
 /// instead, so each axis costs a few rounds of inside tests.
 pub fn separations(hands: &[CollisionHand; 2]) -> Option<[f64; 6]> {
-    if candidates(hands, V3::zeros()).iter().all(Vec::is_empty) {
+    let prefilter = Prefilter::new(hands);
+    if prefilter.candidates(hands, V3::zeros()).iter().all(Vec::is_empty) {
         return None;
     }
     let solids = hands.each_ref().map(|hand| WindingGrid::new(hand.vertices, hand.triangles, hand.boundary_loops));
-    if !penetrates(hands, &solids, V3::zeros()) {
+    if !prefilter.penetrates(hands, &solids, V3::zeros()) {
         return None;
     }
-    Some(PUSH_AXES.map(|axis| smallest_clear(0.0, |d| penetrates(hands, &solids, axis * (0.5 * d))).unwrap_or(f64::INFINITY)))
+    Some(PUSH_AXES.map(|axis| smallest_clear(0.0, |d| prefilter.penetrates(hands, &solids, axis * (0.5 * d))).unwrap_or(f64::INFINITY)))
 }
 
 /// How much more separation along `direction` (a unit vector for hand 0) the hands need
@@ -176,14 +202,15 @@ pub fn separations(hands: &[CollisionHand; 2]) -> Option<[f64; 6]> {
 /// the smallest that clears them (to [`RESOLUTION`]); `None` beyond [`MAX_SEPARATION`].
 pub fn extra_separation(hands: &[CollisionHand; 2], shift: &V3, direction: &V3) -> Option<f64> {
     let moved = |d: f64| shift + direction * (0.5 * d);
-    if candidates(hands, moved(0.0)).iter().all(Vec::is_empty) {
+    let prefilter = Prefilter::new(hands);
+    if prefilter.candidates(hands, moved(0.0)).iter().all(Vec::is_empty) {
         return Some(0.0);
     }
     let solids = hands.each_ref().map(|hand| WindingGrid::new(hand.vertices, hand.triangles, hand.boundary_loops));
-    if !penetrates(hands, &solids, moved(0.0)) {
+    if !prefilter.penetrates(hands, &solids, moved(0.0)) {
         return Some(0.0);
     }
-    smallest_clear(0.0, |d| penetrates(hands, &solids, moved(d)))
+    smallest_clear(0.0, |d| prefilter.penetrates(hands, &solids, moved(d)))
 }
 
 /// The smallest separation above `from` (to [`RESOLUTION`]) at which `penetrates` is false,
