@@ -7,7 +7,9 @@
 //! A cheap prefilter runs first: bounding spheres of each bone's vertices
 //! (centre and radius from the posed mesh, grown by [`SPHERE_MARGIN`]). Only
 //! vertices of one hand inside an overlapping sphere of the other are tested,
-//! and when no spheres overlap nothing else is built.
+//! and when no spheres overlap nothing else is built. A measurement computes
+//! the spheres once and moves their centres with each shift, and looks for
+//! candidates only among the vertices of clusters whose own sphere overlaps.
 //!
 //! The inside test is [`WindingGrid`] (one pass over the triangles to build, ≈ 10× cheaper
 //! than [`handmesh::Solid`], which matters because touching hands are common). The tests
