@@ -10,7 +10,9 @@
 //! On the 480 one-frame placements of `scripts/results-table/run.sh` the network places the
 //! training frames' regions three times as precisely as the held-out ones (model/README.md,
 //! "Triangulated regions"): it memorises images. Augmentation makes the same placement a new
-//! image at every epoch.
+//! image at every epoch. Measured on 1440 placements (model/README.md, "Three times the
+//! placements"), it has not paid by step 800: the run without it is 2.5 mm better there, so the
+//! presets leave it off.
 
 use image::{ImageBuffer, Luma};
 use rand::Rng;
@@ -42,8 +44,8 @@ pub struct Augmentation {
 }
 
 impl Augmentation {
-    /// Ranges that change a view visibly without hiding the hands (what `ours.toml` of the
-    /// results table uses).
+    /// Ranges that change a view visibly without hiding the hands (the augmented run of
+    /// model/README.md, "Three times the placements").
     pub fn photometric() -> Self {
         Augmentation { brightness: 0.4, contrast: 0.3, saturation: 0.3, white_balance: 0.1, blur: 1.0, noise: 0.03 }
     }
@@ -55,17 +57,17 @@ impl Augmentation {
 
     /// Rejects ranges no image can take, naming the field.
     pub fn check(&self) -> Result<(), ModelError> {
+        const FRACTION: (f32, &str) = (1.0, "between 0 and 1");
         let fields = [
-            ("augment.brightness", self.brightness, 1.0),
-            ("augment.contrast", self.contrast, 1.0),
-            ("augment.saturation", self.saturation, 1.0),
-            ("augment.white_balance", self.white_balance, 1.0),
-            ("augment.blur", self.blur, f32::MAX),
-            ("augment.noise", self.noise, 1.0),
+            ("augment.brightness", self.brightness, FRACTION),
+            ("augment.contrast", self.contrast, FRACTION),
+            ("augment.saturation", self.saturation, FRACTION),
+            ("augment.white_balance", self.white_balance, FRACTION),
+            ("augment.blur", self.blur, (f32::MAX, "0 or more (pixels)")),
+            ("augment.noise", self.noise, FRACTION),
         ];
-        for (field, value, max) in fields {
+        for (field, value, (max, expected)) in fields {
             if !(0.0..=max).contains(&value) {
-                let expected = if max == 1.0 { "between 0 and 1" } else { "0 or more" };
                 return Err(ModelError::Config { field, value: value.to_string(), expected });
             }
         }

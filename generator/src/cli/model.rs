@@ -553,7 +553,6 @@ fn rig_or_default(data: Option<&Path>) -> Result<RigCameras> {
 
 /// A dataset's template meshes, or without one the embedded hands (what `render` writes as
 /// a dataset's templates).
-
 fn meshes_or_embedded(data: Option<&Path>) -> Result<[TriMesh; 2]> {
     match data {
         Some(data) => Ok(run::dataset_template_meshes(data)?),

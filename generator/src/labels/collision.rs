@@ -48,7 +48,6 @@ type V3 = Vector3<f64>;
 pub struct BoneClusters {
     /// Cluster of each vertex.
     cluster_of: Vec<u16>,
-    clusters: usize,
     /// The vertices of each cluster, in index order.
     members: Vec<Vec<u32>>,
 }
@@ -61,23 +60,32 @@ impl BoneClusters {
         for (v, &c) in dominant_bone.iter().enumerate() {
             members[usize::from(c)].push(v as u32);
         }
-        BoneClusters { cluster_of: dominant_bone, clusters, members }
+        BoneClusters { cluster_of: dominant_bone, members }
     }
 
     /// `(centre, radius)` of every cluster for these vertices (`None` for a cluster without
     /// vertices), the radius grown by [`SPHERE_MARGIN`].
     fn spheres(&self, vertices: &[[f32; 3]]) -> Vec<Option<(V3, f64)>> {
-        let mut sum = vec![(V3::zeros(), 0usize); self.clusters];
+        let mut sum = vec![(V3::zeros(), 0usize); self.members.len()];
         for (p, &c) in vertices.iter().zip(&self.cluster_of) {
             sum[c as usize].0 += point(p);
             sum[c as usize].1 += 1;
         }
         let centres: Vec<V3> = sum.iter().map(|(s, n)| if *n > 0 { s / *n as f64 } else { V3::repeat(f64::NAN) }).collect();
-        let mut radius = vec![0f64; self.clusters];
+        let mut radius = vec![0f64; self.members.len()];
         for (p, &c) in vertices.iter().zip(&self.cluster_of) {
             radius[c as usize] = radius[c as usize].max((point(p) - centres[c as usize]).norm());
         }
         centres.into_iter().zip(radius).map(|(c, r)| c.x.is_finite().then_some((c, r + SPHERE_MARGIN))).collect()
+    }
+}
+
+/// The direction hand `h` moves in for a shift: hand 0 along it, hand 1 against it.
+fn side_sign(h: usize) -> f64 {
+    if h == 0 {
+        1.0
+    } else {
+        -1.0
     }
 }
 
@@ -123,7 +131,7 @@ impl Prefilter {
     /// (the vertices come in cluster order).
     fn candidates(&self, hands: &[CollisionHand; 2], shift: V3) -> [Vec<usize>; 2] {
         let moved = |h: usize| -> Vec<Option<(V3, f64)>> {
-            let sign = if h == 0 { 1.0 } else { -1.0 };
+            let sign = side_sign(h);
             self.spheres[h].iter().map(|s| s.map(|(c, r)| (c + shift * sign, r))).collect()
         };
         let spheres = [moved(0), moved(1)];
@@ -139,16 +147,19 @@ impl Prefilter {
             }
         }
         std::array::from_fn(|h| {
-            let sign = if h == 0 { 1.0 } else { -1.0 };
+            let sign = side_sign(h);
             let other = 1 - h;
             let hits: Vec<(V3, f64)> = spheres[other].iter().zip(&near[other]).filter(|(_, n)| **n).filter_map(|(s, _)| *s).collect();
             if hits.is_empty() {
                 return Vec::new();
             }
-            let clusters = hands[h].clusters;
-            (0..clusters.clusters)
-                .filter(|&c| near[h][c])
-                .flat_map(|c| &clusters.members[c])
+            hands[h]
+                .clusters
+                .members
+                .iter()
+                .zip(&near[h])
+                .filter(|(_, near)| **near)
+                .flat_map(|(members, _)| members)
                 .map(|&v| v as usize)
                 .filter(|&v| {
                     let q = point(&hands[h].vertices[v]) + shift * sign;
@@ -162,7 +173,7 @@ impl Prefilter {
     fn penetrates(&self, hands: &[CollisionHand; 2], solids: &[WindingGrid; 2], shift: V3) -> bool {
         let cand = self.candidates(hands, shift);
         (0..2).any(|h| {
-            let sign = if h == 0 { 1.0 } else { -1.0 };
+            let sign = side_sign(h);
             // Hand h moves by sign·shift and the other by −sign·shift: relative to the other, 2·sign·shift.
             cand[h].iter().any(|&v| solids[1 - h].winding(point(&hands[h].vertices[v]) + shift * (2.0 * sign)) >= 1)
         })
