@@ -185,13 +185,21 @@ fn encode_png(raw: &[u8], width: u32, height: u32, color: image::ExtendedColorTy
 
 /// Encodes an RGB image as PNG or as JPEG of quality [`JPEG_QUALITY`].
 pub fn encode_rgb(image: &RgbImage, format: RgbFormat) -> Result<Vec<u8>, Error> {
-    let (width, height) = image.dimensions();
+    encode_camera_image(image.as_raw(), image.dimensions(), image::ExtendedColorType::Rgb8, format)
+}
+
+/// Encodes a monochrome camera's greyscale image like [`encode_rgb`], in one channel.
+pub fn encode_grey(image: &GrayImage, format: RgbFormat) -> Result<Vec<u8>, Error> {
+    encode_camera_image(image.as_raw(), image.dimensions(), image::ExtendedColorType::L8, format)
+}
+
+fn encode_camera_image(raw: &[u8], (width, height): (u32, u32), color: image::ExtendedColorType, format: RgbFormat) -> Result<Vec<u8>, Error> {
     match format {
-        RgbFormat::Png => encode_png(image.as_raw(), width, height, image::ExtendedColorType::Rgb8),
+        RgbFormat::Png => encode_png(raw, width, height, color),
         RgbFormat::Jpeg => {
             let mut out = Vec::new();
             image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, JPEG_QUALITY)
-                .write_image(image.as_raw(), width, height, image::ExtendedColorType::Rgb8)
+                .write_image(raw, width, height, color)
                 .map_err(ErrorKind::Image)?;
             Ok(out)
         }
@@ -206,11 +214,13 @@ fn wrong_pixel_type(expected: &'static str, found: &image::DynamicImage) -> Erro
     ErrorKind::ImageType { expected, found: format!("{:?}", found.color()) }.into()
 }
 
-/// Decodes an RGB image; it must be 8-bit RGB without alpha.
+/// Decodes a camera image; it must be 8-bit RGB without alpha, or a monochrome camera's
+/// 8-bit grey, which comes back with three equal channels.
 pub fn decode_rgb(bytes: &[u8], format: RgbFormat) -> Result<RgbImage, Error> {
     match decode_image(bytes, image_format(format))? {
         image::DynamicImage::ImageRgb8(image) => Ok(image),
-        other => Err(wrong_pixel_type("Rgb8", &other)),
+        grey @ image::DynamicImage::ImageLuma8(_) => Ok(grey.to_rgb8()),
+        other => Err(wrong_pixel_type("Rgb8 or L8", &other)),
     }
 }
 
@@ -382,6 +392,10 @@ mod tests {
         let jpg = encode_rgb(&rgb, RgbFormat::Jpeg).unwrap();
         assert_eq!(decode_rgb(&jpg, RgbFormat::Jpeg).unwrap().dimensions(), (17, 9));
         assert!(decode_rgb(&png, RgbFormat::Jpeg).is_err());
+        let grey = GrayImage::from_fn(17, 9, |x, y| image::Luma([x as u8 * 10 + y as u8]));
+        let grey_png = encode_grey(&grey, RgbFormat::Png).unwrap();
+        assert_eq!(decode_rgb(&grey_png, RgbFormat::Png).unwrap(), image::DynamicImage::ImageLuma8(grey.clone()).to_rgb8());
+        assert_eq!(decode_rgb(&encode_grey(&grey, RgbFormat::Jpeg).unwrap(), RgbFormat::Jpeg).unwrap().dimensions(), (17, 9));
 
         let mask = GrayImage::from_fn(5, 4, |x, _| image::Luma([(x % 3) as u8]));
         assert_eq!(decode_mask(&encode_mask(&mask).unwrap()).unwrap(), mask);

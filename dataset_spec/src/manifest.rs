@@ -16,7 +16,7 @@ use crate::error::{Error, ErrorKind};
 use crate::{fsutil, Member, SampleKey};
 
 /// The version of the format this crate reads and writes (see `SPEC.md`).
-pub const SPEC_VERSION: u32 = 2;
+pub const SPEC_VERSION: u32 = 3;
 /// The manifest file at the dataset root.
 pub const MANIFEST_FILE: &str = "dataset.json";
 /// Template vertices, relative to the dataset root: float32 `[2, 4023, 3]`.

@@ -78,6 +78,11 @@ impl Sample {
         self.set(Member::Rgb { camera, format }, codec::encode_rgb(image, format))
     }
 
+    /// Encodes and stores a monochrome camera's image, in one channel, as `camN.png` or `camN.jpg`.
+    pub fn set_grey(&mut self, camera: u8, format: RgbFormat, image: &GrayImage) -> Result<(), Error> {
+        self.set(Member::Rgb { camera, format }, codec::encode_grey(image, format))
+    }
+
     /// Which encoding camera `camera`'s RGB image has in this sample (PNG is looked for first).
     pub fn rgb_format(&self, camera: u8) -> Result<RgbFormat, Error> {
         [RgbFormat::Png, RgbFormat::Jpeg].into_iter().find(|&format| self.members.contains_key(&Member::Rgb { camera, format })).ok_or_else(|| {
@@ -86,7 +91,7 @@ impl Sample {
         })
     }
 
-    /// Decodes camera `camera`'s RGB image (PNG or JPEG).
+    /// Decodes camera `camera`'s RGB image (PNG or JPEG; a monochrome camera's in three equal channels).
     pub fn rgb(&self, camera: u8) -> Result<RgbImage, Error> {
         let format = self.rgb_format(camera)?;
         self.decode(Member::Rgb { camera, format }, |b| codec::decode_rgb(b, format))

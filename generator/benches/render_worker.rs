@@ -18,7 +18,7 @@ use synthgen::assets::{HandAsset, HandSide};
 use synthgen::render::camera::blender_camera;
 use synthgen::render::{
     CameraFrame, CameraSetup, FrameRequest, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner, RenderPool, RenderSettings, SceneSetup,
-    SkinParams, Worker, WorldParams, DEFAULT_REPLY_TIMEOUT,
+    SensorParams, SkinParams, Worker, WorldParams, DEFAULT_REPLY_TIMEOUT,
 };
 use synthgen::rig::{Camera, CameraSpec, IntrinsicsSpec, PoseSpec};
 
@@ -95,9 +95,11 @@ fn frame(i: u64, hands: &[HandAsset; 2], camera: &Camera, hdri: &Path, dir: &Pat
         positions: hands.iter().map(|h| h.mesh.positions.iter().map(|p| [p[0] + offset[0], p[1] + offset[1], p[2]]).collect()).collect(),
         skins: vec![SkinParams::default(), SkinParams::default()],
         world: WorldParams::neutral(hdri.to_path_buf()),
+        sensor: SensorParams::IDEAL,
         cameras: vec![CameraFrame {
             blender: blender_camera(camera, &world_from_camera)?,
             seed: i as u32,
+            noise_seed: i as u32,
             outputs: OutputPaths {
                 rgb: dir.join(format!("{i}.png")),
                 depth: dir.join(format!("{i}_depth.exr")),

@@ -27,7 +27,7 @@ import traceback
 # ---------------------------------------------------------------------------------------------
 
 MAGIC = b"\x00SYNTHGEN-WORKER-1\n"
-PROTOCOL_VERSION = 4
+PROTOCOL_VERSION = 5
 
 # Keep the real stdout for protocol messages; send every other write to fd 1 into the log.
 PROTO_OUT = os.fdopen(os.dup(1), "wb", buffering=0)
@@ -43,6 +43,12 @@ if ARGS:
 import bpy  # noqa: E402  (imported after the redirect so its prints land in the log)
 import mathutils  # noqa: E402
 import numpy as np  # noqa: E402  (ships with bpy)
+
+# synthgen's world frame (the head at rest: x right, y down, z forward) placed in Blender's
+# z-up world: a rigid turn of the whole scene (-90 degrees about x takes up, -y, to +z), so
+# that the sky, which has no vector input, has its zenith above the headset. Cameras and
+# meshes turn together: no pixel of the mask or depth moves.
+BLENDER_FROM_WORLD = mathutils.Matrix.Rotation(-np.pi / 2, 4, "X")
 
 
 def read_exact(n):
@@ -332,15 +338,16 @@ def build_mesh(scene, spec, index, buffers):
         mesh.attributes.new(attribute, "FLOAT", "POINT").data.foreach_set("value", buffers["mesh%d.%s" % (index, attribute)])
     mesh.materials.append(build_skin_material(spec["name"] + "_skin"))
     obj = bpy.data.objects.new(spec["name"], mesh)
+    obj.matrix_world = BLENDER_FROM_WORLD  # the vertices are in synthgen's world frame
     obj.pass_index = spec["pass_index"]  # the value this object gets in the instance mask
     scene.collection.objects.link(obj)
     return obj
 
 
 def build_world(scene):
-    """The environment map lights the scene and is its background; where a background plate
-    is set, camera rays see the plate instead (window coordinates, cropped to fill the frame),
-    while every other ray still sees the map."""
+    """The environment map, or the physical sky, lights the scene and is its background; where
+    a background plate is set, camera rays see the plate instead (window coordinates, cropped
+    to fill the frame), while every other ray still sees the map or sky."""
     world = bpy.data.worlds.new("hdri")
     world.use_nodes = True
     nodes, links = world.node_tree.nodes, world.node_tree.links
@@ -351,7 +358,14 @@ def build_world(scene):
     background = nodes.new("ShaderNodeBackground")
     links.new(coords.outputs["Generated"], mapping.inputs["Vector"])
     links.new(mapping.outputs["Vector"], env.inputs["Vector"])
-    links.new(env.outputs["Color"], background.inputs["Color"])
+    sky = nodes.new("ShaderNodeTexSky")
+    sky.sky_type = "NISHITA"
+    sky.sun_disc = True
+    use_sky = nodes.new("ShaderNodeMix")
+    use_sky.data_type = "RGBA"
+    links.new(env.outputs["Color"], use_sky.inputs["A"])
+    links.new(sky.outputs["Color"], use_sky.inputs["B"])
+    links.new(use_sky.outputs["Result"], background.inputs["Color"])
 
     fit = nodes.new("ShaderNodeMapping")  # per camera: the plate's crop to the frame's aspect
     plate = nodes.new("ShaderNodeTexImage")
@@ -366,7 +380,8 @@ def build_world(scene):
     seen = mix_shader(links, nodes, use_plate.outputs["Value"], background.outputs["Background"], plate_background.outputs["Background"])
     links.new(seen, nodes.new("ShaderNodeOutputWorld").inputs["Surface"])
     scene.world = world
-    return {"mapping": mapping, "env": env, "background": background, "plate": plate, "plate_fit": fit, "use_plate": use_plate}
+    return {"mapping": mapping, "env": env, "sky": sky, "use_sky": use_sky, "background": background, "plate": plate,
+            "plate_fit": fit, "use_plate": use_plate}
 
 
 def fit_plate(state, width, height):
@@ -398,7 +413,7 @@ def build_camera(scene, spec, index, buffers, clip):
         rgba = np.repeat(rows[:, :, None], 4, axis=2).astype(np.float32)
         z_from_ray.pixels.foreach_set(rgba.ravel())
         z_from_ray.pack()
-    return {"object": obj, "z_from_ray": z_from_ray}
+    return {"object": obj, "z_from_ray": z_from_ray, "noise": None}
 
 
 def build_compositor(scene, r):
@@ -444,7 +459,8 @@ def build_compositor(scene, r):
     rgb.use_node_format = False
     rgb.save_as_render = True  # view transform and white balance, like the render result
     rgb.format.file_format = r["image_format"].upper()  # "png" -> Blender's "PNG"
-    rgb.format.color_mode = "RGB"
+    # A monochrome rig's image is the grey of the display-referred image, one channel.
+    rgb.format.color_mode = "BW" if r["monochrome"] else "RGB"
     rgb.format.color_depth = "8"
     rgb.format.quality = r["jpeg_quality"]
     files.file_slots.new("depth_")
@@ -461,10 +477,74 @@ def build_compositor(scene, r):
     mask.format.file_format = "PNG"
     mask.format.color_mode = "BW"
     mask.format.color_depth = "8"
-    links.new(layers.outputs["Image"], files.inputs[0])
+    sensor = build_sensor(nodes, links, layers.outputs["Image"], r["monochrome"])
+    links.new(sensor["output"], files.inputs[0])
     links.new(depth_out.outputs["Value"], files.inputs[1])
     links.new(to_byte.outputs["Value"], files.inputs[2])
-    return {"files": files, "z_image": z_image, "z_scale": z_scale}
+    return {"files": files, "z_image": z_image, "z_scale": z_scale, **sensor}
+
+
+def build_sensor(nodes, links, image, monochrome):
+    """The camera's sensor on the scene-linear image, before the view transform: exposure
+    gain, luminance for a monochrome rig, then noise: x + sqrt(shot * max(x, 0) + read) * N,
+    N a standard normal per pixel from an image this worker fills from synthgen's seed.
+    Mix and Gamma nodes work per channel; at gain 1 and zero variances x passes unchanged."""
+    def mix(blend, first, second=None):
+        node = nodes.new("CompositorNodeMixRGB")
+        node.blend_type = blend
+        node.use_clamp = False
+        node.inputs["Fac"].default_value = 1.0
+        links.new(first, node.inputs[1])
+        if second is not None:
+            links.new(second, node.inputs[2])
+        return node
+    exposed = mix("MULTIPLY", image)
+    x = exposed.outputs["Image"]
+    if monochrome:
+        luminance = nodes.new("CompositorNodeRGBToBW")
+        links.new(x, luminance.inputs["Image"])
+        x = luminance.outputs["Val"]
+    signal = mix("LIGHTEN", x)
+    signal.inputs[2].default_value = (0.0, 0.0, 0.0, 1.0)
+    shot = mix("MULTIPLY", signal.outputs["Image"])
+    read = mix("ADD", shot.outputs["Image"])
+    sigma = nodes.new("CompositorNodeGamma")
+    sigma.inputs["Gamma"].default_value = 0.5
+    links.new(read.outputs["Image"], sigma.inputs["Image"])
+    normal = nodes.new("CompositorNodeImage")
+    scaled = mix("MULTIPLY", sigma.outputs["Image"], normal.outputs["Image"])
+    noisy = mix("ADD", x, scaled.outputs["Image"])
+    return {"output": noisy.outputs["Image"], "exposure": exposed.inputs[2], "shot": shot.inputs[2],
+            "read": read.inputs[2], "normal": normal, "monochrome": monochrome}
+
+
+def apply_sensor(state, sensor):
+    comp = state["compositor"]
+    for name, value in (("exposure", sensor["exposure_gain"]), ("shot", sensor["shot_noise"]), ("read", sensor["read_noise"])):
+        assign(comp[name], "default_value", [value, value, value, 1.0])
+
+
+def fill_noise(state, camera, frame_camera, sensor):
+    """Points the compositor at this camera's noise image, refilled from the camera's seed
+    (one draw per pixel and channel, or per pixel for a monochrome rig); left as it is
+    when the frame has no noise."""
+    b, comp = frame_camera["blender"], state["compositor"]
+    w, h = b["resolution_x"], b["resolution_y"]
+    image = camera["noise"]
+    if image is None or tuple(image.size) != (w, h):
+        if image is not None:
+            bpy.data.images.remove(image)
+        image = camera["noise"] = bpy.data.images.new(camera["object"].name + "_noise", w, h, float_buffer=True)
+        image.colorspace_settings.name = "Non-Color"
+    comp["normal"].image = image
+    if sensor["shot_noise"] == 0.0 and sensor["read_noise"] == 0.0:
+        return
+    rng = np.random.default_rng(frame_camera["noise_seed"])
+    normal = rng.standard_normal((h, w, 1 if comp["monochrome"] else 3), dtype=np.float32)
+    rgba = np.ones((h, w, 4), np.float32)
+    rgba[:, :, :3] = normal
+    image.pixels.foreach_set(rgba.ravel())
+    image.update()
 
 
 def setup(header, buffers):
@@ -491,11 +571,20 @@ def update_frame(state, header, buffers):
         obj.data.vertices.foreach_set("co", buffers["mesh%d.positions" % i])
         obj.data.update()
         apply_skin(obj.data.materials[0], header["skins"][i])
+    apply_sensor(state, header["sensor"])
     w, view = header["world"], scene.view_settings
-    assign(state["env"], "image", load_image(state["env"].image, w["hdri"], "Linear Rec.709"))
+    if w["hdri"] is not None:
+        assign(state["env"], "image", load_image(state["env"].image, w["hdri"], "Linear Rec.709"))
+    sky = w["sky"]
+    assign(state["use_sky"].inputs["Factor"], "default_value", float(sky is not None))
+    if sky is not None:
+        for name, value in sky.items():
+            assign(state["sky"], name, value)
+        assign(state["sky"], "sun_rotation", w["rotation_euler"][2])  # turns with the map's spin
     assign(state["mapping"].inputs["Rotation"], "default_value", w["rotation_euler"])
     assign(state["background"].inputs["Strength"], "default_value", w["strength"])
-    assign(view, "use_white_balance", True)
+    # A greyscale sensor has no white balance (it would tint the grey).
+    assign(view, "use_white_balance", not state["compositor"]["monochrome"])
     assign(view, "white_balance_temperature", w["white_balance_temperature"])
     assign(view, "white_balance_tint", w["white_balance_tint"])
     plate = state["plate"]
@@ -508,7 +597,7 @@ def use_camera(state, camera, frame_camera):
     """Points the scene at one camera: pose, resolution, camera data, seed, depth factor."""
     scene, b = state["scene"], frame_camera["blender"]
     obj = camera["object"]
-    obj.matrix_world = mathutils.Matrix(b["matrix_world"])  # rows; a bare list would be columns
+    obj.matrix_world = BLENDER_FROM_WORLD @ mathutils.Matrix(b["matrix_world"])  # rows; a bare list would be columns
     for name, value in b["data"].items():  # bpy property names, "type" first
         assign(obj.data, name, value)
     scene.camera = obj
@@ -573,6 +662,7 @@ def main():
                 render_s = []
                 for camera, frame_camera in zip(state["cameras"], header["cameras"]):
                     use_camera(state, camera, frame_camera)
+                    fill_noise(state, camera, frame_camera, header["sensor"])
                     render_s.append(render_camera(state, frame_camera))
                 send({"type": "frame_done", "frame_id": header["frame_id"], "render_s": render_s,
                       "total_s": time.perf_counter() - start, "rss_bytes": rss_bytes()})

@@ -15,7 +15,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use dataset_spec::{DepthMap, Member, RgbFormat, Sample, SampleKey, ShardWriter};
+use dataset_spec::{DepthMap, Lighting, Member, RgbFormat, Sample, SampleKey, ShardWriter};
 use indicatif::ProgressBar;
 use rand::RngCore;
 use rayon::prelude::*;
@@ -24,7 +24,7 @@ use crate::dataset::DatasetPlan;
 use crate::labels::{LabelGenerator, LabelledFrame};
 use crate::random::{stream, Tag};
 use crate::render::camera::blender_camera;
-use crate::render::look::{skin_params, world_params};
+use crate::render::look::{sensor_params, skin_params, world_params};
 use crate::render::{CameraFrame, FrameRequest, OutputPaths, PoolEvent, PoolSummary, RenderError, RenderPool};
 use crate::rig::Rig;
 
@@ -89,8 +89,13 @@ impl PixelStage<'_> {
     pub fn request(&self, frame_id: u64, frame: &LabelledFrame) -> Result<FrameRequest> {
         let scene = &frame.labels.scene;
         let environment = &scene.environment;
-        let id = environment.hdri.as_deref().context("the scene has no environment map; rendering needs one (an HDRI id)")?;
-        let hdri = self.hdris.get(id).with_context(|| format!("environment map `{id}` of the labels is not among the maps of this run"))?;
+        let hdri = match environment.lighting() {
+            Lighting::Sky(_) => None,
+            Lighting::Map(id) => {
+                Some(self.hdris.get(id).with_context(|| format!("environment map `{id}` of the labels is not among the maps of this run"))?.clone())
+            }
+            Lighting::DefaultWorld => anyhow::bail!("the scene has neither an environment map nor a sky; rendering needs one"),
+        };
         let plate = match &scene.plate {
             Some(id) => Some(
                 self.plates.get(id).with_context(|| format!("background plate `{id}` of the labels is not among the plates of this run"))?.clone(),
@@ -108,7 +113,8 @@ impl PixelStage<'_> {
                 let file = |suffix: &str| self.staging.join(format!("f{frame_id}-cam{c}-{suffix}"));
                 Ok(CameraFrame {
                     blender: blender_camera(camera, &world_from_camera)?,
-                    seed: cycles_seed(self.seed, frame.labels.sequence, frame.labels.frame, c),
+                    seed: frame_seed(self.seed, Tag::Render, frame.labels.sequence, frame.labels.frame, c),
+                    noise_seed: frame_seed(self.seed, Tag::SensorNoise, frame.labels.sequence, frame.labels.frame, c),
                     outputs: OutputPaths {
                         rgb: file(&format!("rgb.{}", self.image_format.extension())),
                         depth: file("depth.exr"),
@@ -121,7 +127,8 @@ impl PixelStage<'_> {
             frame_id,
             positions: frame.vertices.to_vec(),
             skins: vec![skin.clone(), skin],
-            world: world_params(environment, &scene.white_balance, hdri.clone(), plate),
+            world: world_params(environment, &scene.white_balance, hdri, plate),
+            sensor: sensor_params(&scene.sensor),
             cameras,
         })
     }
@@ -134,16 +141,23 @@ impl PixelStage<'_> {
             let c = u8::try_from(c).context("more than 255 cameras")?;
             let OutputPaths { rgb, depth, mask } = &output.outputs;
             let size = (camera.width, camera.height);
-            let rgb_image = image::open(rgb).with_context(|| format!("reading the worker's image {}", rgb.display()))?.to_rgb8();
+            let rgb_image = image::open(rgb).with_context(|| format!("reading the worker's image {}", rgb.display()))?;
             let mask_image = image::open(mask).with_context(|| format!("reading the worker's mask {}", mask.display()))?.to_luma8();
             let depth_map = read_depth(depth)?;
-            for (what, got) in [("image", rgb_image.dimensions()), ("mask", mask_image.dimensions()), ("depth", (depth_map.width, depth_map.height))]
-            {
+            for (what, got) in [
+                ("image", (rgb_image.width(), rgb_image.height())),
+                ("mask", mask_image.dimensions()),
+                ("depth", (depth_map.width, depth_map.height)),
+            ] {
                 anyhow::ensure!(got == size, "camera {}: the worker's {what} is {}×{}, expected {}×{}", camera.name, got.0, got.1, size.0, size.1);
             }
             match self.image_format {
-                // Lossless: re-encoded by the dataset's own deterministic PNG encoder.
-                RgbFormat::Png => sample.set_rgb(c, RgbFormat::Png, &rgb_image)?,
+                // Lossless: re-encoded by the dataset's own deterministic PNG encoder, in the
+                // channels the worker wrote (one for a monochrome rig).
+                RgbFormat::Png => match rgb_image {
+                    image::DynamicImage::ImageLuma8(grey) => sample.set_grey(c, RgbFormat::Png, &grey)?,
+                    colour => sample.set_rgb(c, RgbFormat::Png, &colour.to_rgb8())?,
+                },
                 // The worker's JPEG as it is: decoding and encoding again would lose quality twice.
                 RgbFormat::Jpeg => {
                     let bytes = std::fs::read(rgb).with_context(|| format!("reading the worker's image {}", rgb.display()))?;
@@ -160,12 +174,12 @@ impl PixelStage<'_> {
     }
 }
 
-/// The Cycles seed of camera `camera` in a frame: distinct per frame and camera, a function
-/// of the master seed and the frame's identity only (so a resumed run renders the same
-/// noise, and two datasets of different seeds different noise). Cycles' seed is a
-/// non-negative `int`.
-fn cycles_seed(seed: u64, sequence: u32, frame: u32, camera: usize) -> u32 {
-    stream(seed, Tag::Render, &[u64::from(sequence), u64::from(frame), camera as u64]).next_u32() & 0x7FFF_FFFF
+/// A seed of camera `camera` in a frame (`tag`: Cycles' sampling or the sensor noise):
+/// distinct per frame and camera, a function of the master seed and the frame's identity
+/// only (so a resumed run renders the same noise, and two datasets of different seeds
+/// different noise). Non-negative as an `int`, which Cycles' seed is.
+fn frame_seed(seed: u64, tag: Tag, sequence: u32, frame: u32, camera: usize) -> u32 {
+    stream(seed, tag, &[u64::from(sequence), u64::from(frame), camera as u64]).next_u32() & 0x7FFF_FFFF
 }
 
 /// The worker's depth: a single-channel float32 EXR.
@@ -531,12 +545,19 @@ mod tests {
     }
 
     #[test]
-    fn cycles_seeds_differ_per_master_seed_frame_and_camera() {
-        let base = cycles_seed(1, 3, 5, 0);
-        assert_eq!(base, cycles_seed(1, 3, 5, 0));
-        for other in [cycles_seed(2, 3, 5, 0), cycles_seed(1, 4, 5, 0), cycles_seed(1, 3, 6, 0), cycles_seed(1, 3, 5, 1)] {
+    fn frame_seeds_differ_per_master_seed_frame_camera_and_use() {
+        let seed = |s, tag, q, f, c| frame_seed(s, tag, q, f, c);
+        let base = seed(1, Tag::Render, 3, 5, 0);
+        assert_eq!(base, seed(1, Tag::Render, 3, 5, 0));
+        for other in [
+            seed(2, Tag::Render, 3, 5, 0),
+            seed(1, Tag::Render, 4, 5, 0),
+            seed(1, Tag::Render, 3, 6, 0),
+            seed(1, Tag::Render, 3, 5, 1),
+            seed(1, Tag::SensorNoise, 3, 5, 0),
+        ] {
             assert_ne!(base, other);
         }
-        assert!((0..64).all(|s| i32::try_from(cycles_seed(s, 0, 0, 0)).is_ok()), "Cycles' seed is a non-negative int");
+        assert!((0..64).all(|s| i32::try_from(seed(s, Tag::Render, 0, 0, 0)).is_ok()), "Cycles' seed is a non-negative int");
     }
 }

@@ -27,6 +27,8 @@ pub enum Tag {
     Interaction = 5,
     /// Cycles' noise seed of one camera's image of one frame.
     Render = 6,
+    /// The sensor noise of one camera's image of one frame.
+    SensorNoise = 7,
 }
 
 /// SplitMix64's finaliser: a bijective mix of 64 bits with full avalanche,

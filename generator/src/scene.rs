@@ -2,15 +2,22 @@
 //! makes no random decisions.
 //!
 //! A sequence is one continuous take: one person (skin, sleeves) in one place
-//! (environment map, its rotation and strength, camera white balance), so
+//! (environment map, its rotation and strength, camera white balance, exposure and sensor
+//! noise), so
 //! these are drawn once per sequence from the stream `(seed, Scene, sequence)`
 //! and repeated in every frame's labels ([`SceneParams`], a type of the labels record).
 
-use dataset_spec::{Environment, SceneParams, Skin, Sleeve, WhiteBalance};
+use dataset_spec::{Environment, SceneParams, Sensor, Skin, Sky, Sleeve, WhiteBalance};
 use rand::Rng;
+use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::random::{stream, Tag};
+
+/// The widest exposure half-range a config may ask for, in stops.
+pub const MAX_EXPOSURE_EV: f64 = 4.0;
+/// Range of the shot-noise variance per unit of linear intensity.
+const SHOT_NOISE: (f64, f64) = (1e-4, 1.2e-2);
 
 /// What the scene sampler draws from; part of the dataset's recorded config.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -23,20 +30,35 @@ pub struct SceneConfig {
     pub sleeve_probability: f64,
     /// Background plate ids to draw from; empty means the environment map is the background.
     pub plates: Vec<String>,
+    /// Half-range (stops) of the per-sequence exposure offset, drawn uniformly in [−e, e].
+    pub exposure_ev: f64,
+    /// Whether the images carry sensor noise ([`Sensor`]).
+    pub sensor_noise: bool,
+    /// Probability that a sequence is outdoors under a procedural [`Sky`] instead of an
+    /// environment map.
+    pub sky_probability: f64,
 }
 
 impl Default for SceneConfig {
     fn default() -> Self {
-        SceneConfig { hdris: Vec::new(), sleeve_probability: 0.5, plates: Vec::new() }
+        SceneConfig { hdris: Vec::new(), sleeve_probability: 0.5, plates: Vec::new(), exposure_ev: 1.0, sensor_noise: true, sky_probability: 0.5 }
     }
 }
 
 /// Why a scene configuration is unusable.
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
-    /// `sleeve_probability` (the value given) is outside [0, 1] or not a number.
-    #[error("scene config: sleeve_probability = {0}: expected a probability in [0, 1]")]
-    SleeveProbability(f64),
+    /// A probability (its field and the value given) is outside [0, 1] or not a number.
+    #[error("scene config: {field} = {value}: expected a probability in [0, 1]")]
+    Probability {
+        /// `sleeve_probability` or `sky_probability`.
+        field: &'static str,
+        /// The value given.
+        value: f64,
+    },
+    /// `exposure_ev` (the value given) is negative, above [`MAX_EXPOSURE_EV`] or not a number.
+    #[error("scene config: exposure_ev = {0}: expected a half-range of stops from 0 to {max}", max = MAX_EXPOSURE_EV)]
+    ExposureRange(f64),
     /// An environment map or plate id is empty or listed twice.
     #[error("scene config: {kind} id {id:?} is empty or repeated")]
     Id {
@@ -48,11 +70,16 @@ pub enum SceneError {
 }
 
 impl SceneConfig {
-    /// Checks that `sleeve_probability` is in [0, 1] and that the ids of each list are
-    /// non-empty and distinct.
+    /// Checks that the probabilities are in [0, 1], `exposure_ev` in [0, [`MAX_EXPOSURE_EV`]],
+    /// and that the ids of each list are non-empty and distinct.
     pub fn validate(&self) -> Result<(), SceneError> {
-        if !(0.0..=1.0).contains(&self.sleeve_probability) {
-            return Err(SceneError::SleeveProbability(self.sleeve_probability));
+        for (field, value) in [("sleeve_probability", self.sleeve_probability), ("sky_probability", self.sky_probability)] {
+            if !(0.0..=1.0).contains(&value) {
+                return Err(SceneError::Probability { field, value });
+            }
+        }
+        if !(0.0..=MAX_EXPOSURE_EV).contains(&self.exposure_ev) {
+            return Err(SceneError::ExposureRange(self.exposure_ev));
         }
         for (kind, ids) in [("hdri", &self.hdris), ("plate", &self.plates)] {
             for (i, id) in ids.iter().enumerate() {
@@ -68,7 +95,8 @@ impl SceneConfig {
     pub fn sample(&self, seed: u64, sequence: u32) -> SceneParams {
         let mut rng = stream(seed, Tag::Scene, &[u64::from(sequence)]);
         let hdri = (!self.hdris.is_empty()).then(|| self.hdris[rng.random_range(0..self.hdris.len())].clone());
-        let environment = Environment { hdri, rotation_deg: rng.random_range(0.0..360.0), strength: rng.random_range(0.5f64.ln()..2f64.ln()).exp() };
+        let mut environment =
+            Environment { hdri, sky: None, rotation_deg: rng.random_range(0.0..360.0), strength: rng.random_range(0.5f64.ln()..2f64.ln()).exp() };
         let white_balance = WhiteBalance { temperature_k: rng.random_range(4000.0..8000.0), tint: rng.random_range(-0.1..0.1) };
         let mut skin = Skin {
             melanin: rng.random_range(0.0..1.0),
@@ -85,6 +113,30 @@ impl SceneConfig {
         // Drawn last so that adding it left every earlier value of a seed as it was.
         skin.pattern_offset_m = std::array::from_fn(|_| rng.random_range(0.0..10.0));
         let plate = (!self.plates.is_empty()).then(|| self.plates[rng.random_range(0..self.plates.len())].clone());
-        SceneParams { environment, white_balance, skin, sleeve, plate }
+        let sensor = self.sample_sensor(&mut rng);
+        if rng.random_bool(self.sky_probability) {
+            environment.sky = Some(Sky {
+                sun_elevation_deg: rng.random_range(2.0..70.0),
+                altitude_m: rng.random_range(0.0..2000.0),
+                air: rng.random_range(0.5..2.0),
+                dust: rng.random_range(0.0..5.0),
+                ozone: rng.random_range(0.5..2.0),
+            });
+            environment.hdri = None;
+        }
+        SceneParams { environment, white_balance, skin, sleeve, plate, sensor }
+    }
+
+    /// The exposure offset, and the raw-noise variances of Brooks et al. ("Unprocessing Images
+    /// for Learned Raw Denoising", CVPR 2019): shot noise log-uniform over the range they
+    /// measured on real sensors, read noise on their fitted line through it.
+    fn sample_sensor(&self, rng: &mut impl Rng) -> Sensor {
+        let exposure_ev = if self.exposure_ev > 0.0 { rng.random_range(-self.exposure_ev..=self.exposure_ev) } else { 0.0 };
+        if !self.sensor_noise {
+            return Sensor { exposure_ev, shot_noise: 0.0, read_noise: 0.0 };
+        }
+        let log_shot = rng.random_range(SHOT_NOISE.0.ln()..SHOT_NOISE.1.ln());
+        let log_read = 2.18 * log_shot + 1.20 + 0.26 * rng.sample::<f64, _>(StandardNormal);
+        Sensor { exposure_ev, shot_noise: log_shot.exp(), read_noise: log_read.exp() }
     }
 }

@@ -121,7 +121,7 @@ def main():
 
     with open(os.path.join(root, "dataset.json")) as f:
         manifest = json.load(f)
-    check(manifest["spec_version"] == 2, f"spec_version {manifest['spec_version']}")
+    check(manifest["spec_version"] == 3, f"spec_version {manifest['spec_version']}")
     members = manifest["members"]
     counts = manifest["counts"]
     for name in ("verts", "faces"):

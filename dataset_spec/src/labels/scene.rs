@@ -18,17 +18,60 @@ pub struct SceneParams {
     /// Id (from the config's `labels.scene.plates`) of the image behind the hands, or `None`
     /// (the environment map is the background).
     pub plate: Option<String>,
+    /// The camera's exposure and sensor noise.
+    pub sensor: Sensor,
 }
 
-/// Lighting from an environment map.
+/// Lighting from an environment map or a procedural sky.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Environment {
-    /// Id from the config's `labels.scene.hdris`, or `None` for the renderer's default world.
+    /// Id from the config's `labels.scene.hdris`, or `None` for the renderer's default world
+    /// or a [`Sky`].
     pub hdri: Option<String>,
+    /// A physical sky instead of an environment map, or `None`.
+    pub sky: Option<Sky>,
     /// Rotation of the map about the world's vertical axis, degrees in [0, 360).
     pub rotation_deg: f64,
     /// Multiplier of the map's radiance (log-uniform in [0.5, 2]).
     pub strength: f64,
+}
+
+/// What lights a scene and forms its background ([`Environment::lighting`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Lighting<'a> {
+    /// A physical sky.
+    Sky(&'a Sky),
+    /// The environment map of this id.
+    Map(&'a str),
+    /// Neither: the renderer's default world.
+    DefaultWorld,
+}
+
+impl Environment {
+    /// A sky where there is one, else the map, else the default world.
+    pub fn lighting(&self) -> Lighting<'_> {
+        match (&self.sky, &self.hdri) {
+            (Some(sky), _) => Lighting::Sky(sky),
+            (None, Some(id)) => Lighting::Map(id),
+            (None, None) => Lighting::DefaultWorld,
+        }
+    }
+}
+
+/// A physical sky (single scattering in an atmosphere of air, dust and ozone, with the sun's
+/// disc: Blender's Nishita model), outdoors at some hour, place and weather.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Sky {
+    /// Height of the sun above the horizon, degrees in [2, 70].
+    pub sun_elevation_deg: f64,
+    /// Altitude of the viewer above sea level, metres in [0, 2000].
+    pub altitude_m: f64,
+    /// Density of air molecules relative to Earth's (1), in [0.5, 2]: the sky's blue.
+    pub air: f64,
+    /// Density of dust and water droplets relative to Earth's (1), in [0, 5]: haze.
+    pub dust: f64,
+    /// Density of ozone relative to Earth's (1), in [0.5, 2]: the horizon's tint.
+    pub ozone: f64,
 }
 
 /// Camera white balance: the scene light's colour temperature as the camera
@@ -67,4 +110,19 @@ pub struct Sleeve {
     pub colour: [f64; 3],
     /// Fabric roughness in [0.5, 1].
     pub roughness: f64,
+}
+
+/// The camera's response to the light: an exposure offset and the sensor's signal-dependent
+/// noise. The noise follows the Poissonian–Gaussian model of raw sensor data (Foi et al.,
+/// "Practical Poissonian-Gaussian noise modeling and fitting for single-image raw-data", 2008):
+/// a pixel of exposed linear intensity `x` gets noise of variance `shot · x + read`, before
+/// the view transform, like a sensor's before its image processor.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Sensor {
+    /// Exposure offset in stops: linear intensities are multiplied by `2^exposure_ev`.
+    pub exposure_ev: f64,
+    /// Shot-noise variance per unit of linear intensity (0: none).
+    pub shot_noise: f64,
+    /// Read-noise variance, in squared linear intensity (0: none).
+    pub read_noise: f64,
 }

@@ -41,11 +41,17 @@ fn example() -> FrameLabels {
         hands: [hand.clone(), hand],
         collision_push_m: 0.004,
         scene: SceneParams {
-            environment: Environment { hdri: Some("city".into()), rotation_deg: 85.5, strength: 0.75 },
+            environment: Environment {
+                hdri: Some("city".into()),
+                sky: Some(Sky { sun_elevation_deg: 30.0, altitude_m: 500.0, air: 1.0, dust: 2.5, ozone: 0.75 }),
+                rotation_deg: 85.5,
+                strength: 0.75,
+            },
             white_balance: WhiteBalance { temperature_k: 5950.0, tint: -0.01 },
             skin: Skin { melanin: 0.5, haemoglobin: 0.25, roughness: 0.4, subsurface_scale: 1.5, pattern_offset_m: [9.0, 0.5, 3.75] },
             sleeve: Some(Sleeve { cuff_from_wrist_m: 0.05, colour: [0.5, 0.25, 0.75], roughness: 0.6 }),
             plate: Some("plates/desk".into()),
+            sensor: Sensor { exposure_ev: -0.5, shot_noise: 0.001, read_noise: 0.000_004 },
         },
     }
 }

@@ -21,6 +21,7 @@ use synthgen::render::{
     DEFAULT_REPLY_TIMEOUT,
 };
 use synthgen::rig::{self, Rig, DEFAULT_PRESET};
+use synthgen::scene::SceneConfig;
 
 /// Generate the dataset into a directory (resumable; safe to run as many tasks).
 #[derive(Debug, Args)]
@@ -54,6 +55,17 @@ pub struct RenderArgs {
     /// the environment map, which still lights them (id DIRNAME/STEM; repeatable).
     #[arg(long = "plate-dir", value_name = "DIR")]
     plate_dirs: Vec<PathBuf>,
+    /// Half-range of each sequence's exposure offset, in stops (0: every sequence at the
+    /// renderer's exposure).
+    #[arg(long, default_value_t = SceneConfig::default().exposure_ev)]
+    exposure_ev: f64,
+    /// Share of sequences outdoors under a procedural sky (Blender's physical sky: sun height,
+    /// altitude, air, dust and ozone drawn per sequence) instead of an environment map.
+    #[arg(long, default_value_t = SceneConfig::default().sky_probability)]
+    sky_probability: f64,
+    /// Images without sensor noise (shot and read noise, drawn per sequence).
+    #[arg(long)]
+    no_sensor_noise: bool,
     /// Write only the labels (verts.npy, joints.npy, json), no images; needs no Blender.
     #[arg(long)]
     labels_only: bool,
@@ -91,6 +103,9 @@ struct CyclesArgs {
     /// JPEG quality (1-100).
     #[arg(long, default_value_t = 90, value_parser = clap::value_parser!(u8).range(1..=100))]
     jpeg_quality: u8,
+    /// Greyscale images (the scene's luminance), like a headset's tracking cameras.
+    #[arg(long)]
+    monochrome: bool,
     /// Worker processes at once; default one per four threads.
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     workers: Option<usize>,
@@ -117,6 +132,9 @@ pub fn run(args: RenderArgs) -> Result<()> {
     config.scene.hdris = hdris.ids();
     let plates = synthgen::render::hdri::plates(&args.plate_dirs)?;
     config.scene.plates = plates.keys().cloned().collect();
+    config.scene.exposure_ev = args.exposure_ev;
+    config.scene.sensor_noise = !args.no_sensor_noise;
+    config.scene.sky_probability = args.sky_probability;
     let render = args.cycles.settings()?;
 
     let assets = [HandAsset::default_hand(HandSide::Left)?, HandAsset::default_hand(HandSide::Right)?];
@@ -336,6 +354,7 @@ impl CyclesArgs {
             device: self.device,
             image_format: self.image_format,
             jpeg_quality: self.jpeg_quality,
+            monochrome: self.monochrome,
             ..RenderSettings::default()
         };
         // Every checked field the flags set is named like its flag.

@@ -1,13 +1,13 @@
 //! From the scene parameters the labels record ([`dataset_spec::SceneParams`], physical
 //! quantities drawn per sequence) to the material and world values the worker applies
-//! ([`SkinParams`], [`WorldParams`]). Kept in Rust so that Blender makes no decisions and the
+//! ([`SkinParams`], [`WorldParams`], [`SensorParams`]). Kept in Rust so that Blender makes no decisions and the
 //! mapping is tested without it.
 
 use std::path::PathBuf;
 
-use dataset_spec::{Environment, Skin, Sleeve, WhiteBalance};
+use dataset_spec::{Environment, Sensor, Skin, Sky, Sleeve, WhiteBalance};
 
-use super::{SkinParams, SleeveParams, WorldParams};
+use super::{SensorParams, SkinParams, SkyParams, SleeveParams, WorldParams};
 
 /// Linear-RGB diffuse albedo of the lightest and darkest skin the melanin axis spans
 /// (Fitzpatrick I and VI, from measured skin reflectance averaged over each channel's band;
@@ -52,22 +52,44 @@ pub fn skin_params(skin: &Skin, sleeve: Option<&Sleeve>) -> SkinParams {
 /// slider spans ±150 for the strongest correction; ±0.1 maps to ±15, a mild cast.
 const BLENDER_TINT_PER_UNIT: f64 = 150.0;
 
-/// The worker's world for one sequence's environment, lit by `hdri`, with `plate` (if any)
-/// behind the hands.
+/// Background strength of a [`Sky`] at unit [`Environment::strength`]: Blender's Nishita sky is
+/// in physical units, far brighter than a studio map as stored, so it is scaled to light the
+/// hands about as brightly as the maps do (a render test measures the ratio).
+pub const SKY_STRENGTH: f64 = 0.12;
+
+/// The worker's world for one sequence's environment, lit by `hdri` or by its sky, with
+/// `plate` (if any) behind the hands.
 ///
-/// synthgen's world is the head frame at rest (x right, y down, z forward); an environment
-/// texture's up is Blender's +z. The lookup rotation first turns world up (−y) to +z (−90°
-/// about x), then spins the map about its vertical by `rotation_deg` (Blender applies Euler
-/// XYZ as x, then y, then z).
-pub fn world_params(environment: &Environment, white_balance: &WhiteBalance, hdri: PathBuf, plate: Option<PathBuf>) -> WorldParams {
+/// synthgen's world is the head frame at rest (x right, y down, z forward); the worker turns
+/// it into Blender's z-up world (`BLENDER_FROM_WORLD` in `worker.py`: −90° about x, so world up,
+/// −y, is +z, the environment texture's and the sky's up), so the lookup only spins the map
+/// about its vertical by `rotation_deg`, and the sky's sun turns with it.
+pub fn world_params(environment: &Environment, white_balance: &WhiteBalance, hdri: Option<PathBuf>, plate: Option<PathBuf>) -> WorldParams {
+    let sky_scale = if environment.sky.is_some() { SKY_STRENGTH } else { 1.0 };
     WorldParams {
         hdri,
-        rotation_euler: [-std::f32::consts::FRAC_PI_2, 0.0, environment.rotation_deg.to_radians() as f32],
-        strength: environment.strength as f32,
+        sky: environment.sky.as_ref().map(sky_params),
+        rotation_euler: [0.0, 0.0, environment.rotation_deg.to_radians() as f32],
+        strength: (environment.strength * sky_scale) as f32,
         white_balance_temperature: white_balance.temperature_k as f32,
         white_balance_tint: (white_balance.tint * BLENDER_TINT_PER_UNIT) as f32,
         plate,
     }
+}
+
+fn sky_params(sky: &Sky) -> SkyParams {
+    SkyParams {
+        sun_elevation: sky.sun_elevation_deg.to_radians() as f32,
+        altitude: sky.altitude_m as f32,
+        air_density: sky.air as f32,
+        dust_density: sky.dust as f32,
+        ozone_density: sky.ozone as f32,
+    }
+}
+
+/// The worker's sensor for one sequence's exposure and noise.
+pub fn sensor_params(sensor: &Sensor) -> SensorParams {
+    SensorParams { exposure_gain: sensor.exposure_ev.exp2() as f32, shot_noise: sensor.shot_noise as f32, read_noise: sensor.read_noise as f32 }
 }
 
 #[cfg(test)]
@@ -93,14 +115,16 @@ mod tests {
 
     #[test]
     fn the_world_rotation_turns_up_to_blenders_up() {
-        let env = Environment { hdri: None, rotation_deg: 90.0, strength: 1.0 };
+        let env = Environment { hdri: None, sky: None, rotation_deg: 90.0, strength: 1.0 };
         let wb = WhiteBalance { temperature_k: 6500.0, tint: 0.0 };
-        let w = world_params(&env, &wb, PathBuf::new(), None);
+        let w = world_params(&env, &wb, None, None);
         let [x, y, z] = w.rotation_euler.map(f64::from);
-        // Blender's Euler XYZ: R = Rz · Ry · Rx.
+        // Blender's Euler XYZ: R = Rz · Ry · Rx, after the worker's turn of the world.
+        let blender_from_world = Rotation3::from_axis_angle(&Vector3::x_axis(), -std::f64::consts::FRAC_PI_2);
         let r = Rotation3::from_axis_angle(&Vector3::z_axis(), z)
             * Rotation3::from_axis_angle(&Vector3::y_axis(), y)
-            * Rotation3::from_axis_angle(&Vector3::x_axis(), x);
+            * Rotation3::from_axis_angle(&Vector3::x_axis(), x)
+            * blender_from_world;
         let up = r * Vector3::new(0.0, -1.0, 0.0);
         assert!((up - Vector3::z()).norm() < 1e-6, "{up}");
         // Forward (+z) is horizontal in the map, turned by the rotation about the vertical.

@@ -26,7 +26,7 @@ use super::camera::BlenderCamera;
 /// Written by the worker before its first message.
 pub const MAGIC: &[u8] = b"\x00SYNTHGEN-WORKER-1\n";
 /// Bumped whenever a message changes shape; the worker reports its own in [`Hello`].
-pub const PROTOCOL_VERSION: u32 = 4;
+pub const PROTOCOL_VERSION: u32 = 5;
 /// Largest reply header accepted; replies are small JSON objects.
 const MAX_REPLY_BYTES: u32 = 16 << 20;
 
@@ -72,6 +72,9 @@ pub struct RenderSettings {
     pub image_format: RgbFormat,
     /// JPEG quality, 1–100 (ignored for PNG).
     pub jpeg_quality: u8,
+    /// Greyscale images, like the tracking cameras of headsets: the sensor noise is drawn once
+    /// per pixel on the scene's luminance, and the worker writes one channel.
+    pub monochrome: bool,
 }
 
 /// A render setting outside the range Cycles renders (or would silently clamp to).
@@ -139,6 +142,7 @@ impl Default for RenderSettings {
             view_transform: "AgX".to_owned(),
             image_format: RgbFormat::Png,
             jpeg_quality: 90,
+            monochrome: false,
         }
     }
 }
@@ -282,12 +286,15 @@ impl Default for SkinParams {
 /// Lighting and colour of the whole frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WorldParams {
-    /// The HDRI (`.hdr`/`.exr`) that lights the scene and forms the background.
-    pub hdri: PathBuf,
+    /// The HDRI (`.hdr`/`.exr`) that lights the scene and forms the background, unless `sky`
+    /// does; `None` only with a sky (the worker keeps the map it has).
+    pub hdri: Option<PathBuf>,
+    /// A physical sky that lights the scene and forms the background instead of the HDRI.
+    pub sky: Option<SkyParams>,
     /// XYZ Euler rotation (radians) of the HDRI's direction lookup.
     pub rotation_euler: [f32; 3],
-    /// Strength of the background shader: scales the HDRI's radiance, as light and as
-    /// background (1: as stored in the file).
+    /// Strength of the background shader: scales the HDRI's (or sky's) radiance, as light and
+    /// as background (1: as stored in the file).
     pub strength: f32,
     /// White balance of the view transform, kelvin (6500 is neutral).
     pub white_balance_temperature: f32,
@@ -299,11 +306,51 @@ pub struct WorldParams {
     pub plate: Option<PathBuf>,
 }
 
+/// Blender's Nishita sky texture: its node's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkyParams {
+    /// Radians above the horizon.
+    pub sun_elevation: f32,
+    /// Metres above sea level.
+    pub altitude: f32,
+    /// Air, dust and ozone density relative to Earth's.
+    pub air_density: f32,
+    /// See `air_density`.
+    pub dust_density: f32,
+    /// See `air_density`.
+    pub ozone_density: f32,
+}
+
 impl WorldParams {
     /// `hdri` unrotated at strength 1 with neutral white balance.
     pub fn neutral(hdri: PathBuf) -> WorldParams {
-        WorldParams { hdri, rotation_euler: [0.0; 3], strength: 1.0, white_balance_temperature: 6500.0, white_balance_tint: 0.0, plate: None }
+        WorldParams {
+            hdri: Some(hdri),
+            sky: None,
+            rotation_euler: [0.0; 3],
+            strength: 1.0,
+            white_balance_temperature: 6500.0,
+            white_balance_tint: 0.0,
+            plate: None,
+        }
     }
+}
+
+/// The sensor of every camera of a frame: exposure and noise in scene-linear intensity,
+/// applied by the compositor before the view transform (see [`dataset_spec::Sensor`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SensorParams {
+    /// Factor on the rendered linear intensities (`2^exposure_ev`).
+    pub exposure_gain: f32,
+    /// Noise variance per unit of exposed intensity.
+    pub shot_noise: f32,
+    /// Noise variance independent of the intensity.
+    pub read_noise: f32,
+}
+
+impl SensorParams {
+    /// No exposure change and no noise.
+    pub const IDEAL: SensorParams = SensorParams { exposure_gain: 1.0, shot_noise: 0.0, read_noise: 0.0 };
 }
 
 /// Where one camera's outputs go.
@@ -325,6 +372,8 @@ pub struct CameraFrame {
     pub blender: BlenderCamera,
     /// Cycles seed for this camera's render (≤ `i32::MAX`).
     pub seed: u32,
+    /// Seed of this camera's sensor noise image (NumPy's PCG64 in the worker).
+    pub noise_seed: u32,
     /// Where the worker puts this camera's image, depth and mask.
     pub outputs: OutputPaths,
 }
@@ -341,6 +390,8 @@ pub struct FrameRequest {
     /// Environment map, its rotation and strength, white balance and plate, for every
     /// camera.
     pub world: WorldParams,
+    /// Exposure and noise of every camera.
+    pub sensor: SensorParams,
     /// Per camera of the setup, in its order.
     pub cameras: Vec<CameraFrame>,
 }
@@ -486,6 +537,7 @@ pub(crate) fn write_frame(out: &mut impl Write, frame: &FrameRequest) -> io::Res
             serde_json::json!({
                 "blender": c.blender,
                 "seed": c.seed,
+                "noise_seed": c.noise_seed,
                 "rgb": c.outputs.rgb,
                 "depth": c.outputs.depth,
                 "mask": c.outputs.mask,
@@ -497,6 +549,7 @@ pub(crate) fn write_frame(out: &mut impl Write, frame: &FrameRequest) -> io::Res
         "frame_id": frame.frame_id,
         "skins": frame.skins,
         "world": frame.world,
+        "sensor": frame.sensor,
         "cameras": cameras,
     });
     write_message(out, header, &buffers)
@@ -566,6 +619,7 @@ mod tests {
             positions: vec![vec![[1.0, 2.0, 3.0]], vec![[4.0, 5.0, 6.0], [7.0, 8.0, 9.0]]],
             skins: vec![],
             world: WorldParams::neutral("/h.exr".into()),
+            sensor: SensorParams::IDEAL,
             cameras: vec![],
         };
         let mut bytes = Vec::new();

@@ -13,7 +13,8 @@ use nalgebra::{Isometry3, Point2};
 use synthgen::render::camera::blender_camera;
 use synthgen::render::{
     Blender, CameraFrame, CameraSetup, FrameRequest, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner, RenderError, RenderPool,
-    RenderSettings, SceneSetup, SkinParams, SleeveParams, Worker, WorkerError, WorldParams, DEFAULT_REPLY_TIMEOUT, MASK_LEFT, MASK_RIGHT,
+    RenderSettings, SceneSetup, SensorParams, SkinParams, SkyParams, SleeveParams, Worker, WorkerError, WorldParams, DEFAULT_REPLY_TIMEOUT,
+    MASK_LEFT, MASK_RIGHT,
 };
 use synthgen::rig::{unproject, Camera, CameraSpec, IntrinsicsSpec, PoseSpec};
 
@@ -111,11 +112,13 @@ fn frame(frame_id: u64, meshes: &[TriMesh; 2], cameras: &[Camera], dir: &Path) -
         positions: meshes.iter().map(|m| m.positions.clone()).collect(),
         skins: vec![SkinParams::default(), SkinParams::default()],
         world: WorldParams::neutral(test_blender().hdri.clone()),
+        sensor: SensorParams::IDEAL,
         cameras: cameras
             .iter()
             .map(|c| CameraFrame {
                 blender: blender_camera(c, &world_from_camera(c)).unwrap(),
                 seed: 17,
+                noise_seed: 18,
                 outputs: OutputPaths {
                     rgb: dir.join(format!("{frame_id}_{}.png", c.name())),
                     depth: dir.join(format!("{frame_id}_{}_depth.exr", c.name())),
@@ -278,6 +281,8 @@ fn a_sleeve_covers_the_vertices_past_its_cuff() {
     worker.setup(&setup(&meshes, &cameras, exact_settings())).unwrap();
     let mut request = frame(0, &meshes, &cameras, dir.path());
     request.skins[0].sleeve = Some(SleeveParams { cuff_m: 0.0, color: [0.02, 0.8, 0.02], roughness: 0.8 });
+    // Dim enough that the view transform keeps the colours apart (bright light desaturates).
+    request.world.strength = 0.3;
     worker.render(&request).unwrap();
     let rgb = image::open(&request.cameras[0].outputs.rgb).unwrap().to_rgb8();
     let mask = read_mask(&request.cameras[0].outputs.mask);
@@ -454,7 +459,7 @@ fn a_python_error_is_reported_with_its_message() {
     let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log"), DEFAULT_REPLY_TIMEOUT).unwrap();
     worker.setup(&setup(&meshes, &cameras, exact_settings())).unwrap();
     let mut request = frame(0, &meshes, &cameras, dir.path());
-    request.world.hdri = dir.path().join("missing.exr");
+    request.world.hdri = Some(dir.path().join("missing.exr"));
     let error = worker.render(&request).unwrap_err();
     let message = error.to_string();
     assert!(matches!(error, WorkerError::Python { .. }) && message.contains("missing.exr"), "{message}");
@@ -477,4 +482,120 @@ fn a_worker_that_never_answers_is_stopped_after_the_reply_timeout() {
     let message = error.to_string();
     assert!(message.contains("within 2 s") && message.contains(&log.display().to_string()), "{message}");
     assert!(start.elapsed() < std::time::Duration::from_secs(30), "the timeout did not stop the wait");
+}
+
+/// Renders `requests` of `meshes` through `cameras[0]` in one worker; returns each request's
+/// RGB image, mask and depth file bytes.
+fn render_all(render: RenderSettings, requests: &[FrameRequest], dir: &Path) -> Vec<(image::RgbImage, Vec<u8>, Vec<u8>)> {
+    let tb = test_blender();
+    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.join("worker.log"), DEFAULT_REPLY_TIMEOUT).unwrap();
+    worker.setup(&setup(&spheres(), &[pinhole()], render)).unwrap();
+    requests
+        .iter()
+        .map(|request| {
+            worker.render(request).unwrap();
+            let out = &request.cameras[0].outputs;
+            (image::open(&out.rgb).unwrap().to_rgb8(), std::fs::read(&out.mask).unwrap(), std::fs::read(&out.depth).unwrap())
+        })
+        .collect()
+}
+
+/// Mean over pixels and channels of `b − a`, signed and absolute.
+fn mean_change(a: &image::RgbImage, b: &image::RgbImage) -> (f64, f64) {
+    let d: Vec<f64> = a.as_raw().iter().zip(b.as_raw()).map(|(p, q)| f64::from(*q) - f64::from(*p)).collect();
+    (d.iter().sum::<f64>() / d.len() as f64, d.iter().map(|x| x.abs()).sum::<f64>() / d.len() as f64)
+}
+
+#[test]
+fn exposure_and_sensor_noise_change_the_image_and_not_the_labels() {
+    let dir = tempfile::tempdir().unwrap();
+    let (meshes, cameras) = (spheres(), [pinhole()]);
+    let noisy = SensorParams { exposure_gain: 1.0, shot_noise: 0.01, read_noise: 1e-4 };
+    let with = |id, sensor: SensorParams, noise_seed| {
+        let mut request = frame(id, &meshes, &cameras, dir.path());
+        request.sensor = sensor;
+        request.cameras[0].noise_seed = noise_seed;
+        request
+    };
+    let brighter = SensorParams { exposure_gain: 2.0, ..SensorParams::IDEAL };
+    let requests = [with(0, SensorParams::IDEAL, 1), with(1, noisy.clone(), 1), with(2, noisy.clone(), 1), with(3, noisy, 2), with(4, brighter, 1)];
+    let out = render_all(exact_settings(), &requests, dir.path());
+    let ideal = &out[0];
+    for (i, (_, mask, depth)) in out.iter().enumerate() {
+        assert!(*mask == ideal.1 && *depth == ideal.2, "frame {i}: the sensor changed the mask or the depth");
+    }
+    let (bias, change) = mean_change(&ideal.0, &out[1].0);
+    assert!(change > 2.0 && bias.abs() < 0.25 * change, "noise: mean change {bias:.2}, mean absolute change {change:.2} (8-bit levels)");
+    assert!(out[1].0 == out[2].0, "the same noise seed gave different images");
+    assert!(out[1].0 != out[3].0, "another noise seed gave the same image");
+    let (brightening, _) = mean_change(&ideal.0, &out[4].0);
+    assert!(brightening > 10.0, "one stop more exposure brightened by {brightening:.1} levels");
+}
+
+#[test]
+fn a_monochrome_rig_renders_equal_channels_with_the_same_labels() {
+    let dir = tempfile::tempdir().unwrap();
+    let (meshes, cameras) = (spheres(), [pinhole()]);
+    let mut request = frame(0, &meshes, &cameras, dir.path());
+    request.sensor = SensorParams { exposure_gain: 1.0, shot_noise: 0.01, read_noise: 1e-4 };
+    let colour = render_all(exact_settings(), std::slice::from_ref(&request), dir.path()).remove(0);
+    let grey = render_all(RenderSettings { monochrome: true, ..exact_settings() }, std::slice::from_ref(&request), dir.path()).remove(0);
+    let written = image::open(&request.cameras[0].outputs.rgb).unwrap().color();
+    assert_eq!(written, image::ColorType::L8, "the worker's monochrome image");
+    assert!(grey.1 == colour.1 && grey.2 == colour.2, "monochrome changed the mask or the depth");
+    let spread = grey.0.pixels().map(|p| p.0.iter().max().unwrap() - p.0.iter().min().unwrap()).max().unwrap();
+    assert!(spread == 0, "a monochrome pixel has channels {spread} levels apart");
+    assert!(colour.0.pixels().any(|p| p.0[0] != p.0[2]), "the colour image is grey too");
+}
+
+#[test]
+fn a_procedural_sky_lights_the_hands_about_as_brightly_as_a_studio_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let (meshes, cameras) = (spheres(), [pinhole()]);
+    let under = |id, sky: Option<SkyParams>| {
+        let mut request = frame(id, &meshes, &cameras, dir.path());
+        // The sky's strength as the pipeline sets it (environment strength 1).
+        if sky.is_some() {
+            request.world.strength = synthgen::render::look::SKY_STRENGTH as f32;
+        }
+        request.world.sky = sky;
+        request
+    };
+    let sky = |elevation_deg: f32, dust_density| SkyParams {
+        sun_elevation: elevation_deg.to_radians(),
+        altitude: 0.0,
+        air_density: 1.0,
+        dust_density,
+        ozone_density: 1.0,
+    };
+    let requests = [under(0, None), under(1, Some(sky(60.0, 0.0))), under(2, Some(sky(5.0, 4.0))), under(3, None)];
+    let out = render_all(exact_settings(), &requests, dir.path());
+    let mask = &read_mask(&requests[0].cameras[0].outputs.mask);
+    // Mean 8-bit level of each channel over the hands' (or the background's) pixels.
+    let mean = |image: &image::RgbImage, hands: bool| -> [f64; 3] {
+        let pixels: Vec<_> = image.pixels().zip(mask).filter(|(_, m)| (**m != 0) == hands).map(|(p, _)| p.0).collect();
+        std::array::from_fn(|c| pixels.iter().map(|p| f64::from(p[c])).sum::<f64>() / pixels.len() as f64)
+    };
+    let luma = |rgb: [f64; 3]| (rgb[0] + rgb[1] + rgb[2]) / 3.0;
+    for (i, (_, m, d)) in out.iter().enumerate() {
+        assert!(*m == out[0].1 && *d == out[0].2, "frame {i}: the sky changed the mask or the depth");
+    }
+    let map = luma(mean(&out[0].0, true));
+    for (i, name) in [(1, "noon"), (2, "hazy dusk")] {
+        let ratio = luma(mean(&out[i].0, true)) / map;
+        eprintln!("{name} sky: hands {ratio:.2} × as bright as under the studio map (level {map:.0}), background {:?}", mean(&out[i].0, false));
+        let expected = if i == 1 { 0.5..2.0 } else { 0.1..2.0 };
+        assert!(expected.contains(&ratio), "{name} sky: hands {ratio:.2} × as bright as under the map, expected {expected:?}");
+    }
+    // The camera looks at the horizon: sky above it, the dark ground below (a sky turned with
+    // its zenith ahead of the headset would fill the frame evenly).
+    let rows = |image: &image::RgbImage, range: std::ops::Range<u32>| {
+        let levels: Vec<f64> =
+            range.flat_map(|y| (0..image.width()).map(move |x| (x, y))).map(|(x, y)| luma(image.get_pixel(x, y).0.map(f64::from))).collect();
+        levels.iter().sum::<f64>() / levels.len() as f64
+    };
+    let (top, bottom) = (rows(&out[1].0, 0..6), rows(&out[1].0, 42..48));
+    assert!(top > 2.0 * bottom, "noon sky: the top rows ({top:.0}) are not brighter than the bottom rows ({bottom:.0})");
+    assert!(out[1].0 != out[2].0, "two skies gave the same image");
+    assert!(out[3].0 == out[0].0, "the map after a sky renders differently from before it");
 }

@@ -152,6 +152,8 @@ fn render_settings_out_of_range_are_refused_before_anything_is_written() {
         ("--frames-per-worker=0", "--frames-per-worker"),
         ("--reply-timeout=0", "--reply-timeout"),
         ("--jpeg-quality=0", "--jpeg-quality"),
+        ("--exposure-ev=5", "exposure_ev = 5: expected a half-range of stops from 0 to 4"),
+        ("--sky-probability=1.5", "sky_probability = 1.5: expected a probability in [0, 1]"),
     ] {
         let output = Command::new(env!("CARGO_BIN_EXE_synthgen")).args(["render", "--frames", "2", flag, "--out"]).arg(&out).output().unwrap();
         let stderr = String::from_utf8_lossy(&output.stderr);
@@ -226,8 +228,8 @@ struct CameraAgreement {
 }
 
 /// Renders `frames` frames (2-frame sequences) with `extra` flags and compares every camera's
-/// mask with the labels rasterised in Rust and every visible keypoint with the rendered depth.
-/// Prints the figures per camera.
+/// mask with the labels rasterised in Rust and every visible keypoint with the rendered depth
+/// (and, with `--monochrome`, that every image is grey). Prints the figures per camera.
 fn labels_against_pixels(frames: u32, extra: &[&str]) -> Vec<CameraAgreement> {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("data");
@@ -242,6 +244,10 @@ fn labels_against_pixels(frames: u32, extra: &[&str]) -> Vec<CameraAgreement> {
             let labels: FrameLabels = sample.labels().unwrap();
             let (verts, joints) = (sample.verts().unwrap(), sample.joints().unwrap());
             for (c, agreement) in cameras.iter_mut().enumerate() {
+                if extra.contains(&"--monochrome") {
+                    let grey = sample.rgb(c as u8).unwrap().pixels().all(|p| p.0[0] == p.0[1] && p.0[1] == p.0[2]);
+                    assert!(grey, "--monochrome: camera {c} of frame {} has a coloured pixel", labels.frame);
+                }
                 let rendered = sample.mask(c as u8).unwrap().into_raw();
                 let expected = rasterise(&rig, c, &labels, &verts, &templates.faces);
                 for hand in [1u8, 2] {
@@ -328,7 +334,8 @@ fn every_stereo_headset_camera_renders_its_labels() {
 
 #[test]
 fn every_quad_headset_camera_renders_its_labels() {
-    let cameras = labels_against_pixels(4, &["--rig", "quad-headset", "--scale", "0.15"]);
+    // Greyscale, as a headset's tracking cameras are.
+    let cameras = labels_against_pixels(4, &["--rig", "quad-headset", "--scale", "0.15", "--monochrome"]);
     assert_every_camera_renders_its_labels("quad-headset", &cameras);
 }
 

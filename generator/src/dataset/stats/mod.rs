@@ -29,7 +29,9 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use dataset_spec::{listing_path, DatasetManifest, FrameLabels, JointAngles, Sample, ShardEntry, ShardIndex, ShardReader, HANDS, JOINTS_PER_HAND};
+use dataset_spec::{
+    listing_path, DatasetManifest, FrameLabels, JointAngles, Lighting, Sample, ShardEntry, ShardIndex, ShardReader, HANDS, JOINTS_PER_HAND,
+};
 use serde::Serialize;
 
 use super::DatasetError;
@@ -50,6 +52,8 @@ pub const ANGLE_BINS: usize = 36;
 pub const HEATMAP_COLUMNS: usize = 32;
 /// Name under which frames lit by the renderer's default world (no HDRI) are counted.
 pub const DEFAULT_WORLD: &str = "(default world)";
+/// Name under which frames lit by a procedural sky are counted.
+pub const SKY: &str = "(procedural sky)";
 /// An angle this far (degrees) past a limit counts as beyond it (the labels' angles are
 /// recomputed from rotations, so a limit value comes back a few ulps off).
 const LIMIT_TOLERANCE_DEG: f64 = 1e-6;
@@ -331,7 +335,7 @@ pub struct SceneStats {
     pub melanin: Histogram,
     /// `scene.skin.haemoglobin` (redness).
     pub haemoglobin: Histogram,
-    /// Frames per environment map id ([`DEFAULT_WORLD`] for none); every id of the dataset's
+    /// Frames per environment map id ([`SKY`] for a sky, [`DEFAULT_WORLD`] for neither); every id of the dataset's
     /// configuration is listed, used or not.
     pub environments: BTreeMap<String, u64>,
     /// Frames per background plate id (frames without a plate are not counted).
@@ -469,7 +473,12 @@ impl DatasetStats {
         let scene = &labels.scene;
         self.scene.melanin.add(scene.skin.melanin);
         self.scene.haemoglobin.add(scene.skin.haemoglobin);
-        *self.scene.environments.entry(scene.environment.hdri.clone().unwrap_or_else(|| DEFAULT_WORLD.to_owned())).or_default() += 1;
+        let environment = match scene.environment.lighting() {
+            Lighting::Sky(_) => SKY,
+            Lighting::Map(id) => id,
+            Lighting::DefaultWorld => DEFAULT_WORLD,
+        };
+        *self.scene.environments.entry(environment.to_owned()).or_default() += 1;
         if let Some(plate) = &scene.plate {
             *self.scene.plates.entry(plate.clone()).or_default() += 1;
         }

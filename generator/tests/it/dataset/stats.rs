@@ -85,9 +85,11 @@ fn stats_counts_match_a_direct_count_over_the_labels() {
     // Environments: every configured map listed, the counts those of the labels, summing to the frames.
     let environments = json["scene"]["environments"].as_object().unwrap();
     let configured = &dataset_spec::DatasetManifest::read(&root).unwrap().config["labels"]["scene"]["hdris"];
-    assert_eq!(environments.len(), configured.as_array().unwrap().len(), "{environments:?}");
+    let skies = labels.iter().filter(|(l, _)| !l["scene"]["environment"]["sky"].is_null()).count() as u64;
+    assert_eq!(environments.len(), configured.as_array().unwrap().len() + usize::from(skies > 0), "{environments:?}");
     assert_eq!(environments.values().map(|n| n.as_u64().unwrap()).sum::<u64>(), frames);
-    for (id, n) in environments {
+    assert_eq!(environments.get(synthgen::dataset::stats::SKY).map(|n| n.as_u64().unwrap()).unwrap_or(0), skies);
+    for (id, n) in environments.iter().filter(|(id, _)| *id != synthgen::dataset::stats::SKY) {
         let direct = labels.iter().filter(|(l, _)| l["scene"]["environment"]["hdri"].as_str() == Some(id)).count() as u64;
         assert_eq!(n.as_u64(), Some(direct), "environment {id}");
     }
