@@ -11,8 +11,9 @@
 //! training frames' regions three times as precisely as the held-out ones (model/README.md,
 //! "Triangulated regions"): it memorises images. Augmentation makes the same placement a new
 //! image at every epoch. Measured on 1440 placements (model/README.md, "Three times the
-//! placements"), it has not paid by step 800: the run without it is 2.5 mm better there, so the
-//! presets leave it off.
+//! placements" and "Triangulated regions on three times the placements"), it costs 2.5 mm at
+//! step 800 and pays 2.4 mm by step 1600 with the regions triangulated, so `cpu-small` uses
+//! [`Augmentation::photometric`].
 
 use image::{ImageBuffer, Luma};
 use rand::Rng;

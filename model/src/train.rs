@@ -111,7 +111,9 @@ impl TrainConfig {
     /// 0.1 tells the masks where the hands are, which from scratch nothing else does: on 480
     /// one-frame placements it is what first moved the held-out error off the mean mesh's.
     /// The backbone's last stage is dilated (a 26 × 26 fusion map at 128 px): on those
-    /// placements the held-out error at step 400 fell from 76.4 to 67.5 mm.
+    /// placements the held-out error at step 400 fell from 76.4 to 67.5 mm. The regions are
+    /// triangulated and the images augmented: on 1440 placements, 1600 steps, the held-out
+    /// error fell from 60.6 mm (augmented only) to 51.0, 53.4 without the augmentation.
     pub fn cpu_small() -> Self {
         let mut graphormer = GraphormerConfig {
             backbone: ResNetDepth::ResNet18,
@@ -121,6 +123,7 @@ impl TrainConfig {
             ..GraphormerConfig::default()
         };
         graphormer.fusion.channels = 64;
+        graphormer.fusion.triangulate = true;
         graphormer.encoder = EncoderConfig { dropout: 0.0, ..EncoderConfig::with_widths(&[64, 32, 16], &[2, 2, 2], &[32, 16, 3], 1) };
         Self {
             model: ModelConfig::SpectralGraphormer(graphormer),
@@ -129,6 +132,7 @@ impl TrainConfig {
             batch_size: 8,
             image_size: 128,
             loss: LossWeights { attention: 0.1, ..LossWeights::default() },
+            augment: Augmentation::photometric(),
             ..Self::default()
         }
     }

@@ -212,9 +212,10 @@ fn a_tiny_network_memorises_a_handful_of_frames() {
     // peak rate ten times the preset's (random batches collapse at it, model/README.md) and so
     // memorises faster than the preset at 128 px (16 mm against the mean mesh's 102 at step
     // 100, 13 at step 150; the preset, 33 mm at step 100, measured without its attention term
-    // and its dilated stage); the decay ends with the run.
+    // and its dilated stage); the decay ends with the run. Memorising needs no augmentation.
     let mut config: toml::Value = toml::from_str(&synthgen(&["model", "config", "--preset", "cpu-small"], &[])).unwrap();
     let table = config.as_table_mut().unwrap();
+    table.remove("augment");
     table.insert("batch_size".into(), 4.into());
     table.insert("learning_rate".into(), 1e-3.into());
     table.insert("image_size".into(), 64.into());
