@@ -154,7 +154,7 @@ fn main() {
     let phase = Phase::start();
     let mut checked = 0;
     for sample in ShardReader::open(&path).unwrap() {
-        let errors = check_sample(&sample.unwrap(), &members);
+        let errors = check_sample(&sample.unwrap(), &members, DEFAULT_VERTS_PER_HAND);
         assert!(errors.is_empty(), "{errors:?}");
         checked += 1;
     }

@@ -17,8 +17,10 @@ use crate::member::RgbFormat;
 
 /// Hands per sample; index 0 is the left hand, 1 the right.
 pub const HANDS: usize = 2;
-/// Vertices of one hand mesh (the MakeHuman-derived hand with forearm).
-pub const VERTS_PER_HAND: usize = 4023;
+/// Vertices of one hand mesh of synthgen's default hands (the MakeHuman-derived hand with
+/// forearm), and of every dataset before spec version 4; a dataset's own count is its
+/// templates' ([`crate::TemplateFiles::vertices_per_hand`]).
+pub const DEFAULT_VERTS_PER_HAND: usize = 4023;
 /// Keypoints of one hand (wrist + 4 per finger).
 pub const JOINTS_PER_HAND: usize = 21;
 /// JPEG quality used by [`encode_rgb`] for [`RgbFormat::Jpeg`].
@@ -131,10 +133,12 @@ pub fn encode_points(points: &HandPoints, per_hand: usize) -> Result<Vec<u8>, Er
     write_npy(&[HANDS as u64, per_hand as u64, 3], flat)
 }
 
-/// Decodes float32 `[2, per_hand, 3]` points, checking dtype, shape, order and finiteness.
-pub fn decode_points(bytes: &[u8], per_hand: usize) -> Result<HandPoints, Error> {
-    let (_, flat) = read_npy::<f32>(bytes, F32_DTYPE, &[Some(HANDS as u64), Some(per_hand as u64), Some(3)])?;
+/// Decodes float32 `[2, n, 3]` points, checking dtype, shape (`n = per_hand` where given),
+/// order and finiteness.
+pub fn decode_points(bytes: &[u8], per_hand: Option<usize>) -> Result<HandPoints, Error> {
+    let (shape, flat) = read_npy::<f32>(bytes, F32_DTYPE, &[Some(HANDS as u64), per_hand.map(|n| n as u64), Some(3)])?;
     check_finite(&flat)?;
+    let per_hand = shape[1] as usize;
     let mut hands = flat.chunks_exact(3).map(|p| [p[0], p[1], p[2]]);
     Ok([hands.by_ref().take(per_hand).collect(), hands.collect()])
 }
@@ -148,7 +152,7 @@ pub fn encode_triangles(triangles: &HandTriangles, vertices_per_hand: usize) -> 
     }
     let flat: Vec<u32> = triangles.iter().flatten().flatten().copied().collect();
     check_indices(flat.iter().map(|&i| i64::from(i)), vertices_per_hand)?;
-    // Indices below `vertices_per_hand` (4023) always fit in i32.
+    // Indices below `vertices_per_hand` (a mesh's vertex count) fit in i32.
     write_npy(&[HANDS as u64, left.len() as u64, 3], flat.into_iter().map(|i| i as i32))
 }
 
@@ -348,7 +352,7 @@ mod tests {
     fn points_round_trip_hand_major() {
         let p = points(JOINTS_PER_HAND);
         let bytes = encode_points(&p, JOINTS_PER_HAND).unwrap();
-        assert_eq!(decode_points(&bytes, JOINTS_PER_HAND).unwrap(), p);
+        assert_eq!(decode_points(&bytes, Some(JOINTS_PER_HAND)).unwrap(), p);
         // numpy's header is text; the data is flat C order: hand, point, coordinate.
         let data_start = bytes.len() - 2 * 21 * 3 * 4;
         let header = String::from_utf8_lossy(&bytes[..data_start]);
@@ -360,18 +364,18 @@ mod tests {
     #[test]
     fn wrong_shape_dtype_and_non_finite_are_caught() {
         let bytes = encode_points(&points(20), 20).unwrap();
-        assert!(matches!(decode_points(&bytes, 21).unwrap_err().kind, ErrorKind::ArrayShape { .. }));
+        assert!(matches!(decode_points(&bytes, Some(21)).unwrap_err().kind, ErrorKind::ArrayShape { .. }));
         let ints = write_npy(&[2, 21, 3], std::iter::repeat_n(1i32, 126)).unwrap();
-        assert!(matches!(decode_points(&ints, 21).unwrap_err().kind, ErrorKind::ArrayDtype { .. }));
+        assert!(matches!(decode_points(&ints, Some(21)).unwrap_err().kind, ErrorKind::ArrayDtype { .. }));
         let mut p = points(21);
         p[1][3][2] = f32::NAN;
         assert!(matches!(encode_points(&p, 21).unwrap_err().kind, ErrorKind::NonFinite { index: 74, .. }));
         let nan = write_npy(&[2, 21, 3], p.iter().flatten().flatten().copied()).unwrap();
-        assert!(matches!(decode_points(&nan, 21).unwrap_err().kind, ErrorKind::NonFinite { index: 74, .. }));
+        assert!(matches!(decode_points(&nan, Some(21)).unwrap_err().kind, ErrorKind::NonFinite { index: 74, .. }));
         let mut long = bytes.clone();
         long.extend_from_slice(&[0; 4]);
-        assert!(matches!(decode_points(&long, 20).unwrap_err().kind, ErrorKind::Npy(_)));
-        assert!(decode_points(&bytes[..bytes.len() - 1], 20).is_err());
+        assert!(matches!(decode_points(&long, Some(20)).unwrap_err().kind, ErrorKind::Npy(_)));
+        assert!(decode_points(&bytes[..bytes.len() - 1], Some(20)).is_err());
     }
 
     #[test]

@@ -274,11 +274,15 @@ pub enum ErrorKind {
         /// Triangles of the right hand (hand 1).
         right: usize,
     },
-    /// The manifest's spec version is not the one this crate implements.
-    #[error("dataset spec version is {found}, this reader implements version {expected}")]
+    /// The manifest's spec version is not one this crate reads (or, writing, not the one it
+    /// writes).
+    #[error("dataset spec version is {found}, expected {oldest} to {newest}")]
     SpecVersion {
-        /// [`SPEC_VERSION`](crate::SPEC_VERSION), the version this crate implements.
-        expected: u32,
+        /// The oldest acceptable version ([`OLDEST_READABLE_SPEC_VERSION`](crate::OLDEST_READABLE_SPEC_VERSION)
+        /// when reading, [`SPEC_VERSION`](crate::SPEC_VERSION) when writing).
+        oldest: u32,
+        /// [`SPEC_VERSION`](crate::SPEC_VERSION), the version this crate writes.
+        newest: u32,
         /// The manifest's `spec_version`.
         found: u32,
     },

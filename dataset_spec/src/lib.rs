@@ -32,7 +32,7 @@ mod sample;
 mod shard;
 pub mod verify;
 
-pub use codec::{DepthMap, HandPoints, HandTriangles, HANDS, JOINTS_PER_HAND, VERTS_PER_HAND};
+pub use codec::{DepthMap, HandPoints, HandTriangles, DEFAULT_VERTS_PER_HAND, HANDS, JOINTS_PER_HAND};
 pub use error::{Error, ErrorKind, Location, Result};
 pub use fsutil::{rename_durably, write_atomic};
 pub use index::{
@@ -45,8 +45,8 @@ pub use labels::{
     WhiteBalance,
 };
 pub use manifest::{
-    Counts, DatasetManifest, GeneratorInfo, RendererInfo, TemplateFiles, Templates, MANIFEST_FILE, SPEC_VERSION, TEMPLATE_FACES_FILE,
-    TEMPLATE_VERTS_FILE,
+    Counts, DatasetManifest, GeneratorInfo, RendererInfo, TemplateFiles, Templates, MANIFEST_FILE, OLDEST_READABLE_SPEC_VERSION, SPEC_VERSION,
+    TEMPLATE_FACES_FILE, TEMPLATE_VERTS_FILE,
 };
 pub use member::{Member, RgbFormat};
 pub use sample::Sample;

@@ -11,15 +11,18 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::codec::{self, HandPoints, HandTriangles, VERTS_PER_HAND};
+use crate::codec::{self, HandPoints, HandTriangles, DEFAULT_VERTS_PER_HAND};
 use crate::error::{Error, ErrorKind};
 use crate::{fsutil, Member, SampleKey};
 
-/// The version of the format this crate reads and writes (see `SPEC.md`).
-pub const SPEC_VERSION: u32 = 3;
+/// The version of the format this crate writes (see `SPEC.md`).
+pub const SPEC_VERSION: u32 = 4;
+/// The oldest version this crate reads: version 4 only lets the vertex count differ from
+/// 4023, so a version-3 dataset reads as a version-4 one with 4023 vertices per hand.
+pub const OLDEST_READABLE_SPEC_VERSION: u32 = 3;
 /// The manifest file at the dataset root.
 pub const MANIFEST_FILE: &str = "dataset.json";
-/// Template vertices, relative to the dataset root: float32 `[2, 4023, 3]`.
+/// Template vertices, relative to the dataset root: float32 `[2, V, 3]`.
 pub const TEMPLATE_VERTS_FILE: &str = "templates/verts.npy";
 /// Template triangles, relative to the dataset root: int32 `[2, F, 3]`.
 pub const TEMPLATE_FACES_FILE: &str = "templates/faces.npy";
@@ -100,12 +103,20 @@ pub struct TemplateFiles {
     pub faces: String,
     /// MD5 of the triangles file, lowercase hex.
     pub faces_md5: String,
+    /// V, the vertices of each hand, which every sample's `verts.npy` has too (absent before
+    /// spec version 4, whose meshes all had 4023).
+    #[serde(default = "default_vertices_per_hand")]
+    pub vertices_per_hand: usize,
+}
+
+fn default_vertices_per_hand() -> usize {
+    DEFAULT_VERTS_PER_HAND
 }
 
 /// The two template meshes, `[left, right]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Templates {
-    /// Rest-pose vertices, 4023 per hand, metres.
+    /// Rest-pose vertices, the same count per hand, metres.
     pub verts: HandPoints,
     /// Triangles per hand (counter-clockwise seen from outside), indices into that hand's vertices.
     pub faces: HandTriangles,
@@ -122,8 +133,9 @@ impl Templates {
     pub fn write(&self, root: &Path) -> Result<TemplateFiles, Error> {
         let verts_path = root.join(TEMPLATE_VERTS_FILE);
         let faces_path = root.join(TEMPLATE_FACES_FILE);
-        let verts = codec::encode_points(&self.verts, VERTS_PER_HAND).map_err(|e| e.in_file(&verts_path))?;
-        let faces = codec::encode_triangles(&self.faces, VERTS_PER_HAND).map_err(|e| e.in_file(&faces_path))?;
+        let vertices_per_hand = self.verts[0].len();
+        let verts = codec::encode_points(&self.verts, vertices_per_hand).map_err(|e| e.in_file(&verts_path))?;
+        let faces = codec::encode_triangles(&self.faces, vertices_per_hand).map_err(|e| e.in_file(&faces_path))?;
         fsutil::write_atomic(&verts_path, &verts)?;
         fsutil::write_atomic(&faces_path, &faces)?;
         Ok(TemplateFiles {
@@ -131,6 +143,7 @@ impl Templates {
             verts_md5: md5_hex(&verts),
             faces: TEMPLATE_FACES_FILE.to_owned(),
             faces_md5: md5_hex(&faces),
+            vertices_per_hand,
         })
     }
 
@@ -149,8 +162,8 @@ impl Templates {
         let (verts, verts_path) = load(&files.verts, &files.verts_md5)?;
         let (faces, faces_path) = load(&files.faces, &files.faces_md5)?;
         Ok(Templates {
-            verts: codec::decode_points(&verts, VERTS_PER_HAND).map_err(|e| e.in_file(&verts_path))?,
-            faces: codec::decode_triangles(&faces, VERTS_PER_HAND).map_err(|e| e.in_file(&faces_path))?,
+            verts: codec::decode_points(&verts, Some(files.vertices_per_hand)).map_err(|e| e.in_file(&verts_path))?,
+            faces: codec::decode_triangles(&faces, files.vertices_per_hand).map_err(|e| e.in_file(&faces_path))?,
         })
     }
 }
@@ -187,23 +200,23 @@ impl DatasetManifest {
         let path = root.join(MANIFEST_FILE);
         let bytes = fsutil::read(&path)?;
         let manifest: DatasetManifest = serde_json::from_slice(&bytes).map_err(|e| Error::from(ErrorKind::Json(e)).in_file(&path))?;
-        manifest.validate().map_err(|e| e.in_file(&path))?;
+        manifest.validate(OLDEST_READABLE_SPEC_VERSION).map_err(|e| e.in_file(&path))?;
         Ok(manifest)
     }
 
     /// Writes `root/dataset.json` as pretty JSON, atomically, after the same checks as
-    /// [`read`](Self::read).
+    /// [`read`](Self::read), of [`SPEC_VERSION`] only.
     pub fn write(&self, root: &Path) -> Result<(), Error> {
         let path = root.join(MANIFEST_FILE);
-        self.validate().map_err(|e| e.in_file(&path))?;
+        self.validate(SPEC_VERSION).map_err(|e| e.in_file(&path))?;
         let mut bytes = serde_json::to_vec_pretty(self).map_err(|e| Error::from(ErrorKind::Json(e)).in_file(&path))?;
         bytes.push(b'\n');
         fsutil::write_atomic(&path, &bytes)
     }
 
-    fn validate(&self) -> Result<(), Error> {
-        if self.spec_version != SPEC_VERSION {
-            return Err(ErrorKind::SpecVersion { expected: SPEC_VERSION, found: self.spec_version }.into());
+    fn validate(&self, oldest: u32) -> Result<(), Error> {
+        if !(oldest..=SPEC_VERSION).contains(&self.spec_version) {
+            return Err(ErrorKind::SpecVersion { oldest, newest: SPEC_VERSION, found: self.spec_version }.into());
         }
         let counts = Counts::new(self.counts.frames, self.counts.frames_per_sequence)?;
         if counts != self.counts {

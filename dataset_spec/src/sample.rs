@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use image::{GrayImage, RgbImage};
 use serde::{de::DeserializeOwned, Serialize};
 
-use crate::codec::{self, DepthMap, HandPoints, JOINTS_PER_HAND, VERTS_PER_HAND};
+use crate::codec::{self, DepthMap, HandPoints, JOINTS_PER_HAND};
 use crate::error::{Error, ErrorKind};
 use crate::{Member, RgbFormat, SampleKey};
 
@@ -117,14 +117,16 @@ impl Sample {
         self.decode(Member::Mask { camera }, codec::decode_mask)
     }
 
-    /// Encodes and stores the posed vertices (`verts.npy`, float32 `[2, 4023, 3]`).
+    /// Encodes and stores the posed vertices (`verts.npy`, float32 `[2, V, 3]`); both hands
+    /// need the same count V, the templates' ([`crate::TemplateFiles::vertices_per_hand`]).
     pub fn set_verts(&mut self, verts: &HandPoints) -> Result<(), Error> {
-        self.set(Member::Verts, codec::encode_points(verts, VERTS_PER_HAND))
+        self.set(Member::Verts, codec::encode_points(verts, verts[0].len()))
     }
 
-    /// Decodes the posed vertices.
+    /// Decodes the posed vertices, of any count V per hand: [`crate::verify::check_sample`]
+    /// holds V to the templates'.
     pub fn verts(&self) -> Result<HandPoints, Error> {
-        self.decode(Member::Verts, |b| codec::decode_points(b, VERTS_PER_HAND))
+        self.decode(Member::Verts, |b| codec::decode_points(b, None))
     }
 
     /// Encodes and stores the keypoints (`joints.npy`, float32 `[2, 21, 3]`).
@@ -134,7 +136,7 @@ impl Sample {
 
     /// Decodes the keypoints.
     pub fn joints(&self) -> Result<HandPoints, Error> {
-        self.decode(Member::Joints, |b| codec::decode_points(b, JOINTS_PER_HAND))
+        self.decode(Member::Joints, |b| codec::decode_points(b, Some(JOINTS_PER_HAND)))
     }
 
     /// Serialises and stores the labels (`json`); they must serialise to a JSON object.

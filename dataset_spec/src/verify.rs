@@ -9,17 +9,18 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use crate::codec::{self, JOINTS_PER_HAND, VERTS_PER_HAND};
+use crate::codec::{self, JOINTS_PER_HAND};
 use crate::error::{Error, ErrorKind};
 use crate::index::ShardEntry;
 use crate::manifest::DatasetManifest;
 use crate::{Member, Sample, ShardReader};
 
 /// Checks that `sample` has exactly `members` and that each decodes and satisfies the
-/// format: arrays of the right dtype, shape and finite; RGB, mask and depth decodable,
-/// of the right pixel type and value range, and of one size per camera; labels a JSON
-/// object. Returns every problem found (empty when the sample is valid).
-pub fn check_sample(sample: &Sample, members: &[Member]) -> Vec<Error> {
+/// format: arrays of the right dtype, shape (`vertices_per_hand`, the templates', for
+/// `verts.npy`) and finite; RGB, mask and depth decodable, of the right pixel type and value
+/// range, and of one size per camera; labels a JSON object. Returns every problem found
+/// (empty when the sample is valid).
+pub fn check_sample(sample: &Sample, members: &[Member], vertices_per_hand: usize) -> Vec<Error> {
     let key = sample.key();
     let mut errors = Vec::new();
     for &member in members {
@@ -40,8 +41,8 @@ pub fn check_sample(sample: &Sample, members: &[Member]) -> Vec<Error> {
             Member::Rgb { format, .. } => codec::decode_rgb(bytes, format).map(|i| Some(i.dimensions())),
             Member::Depth { .. } => codec::decode_depth(bytes).map(|d| Some((d.width, d.height))),
             Member::Mask { .. } => codec::decode_mask(bytes).map(|m| Some(m.dimensions())),
-            Member::Verts => codec::decode_points(bytes, VERTS_PER_HAND).map(|_| None),
-            Member::Joints => codec::decode_points(bytes, JOINTS_PER_HAND).map(|_| None),
+            Member::Verts => codec::decode_points(bytes, Some(vertices_per_hand)).map(|_| None),
+            Member::Joints => codec::decode_points(bytes, Some(JOINTS_PER_HAND)).map(|_| None),
             Member::Labels => codec::decode_labels::<serde_json::Value>(bytes).map(|_| None),
         };
         let size = match size {
@@ -112,7 +113,7 @@ pub fn verify_shard(root: &Path, entry: &ShardEntry, manifest: &DatasetManifest)
         match sample {
             Ok(sample) => {
                 check.samples_checked += 1;
-                check.errors.extend(check_sample(&sample, &manifest.members).into_iter().map(in_shard));
+                check.errors.extend(check_sample(&sample, &manifest.members, manifest.templates.vertices_per_hand).into_iter().map(in_shard));
             }
             Err(e) => {
                 read_failed = true;

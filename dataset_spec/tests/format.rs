@@ -12,7 +12,7 @@ use common::{key, Layout, TINY};
 use dataset_spec::verify::{check_sample, verify_shard};
 use dataset_spec::{
     build_index, remove_temporaries, shard_path, write_split, Counts, DatasetManifest, ErrorKind, Member, RgbFormat, Sample, ShardIndex, ShardReader,
-    ShardWriter, Templates, INDEX_FILE, JOINTS_PER_HAND, SPEC_VERSION, VERTS_PER_HAND,
+    ShardWriter, Templates, DEFAULT_VERTS_PER_HAND, INDEX_FILE, JOINTS_PER_HAND, SPEC_VERSION,
 };
 
 fn md5_of(path: &Path) -> String {
@@ -42,7 +42,7 @@ fn round_trip_gives_back_every_byte_and_value() {
         let read = reader.next().unwrap().unwrap();
         let written = common::sample(key(4, frame), layout);
         assert_eq!(read, written);
-        assert_eq!(read.verts().unwrap(), common::points(key(4, frame), VERTS_PER_HAND));
+        assert_eq!(read.verts().unwrap(), common::points(key(4, frame), DEFAULT_VERTS_PER_HAND));
         assert_eq!(read.joints().unwrap(), common::points(key(4, frame), JOINTS_PER_HAND));
         assert_eq!(read.labels::<serde_json::Value>().unwrap(), common::labels(key(4, frame)));
         assert_eq!(read.depth(1).unwrap(), written.depth(1).unwrap());
@@ -309,9 +309,9 @@ fn verify_catches_nan_in_an_array() {
     let errors = rewrite_and_verify(
         |s| {
             if s.key().frame() == 2 {
-                let mut verts: Vec<f32> = common::points(s.key(), VERTS_PER_HAND).iter().flatten().flatten().copied().collect();
+                let mut verts: Vec<f32> = common::points(s.key(), DEFAULT_VERTS_PER_HAND).iter().flatten().flatten().copied().collect();
                 verts[5000] = f32::NAN;
-                s.insert(Member::Verts, npy_f32(&[2, VERTS_PER_HAND as u64, 3], &verts));
+                s.insert(Member::Verts, npy_f32(&[2, DEFAULT_VERTS_PER_HAND as u64, 3], &verts));
             }
         },
         &TINY.members(),
@@ -328,7 +328,7 @@ fn check_sample_catches_bad_images_and_sizes() {
     let other = common::sample(key(0, 0), Layout { width: 8, ..TINY });
     sample.insert(Member::Mask { camera: 1 }, other.get(Member::Mask { camera: 1 }).unwrap().to_vec());
     sample.insert(Member::Labels, b"[1, 2]".to_vec());
-    let errors = check_sample(&sample, &TINY.members());
+    let errors = check_sample(&sample, &TINY.members(), DEFAULT_VERTS_PER_HAND);
     let kinds: Vec<(Member, &ErrorKind)> = errors.iter().map(|e| (e.location.member.unwrap(), &e.kind)).collect();
     assert!(matches!(kinds[0], (Member::Rgb { camera: 0, .. }, ErrorKind::Image(_))), "{kinds:?}");
     assert!(matches!(kinds[1], (Member::Mask { camera: 1 }, ErrorKind::ImageSize { width: 16, found_width: 8, .. })), "{kinds:?}");
@@ -431,4 +431,39 @@ fn manifest_and_templates_are_checked_on_read() {
         .unwrap();
     let err = DatasetManifest::read(dir.path()).unwrap_err();
     assert!(err.to_string().contains(&format!("dataset.json: dataset spec version is {next}")), "{err}");
+}
+
+#[test]
+fn a_version_3_manifest_reads_with_4023_vertices_and_samples_are_held_to_the_templates_count() {
+    let (dir, manifest, index, _) = dataset();
+    assert_eq!(manifest.templates.vertices_per_hand, DEFAULT_VERTS_PER_HAND);
+    // Version 3 had no vertex count: every mesh had 4023 vertices.
+    let path = dir.path().join("dataset.json");
+    let mut json: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    json["spec_version"] = 3.into();
+    json["templates"].as_object_mut().unwrap().remove("vertices_per_hand");
+    std::fs::write(&path, serde_json::to_vec(&json).unwrap()).unwrap();
+    let old = DatasetManifest::read(dir.path()).unwrap();
+    assert_eq!((old.spec_version, old.templates.vertices_per_hand), (3, DEFAULT_VERTS_PER_HAND));
+    assert!(verify_shard(dir.path(), &index.shardlist[0], &old).is_ok());
+    // Written, only the current version is accepted.
+    assert!(matches!(old.write(dir.path()).unwrap_err().kind, ErrorKind::SpecVersion { oldest: SPEC_VERSION, .. }));
+
+    // Templates of another vertex count: their samples verify against them, not against 4023.
+    let mut templates = common::templates();
+    let small = 100;
+    for hand in 0..2 {
+        templates.verts[hand].truncate(small);
+        templates.faces[hand].retain(|t| t.iter().all(|&i| (i as usize) < small));
+    }
+    let files = templates.write(dir.path()).unwrap();
+    assert_eq!(files.vertices_per_hand, small);
+    assert_eq!(Templates::read(dir.path(), &files).unwrap(), templates);
+    let mut sample = common::sample(key(0, 0), TINY);
+    assert!(check_sample(&sample, &TINY.members(), DEFAULT_VERTS_PER_HAND).is_empty());
+    let errors = check_sample(&sample, &TINY.members(), small);
+    assert!(errors.len() == 1 && errors[0].to_string().contains("expected [2, 100, 3]"), "{errors:?}");
+    sample.set_verts(&common::points(key(0, 0), small)).unwrap();
+    assert!(check_sample(&sample, &TINY.members(), small).is_empty());
+    assert_eq!(sample.verts().unwrap()[1].len(), small);
 }

@@ -2,7 +2,9 @@
 //! rescaled with the images so that a vertex projects where it is in the resized image.
 
 use burn::prelude::*;
-use dataset_spec::{build_index, CameraLabels, Counts, FrameLabels, Matrix4Rows, Member, RgbFormat, Sample, SampleKey, ShardWriter, VERTS_PER_HAND};
+use dataset_spec::{
+    build_index, CameraLabels, Counts, FrameLabels, Matrix4Rows, Member, RgbFormat, Sample, SampleKey, ShardWriter, DEFAULT_VERTS_PER_HAND,
+};
 use nalgebra::{Matrix4, Point3, Rotation3, Vector3};
 use synthgen_model::augment::Augmentation;
 use synthgen_model::baselines::ParametricConfig;
@@ -22,7 +24,7 @@ fn sample(sequence: u32, frame: u32, distortion: &str) -> Sample {
 
 fn sample_with_head(sequence: u32, frame: u32, distortion: &str, head: Matrix4<f64>) -> Sample {
     let mut s = Sample::new(SampleKey::new(sequence, frame).unwrap());
-    let mut rig = [vec![[0.0f32, 0.0, 0.4]; VERTS_PER_HAND], vec![[0.0f32, 0.0, 0.4]; VERTS_PER_HAND]];
+    let mut rig = [vec![[0.0f32, 0.0, 0.4]; DEFAULT_VERTS_PER_HAND], vec![[0.0f32, 0.0, 0.4]; DEFAULT_VERTS_PER_HAND]];
     rig[1][7] = [0.05, -0.02, 0.4];
     rig[0][0] = [sequence as f32, frame as f32, 0.4]; // names the sample in a batch
     rig[1][0] = [0.1 * sequence as f32, 0.01 * frame as f32, 0.4];
@@ -87,7 +89,7 @@ fn a_batch_holds_resized_normalised_views_and_rescaled_cameras() {
     let device = Device::default();
     let batch = batch(&examples[..3], &device);
     assert_eq!(batch.images.dims(), [3, 2, 3, 32, 32]);
-    assert_eq!(batch.vertices.dims(), [3, 2 * VERTS_PER_HAND, 3]);
+    assert_eq!(batch.vertices.dims(), [3, 2 * DEFAULT_VERTS_PER_HAND, 3]);
     // Mid-grey (128/255) normalised per channel.
     let pixel: Vec<f32> = batch.images.clone().slice([0..1, 0..1, 0..3, 5..6, 5..6]).into_data().try_into_vec::<f32>().unwrap();
     for (c, (mean, std)) in [(0.485f32, 0.229f32), (0.456, 0.224), (0.406, 0.225)].iter().enumerate() {
@@ -98,7 +100,7 @@ fn a_batch_holds_resized_normalised_views_and_rescaled_cameras() {
     let projected: Vec<f32> = batch
         .cameras
         .project(batch.vertices.clone())
-        .slice([0..1, 0..1, VERTS_PER_HAND + 7..VERTS_PER_HAND + 8, 0..2])
+        .slice([0..1, 0..1, DEFAULT_VERTS_PER_HAND + 7..DEFAULT_VERTS_PER_HAND + 8, 0..2])
         .into_data()
         .try_into_vec::<f32>()
         .unwrap();
@@ -113,7 +115,7 @@ fn examples_are_in_the_rig_frame_of_their_frame() {
     let head = Matrix4::new_translation(&Vector3::new(0.01, -0.02, 0.015)) * rotation;
     let moved = Example::from_sample(&sample_with_head(0, 0, "pinhole", head), 32).unwrap();
     let still = Example::from_sample(&sample(0, 0, "pinhole"), 32).unwrap();
-    let marked = 3 * (VERTS_PER_HAND + 7);
+    let marked = 3 * (DEFAULT_VERTS_PER_HAND + 7);
     let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
     assert!(close(&moved.vertices[marked..marked + 3], &[0.05, -0.02, 0.4]), "{:?}", &moved.vertices[marked..marked + 3]);
     assert!(close(&moved.vertices, &still.vertices));
@@ -195,7 +197,7 @@ fn the_parametric_pca_is_of_the_right_hand_on_every_fourth_sample() {
     let list = ShardList::open(dir.path(), None).unwrap();
     let model = ModelConfig::Parametric(ParametricConfig { components: 1, ..ParametricConfig::default() });
     let pca = LabelModels::fit(&list, &model, 4).unwrap().pca.expect("a parametric run fits a PCA");
-    assert_eq!(pca.mean.len(), 3 * VERTS_PER_HAND, "the right hand alone");
+    assert_eq!(pca.mean.len(), 3 * DEFAULT_VERTS_PER_HAND, "the right hand alone");
     assert!((pca.mean[0] - 0.1).abs() < 1e-6 && pca.mean[1].abs() < 1e-6, "{:?}", &pca.mean[..3]);
     // Its one component is the spread of that vertex over the sequences: x at 0, 0.1, 0.2 m.
     let spread = (pca.components[0].powi(2) + pca.components[1].powi(2)).sqrt();

@@ -22,7 +22,7 @@ import OpenEXR
 import webdataset as wds
 from PIL import Image
 
-HANDS, VERTS, JOINTS = 2, 4023, 21
+HANDS, JOINTS = 2, 21
 
 
 def fail(message):
@@ -121,12 +121,13 @@ def main():
 
     with open(os.path.join(root, "dataset.json")) as f:
         manifest = json.load(f)
-    check(manifest["spec_version"] == 3, f"spec_version {manifest['spec_version']}")
+    check(manifest["spec_version"] == 4, f"spec_version {manifest['spec_version']}")
     members = manifest["members"]
     counts = manifest["counts"]
     for name in ("verts", "faces"):
         path = os.path.join(root, manifest["templates"][name])
         check(md5_of(path) == manifest["templates"][f"{name}_md5"], f"{path}: md5 differs from dataset.json")
+    VERTS = manifest["templates"]["vertices_per_hand"]
     template = np.load(os.path.join(root, manifest["templates"]["verts"]))
     faces = np.load(os.path.join(root, manifest["templates"]["faces"]))
     check(template.dtype == np.float32 and template.shape == (HANDS, VERTS, 3), f"template verts {template.dtype} {template.shape}")

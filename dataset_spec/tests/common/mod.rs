@@ -9,7 +9,7 @@ use std::path::Path;
 
 use dataset_spec::{
     Counts, DatasetManifest, DepthMap, GeneratorInfo, HandPoints, Member, RgbFormat, Sample, SampleKey, ShardIndex, ShardInfo, ShardWriter,
-    Templates, JOINTS_PER_HAND, VERTS_PER_HAND,
+    Templates, DEFAULT_VERTS_PER_HAND, JOINTS_PER_HAND,
 };
 use image::{GrayImage, Luma, Rgb, RgbImage};
 
@@ -82,7 +82,7 @@ pub fn sample_with_noise(key: SampleKey, layout: Layout, noise_bits: u32) -> Sam
         let mask = GrayImage::from_fn(width, height, |x, _| Luma([(3 * x / width) as u8 % 3]));
         sample.set_mask(camera, &mask).unwrap();
     }
-    sample.set_verts(&points(key, VERTS_PER_HAND)).unwrap();
+    sample.set_verts(&points(key, DEFAULT_VERTS_PER_HAND)).unwrap();
     sample.set_joints(&points(key, JOINTS_PER_HAND)).unwrap();
     sample.set_labels(&labels(key)).unwrap();
     sample
@@ -107,8 +107,8 @@ pub fn write_shard(root: &Path, sequence: u32, frames: u32, layout: Layout) -> S
 
 pub fn templates() -> Templates {
     let key = key(0, 0);
-    let tris = |flip: bool| (0..VERTS_PER_HAND as u32 - 2).map(|i| if flip { [i, i + 2, i + 1] } else { [i, i + 1, i + 2] }).collect();
-    Templates { verts: points(key, VERTS_PER_HAND), faces: [tris(true), tris(false)] }
+    let tris = |flip: bool| (0..DEFAULT_VERTS_PER_HAND as u32 - 2).map(|i| if flip { [i, i + 2, i + 1] } else { [i, i + 1, i + 2] }).collect();
+    Templates { verts: points(key, DEFAULT_VERTS_PER_HAND), faces: [tris(true), tris(false)] }
 }
 
 /// Writes a complete dataset: templates, manifest, every shard, `shardindex.json`.

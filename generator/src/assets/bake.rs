@@ -531,22 +531,23 @@ pub(crate) fn tip_vertex(mesh: &TriMesh, skin: &[SkinInfluences], skeleton: &Ske
         .map(|v| v as u32)
 }
 
-/// The left hand as the mirror image of the right in the plane x = 0.
+/// The other hand as the mirror image of `hand` in the plane x = 0 (the default left hand is
+/// the right one's).
 ///
 /// Frames become `M R M` with `M = diag(−1, 1, 1)`, a proper rotation that keeps
 /// each bone's y axis along the mirrored bone; a pose carries over with
 /// [`super::skinning::Pose::mirrored`].
-pub fn mirror(right: &HandAsset) -> HandAsset {
+pub fn mirror(hand: &HandAsset) -> HandAsset {
     let flip = |p: [f32; 3]| [-p[0], p[1], p[2]];
     let m = Matrix3::from_diagonal(&Vector3::new(-1.0, 1.0, 1.0));
     let flip64 = |v: Vector3<f64>| Vector3::new(-v.x, v.y, v.z);
     HandAsset {
-        side: HandSide::Left,
-        mesh: TriMesh::new(right.mesh.positions.iter().map(|&p| flip(p)).collect(), right.mesh.flipped().triangles),
-        corner_uvs: right.corner_uvs.iter().map(|&[a, b, c]| [a, c, b]).collect(),
-        skin: right.skin.clone(),
+        side: hand.side.other(),
+        mesh: TriMesh::new(hand.mesh.positions.iter().map(|&p| flip(p)).collect(), hand.mesh.flipped().triangles),
+        corner_uvs: hand.corner_uvs.iter().map(|&[a, b, c]| [a, c, b]).collect(),
+        skin: hand.skin.clone(),
         skeleton: Skeleton {
-            bones: right
+            bones: hand
                 .skeleton
                 .bones
                 .iter()
@@ -559,9 +560,9 @@ pub fn mirror(right: &HandAsset) -> HandAsset {
                 })
                 .collect(),
         },
-        keypoints: right.keypoints,
-        joints: right.joints.clone(),
-        shape_targets: right
+        keypoints: hand.keypoints,
+        joints: hand.joints.clone(),
+        shape_targets: hand
             .shape_targets
             .iter()
             .map(|t| ShapeTarget {
@@ -570,7 +571,7 @@ pub fn mirror(right: &HandAsset) -> HandAsset {
                 head_offsets: t.head_offsets.iter().map(|&d| flip(d)).collect(),
             })
             .collect(),
-        attribution: right.attribution.clone(),
+        attribution: hand.attribution.clone(),
     }
 }
 

@@ -299,21 +299,29 @@ pub fn read_glb(bytes: &[u8], path: &Path, side: Option<HandSide>) -> Result<Han
 pub fn read_glb_with(bytes: &[u8], path: &Path, side: Option<HandSide>, joint_map: Option<&JointMap>) -> Result<HandAsset, AssetError> {
     let (doc, buffers, _) =
         gltf::import_slice(bytes).map_err(|e| AssetError::cause(format!("{}: not a readable glTF 2.0 file", path.display()), e))?;
-    read_document(&doc, &buffers, path, side, joint_map)
+    read_document(&doc, &buffers, path, Side { given: side, unsaid: None }, joint_map)
 }
 
 /// Reads a skinned hand from a `.glb` or `.gltf` file, resolving external buffers beside it;
-/// bone roles from `joint_map` when one is given, else from the joint names.
-pub fn read_file(path: &Path, joint_map: Option<&JointMap>) -> Result<HandAsset, AssetError> {
+/// bone roles from `joint_map` when one is given, else from the joint names. `unsaid` is the
+/// side of a file whose extras and name do not say.
+pub fn read_file(path: &Path, unsaid: Option<HandSide>, joint_map: Option<&JointMap>) -> Result<HandAsset, AssetError> {
     let (doc, buffers, _) = gltf::import(path).map_err(|e| AssetError::cause(format!("{}: not a readable glTF 2.0 file", path.display()), e))?;
-    read_document(&doc, &buffers, path, None, joint_map)
+    read_document(&doc, &buffers, path, Side { given: None, unsaid }, joint_map)
+}
+
+/// Which hand a document is: `given` overrides what the file says (extras, then name),
+/// `unsaid` is taken where it says nothing.
+struct Side {
+    given: Option<HandSide>,
+    unsaid: Option<HandSide>,
 }
 
 fn read_document(
     doc: &gltf::Document,
     buffers: &[gltf::buffer::Data],
     path: &Path,
-    side: Option<HandSide>,
+    side: Side,
     joint_map: Option<&JointMap>,
 ) -> Result<HandAsset, AssetError> {
     let invalid = |problem: String| AssetError::Invalid { path: path.to_path_buf(), problem };
@@ -416,7 +424,7 @@ fn read_document(
             *slot = inf;
         }
     }
-    let side = side.or(synth.and_then(|s| s.side)).or_else(|| side_from_name(path)).ok_or_else(|| {
+    let side = side.given.or(synth.and_then(|s| s.side)).or_else(|| side_from_name(path)).or(side.unsaid).ok_or_else(|| {
         invalid("cannot tell which hand this is: set extras.synthgen.side on the mesh, or put `left` or `right` in the file name".into())
     })?;
 

@@ -49,6 +49,14 @@ impl HandSide {
         }
     }
 
+    /// The other hand.
+    pub fn other(self) -> HandSide {
+        match self {
+            HandSide::Left => HandSide::Right,
+            HandSide::Right => HandSide::Left,
+        }
+    }
+
     /// `"left"` or `"right"`, as in file names, messages and the serialised form.
     pub fn name(self) -> &'static str {
         match self {
@@ -288,15 +296,60 @@ pub fn load_file(path: &Path) -> Result<HandAsset, AssetError> {
 
 /// Like [`load_file`], with the bones' roles from `joint_map` when one is given.
 pub fn load_file_with(path: &Path, joint_map: Option<&JointMap>) -> Result<HandAsset, AssetError> {
+    load_file_for(path, None, joint_map)
+}
+
+/// A hand file given as the hand of `side`: a glTF file that does not say which hand it is
+/// is taken as that one; one that says the other is refused (its bone names would then name
+/// the wrong side's joints).
+pub fn load_file_as(path: &Path, side: HandSide, joint_map: Option<&JointMap>) -> Result<HandAsset, AssetError> {
+    let hand = load_file_for(path, Some(side), joint_map)?;
+    if hand.side != side {
+        return Err(AssetError::Invalid {
+            path: path.to_path_buf(),
+            problem: format!("the file is a {} hand (by its skin file, extras or name), given as the {}", hand.side.name(), side.name()),
+        });
+    }
+    Ok(hand)
+}
+
+fn load_file_for(path: &Path, side: Option<HandSide>, joint_map: Option<&JointMap>) -> Result<HandAsset, AssetError> {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     match ext.as_str() {
-        "glb" | "gltf" => gltf_io::read_file(path, joint_map),
+        "glb" | "gltf" => gltf_io::read_file(path, side, joint_map),
         "obj" => obj_io::read_obj_with_skin(path, joint_map),
         _ => Err(AssetError::Invalid {
             path: path.to_path_buf(),
             problem: format!("unknown hand file type {ext:?}: expected .glb, .gltf or .obj (with a .skin.json beside it)"),
         }),
     }
+}
+
+/// The two hands of a dataset, `[left, right]`, from the files given per side: the embedded
+/// defaults where none is given, and where one is, the other side its mirror image
+/// ([`bake::mirror`], as the default left hand is the right one's). Both hands must have the
+/// same vertex and triangle counts: every array of a dataset holds them side by side.
+pub fn hand_pair(files: [Option<&Path>; 2], joint_map: Option<&JointMap>) -> Result<[HandAsset; 2], AssetError> {
+    let [left, right] = [HandSide::Left, HandSide::Right].map(|side| files[side.index()].map(|path| load_file_as(path, side, joint_map)));
+    let [left, right] = match (left.transpose()?, right.transpose()?) {
+        (None, None) => return Ok([HandAsset::default_hand(HandSide::Left)?, HandAsset::default_hand(HandSide::Right)?]),
+        (Some(left), None) => {
+            let right = bake::mirror(&left);
+            [left, right]
+        }
+        (None, Some(right)) => [bake::mirror(&right), right],
+        (Some(left), Some(right)) => [left, right],
+    };
+    let counts = |h: &HandAsset| (h.mesh.positions.len(), h.mesh.triangles.len());
+    if counts(&left) != counts(&right) {
+        let [(lv, lt), (rv, rt)] = [counts(&left), counts(&right)];
+        return Err(AssetError::Pair {
+            left: files[0].expect("a mirror has its file's counts").to_path_buf(),
+            right: files[1].expect("a mirror has its file's counts").to_path_buf(),
+            problem: format!("the left hand has {lv} vertices and {lt} triangles, the right {rv} and {rt}: both hands need one topology"),
+        });
+    }
+    Ok([left, right])
 }
 
 /// Everything that can be wrong with a hand asset or its sources.
@@ -316,6 +369,16 @@ pub enum AssetError {
         /// The file.
         path: PathBuf,
         /// What is wrong with it, in words.
+        problem: String,
+    },
+    /// Two hand files that cannot be a dataset's pair.
+    #[error("{left} and {right}: {problem}")]
+    Pair {
+        /// The left hand's file.
+        left: PathBuf,
+        /// The right hand's file.
+        right: PathBuf,
+        /// What does not match, in words.
         problem: String,
     },
     /// The MakeHuman wheel could not be fetched or lacks data the baker needs.

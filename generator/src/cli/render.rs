@@ -10,7 +10,8 @@ use clap::Args;
 use dataset_spec::{list_shards, Counts, Member, RgbFormat, Templates, INDEX_FILE};
 use indicatif::{DecimalBytes, HumanDuration, ProgressBar, ProgressStyle};
 
-use synthgen::assets::{HandAsset, HandSide};
+use super::assets::JointMapArgs;
+use synthgen::assets::{hand_pair, HandAsset};
 use synthgen::dataset::{default_threads, open_output, plan_work, DatasetArgs, DatasetDescription, DatasetPlan, TaskAssignment};
 use synthgen::labels::{LabelConfig, LabelGenerator};
 use synthgen::motion::keyframes::KeyPoseLibrary;
@@ -43,6 +44,16 @@ pub struct RenderArgs {
     /// Frames between two key-pose draws of a hand.
     #[arg(long, default_value_t = 10)]
     segment_frames: u32,
+    /// The left hand: a skinned .glb/.gltf, or an .obj with its .skin.json beside it
+    /// (`synthgen assets inspect --hand FILE` shows what is read off it). Alone, the right hand
+    /// is its mirror image; without either flag, the embedded default hands.
+    #[arg(long, value_name = "FILE")]
+    hand_left: Option<PathBuf>,
+    /// The right hand, as --hand-left; alone, the left hand is its mirror image.
+    #[arg(long, value_name = "FILE")]
+    hand_right: Option<PathBuf>,
+    #[command(flatten)]
+    joint_map: JointMapArgs,
     /// Add every .hdr/.exr in this directory to the environment maps (id DIRNAME/STEM; repeatable).
     /// Every map and plate is decoded before the first frame: one that does not decode stops
     /// the run, named.
@@ -137,7 +148,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
     config.scene.sky_probability = args.sky_probability;
     let render = args.cycles.settings()?;
 
-    let assets = [HandAsset::default_hand(HandSide::Left)?, HandAsset::default_hand(HandSide::Right)?];
+    let hand_files = [args.hand_left.as_deref(), args.hand_right.as_deref()];
+    let assets = hand_pair(hand_files, args.joint_map.read()?.as_ref())?;
     let library = KeyPoseLibrary::new(&default_key_poses())?;
     let generator = LabelGenerator::new(args.seed, &config, &rig, [&assets[0], &assets[1]], &library)?;
 
@@ -164,7 +176,11 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let description = DatasetDescription {
         generator: DatasetDescription::this_generator(),
         seed: args.seed,
-        config: serde_json::json!({ "labels": config, "render": (!args.labels_only).then_some(&render) }),
+        config: serde_json::json!({
+            "hands": hand_records(hand_files, &assets)?,
+            "labels": config,
+            "render": (!args.labels_only).then_some(&render),
+        }),
         rig: serde_json::to_value(&rig)?,
         renderer: blender.as_ref().map(|(_, _, info)| info.renderer(&render)),
         members: members.clone(),
@@ -205,6 +221,31 @@ pub fn run(args: RenderArgs) -> Result<()> {
     job.write(&args.out, &plan, &work.todo, &bar)?;
     bar.finish();
     index_if_complete(&args.out, &plan.counts())
+}
+
+/// What `dataset.json` says of each hand (SPEC.md, `config.hands`): where it came from and
+/// which file, so that a dataset names its hands and a resume with others is refused.
+fn hand_records(files: [Option<&Path>; 2], assets: &[HandAsset; 2]) -> Result<Vec<serde_json::Value>> {
+    use md5::{Digest, Md5};
+    let mut records = Vec::with_capacity(2);
+    for (side, hand) in assets.iter().enumerate() {
+        // A hand given by no file of its own is the embedded default or the other file's mirror.
+        let (file, mirrored) = match (files[side], files[1 - side]) {
+            (Some(file), _) => (Some(file), false),
+            (None, other) => (other, other.is_some()),
+        };
+        let md5 = file
+            .map(|f| std::fs::read(f).with_context(|| format!("reading {}", f.display())).map(|b| format!("{:x}", Md5::digest(b))))
+            .transpose()?;
+        records.push(serde_json::json!({
+            "side": hand.side.name(),
+            "source": file.map_or_else(|| "embedded".to_owned(), |f| f.display().to_string()),
+            "mirrored": mirrored,
+            "vertices": hand.mesh.positions.len(),
+            "md5": md5,
+        }));
+    }
+    Ok(records)
 }
 
 /// Everything a render needs besides where it writes and which sequences.

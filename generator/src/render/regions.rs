@@ -14,11 +14,12 @@ fn position(p: &[f32; 3]) -> Vector3<f64> {
     Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
 }
 
-/// Per vertex, the rest-pose distance (m) from the wrist joint toward the elbow along the
-/// forearm, negative on the hand; `-∞` everywhere for a hand without forearm bones.
+/// Per vertex, the rest-pose distance (m) from the wrist joint toward the elbow (the head of
+/// the bone playing the `forearm` role) along the forearm, negative on the hand; `-∞`
+/// everywhere for a hand without a forearm bone.
 pub fn arm_coordinate(asset: &HandAsset) -> Vec<f32> {
-    let bone = |name: &str| asset.skeleton.index_of(name).map(|b| asset.skeleton.bones[b].head);
-    match (bone("wrist"), bone("lowerarm01")) {
+    let bone = |role: &str| asset.joints.bone(role).map(|b| asset.skeleton.bones[b].head);
+    match (bone("wrist"), bone("forearm")) {
         (Some(wrist), Some(elbow)) => {
             let axis = (elbow - wrist).normalize();
             asset.mesh.positions.iter().map(|p| (position(p) - wrist).dot(&axis) as f32).collect()
@@ -28,12 +29,13 @@ pub fn arm_coordinate(asset: &HandAsset) -> Vec<f32> {
 }
 
 /// Per vertex, 1 on a fingernail and 0 elsewhere: vertices skinned mostly to a distal
-/// phalanx (`finger1-3` … `finger5-3`), past `NAIL_START` of its length, within
+/// phalanx (the bones of the thumb's IP and the fingers' DIP joints, MakeHuman's `finger1-3`
+/// … `finger5-3`), past `NAIL_START` of its length, within
 /// `NAIL_HALF_ANGLE_DEG` of its dorsal direction. Flexion about a bone's x axis curls the
 /// finger toward the palm, i.e. toward the bone's +z, so the back of the finger is −z (for
 /// the mirrored left hand too, whose bone frames are the mirrored ones).
 pub fn nail_weight(asset: &HandAsset) -> Vec<f32> {
-    let distal: Vec<Option<usize>> = (1..=5).map(|f| asset.skeleton.index_of(&format!("finger{f}-3"))).collect();
+    let distal: Vec<Option<usize>> = ["thumb_ip", "index_dip", "middle_dip", "ring_dip", "little_dip"].map(|role| asset.joints.bone(role)).into();
     let cos_limit = NAIL_HALF_ANGLE_DEG.to_radians().cos();
     asset
         .mesh

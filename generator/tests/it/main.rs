@@ -7,6 +7,7 @@
 mod assets;
 mod dataset;
 mod download;
+mod hand_files;
 mod joint_maps;
 mod labels;
 mod model_cli;

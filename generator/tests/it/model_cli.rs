@@ -234,3 +234,34 @@ fn a_tiny_network_memorises_a_handful_of_frames() {
     assert!(mean_mesh > 40.0, "four sequences put the hands far apart: {report}");
     assert!(network <= 0.25 * mean_mesh, "MPVE {network:.1} mm against the mean mesh's {mean_mesh:.1} mm: {report}");
 }
+
+#[test]
+fn a_hand_of_another_vertex_count_trains_and_evaluates_with_scaled_decoder_levels() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, run) = (dir.path().join("data"), dir.path().join("run"));
+    let hand = crate::hand_files::decimated_right_hand(dir.path(), 1500);
+    synthgen(
+        &["render", "--frames", "4", "--sequence-length", "1", "--scale", "0.1", "--samples", "1", "--no-denoise", "--seed", "3", "--hand-right"],
+        &[&hand, Path::new("--out"), &data],
+    );
+    synthgen(&["index"], &[&data]);
+    let mut config: toml::Value = toml::from_str(&synthgen(&["model", "config", "--preset", "cpu-small"], &[])).unwrap();
+    let table = config.as_table_mut().unwrap();
+    table.remove("augment");
+    table.insert("image_size".into(), 64.into());
+    let file = dir.path().join("small.toml");
+    std::fs::write(&file, toml::to_string(&config).unwrap()).unwrap();
+    let train = ["model", "train", "--steps", "3", "--checkpoint-every", "1000", "--data"];
+    // The paper's decoder levels (617, 1234, 2468) need more than 2468 vertices; the error
+    // names the field and the same ratios for this mesh.
+    let stderr = synthgen_fails(&train, &[&data, Path::new("--out"), &run, Path::new("--config"), &file]);
+    assert!(stderr.contains("level_sizes") && stderr.contains("1500 vertices") && stderr.contains("[231, 461, 921]"), "{stderr}");
+
+    let template = config.get_mut("model").and_then(|m| m.get_mut("template")).and_then(|t| t.as_table_mut()).unwrap();
+    template.insert("level_sizes".into(), toml::Value::Array([231, 461, 921].map(toml::Value::from).to_vec()));
+    std::fs::write(&file, toml::to_string(&config).unwrap()).unwrap();
+    synthgen(&train, &[&data, Path::new("--out"), &run, Path::new("--config"), &file]);
+    let report: serde_json::Value = serde_json::from_str(&synthgen(&["model", "eval", "--data"], &[&data, Path::new("--run"), &run])).unwrap();
+    let (network, mean_mesh) = (report["mpve_mm"].as_f64().unwrap(), report["mean_mesh"]["mpve_mm"].as_f64().unwrap());
+    assert!(network.is_finite() && network > 0.0 && mean_mesh > 0.0, "{report}");
+}

@@ -1,9 +1,10 @@
 //! `synthgen render` with pixels, end to end through the binary and a real Blender (the
 //! same self-provisioned `bpy` as the other render tests), at tiny sizes: the shards hold
 //! every member, masks and depth line up with the labels, every camera of every preset rig
-//! (and cameras turned 180°) renders the view of its labels, keypoints labelled visible are
-//! seen in the rendered depth, a resumed run rewrites a lost shard byte for byte, and
-//! `--plan` measures what a run will take without writing it.
+//! (and cameras turned 180°, and a hand file of another vertex count) renders the view of
+//! its labels, keypoints labelled visible are seen in the rendered depth, a resumed run
+//! rewrites a lost shard byte for byte, and `--plan` measures what a run will take without
+//! writing it.
 
 use std::path::Path;
 use std::process::Command;
@@ -330,6 +331,16 @@ fn assert_every_camera_renders_its_labels(rig: &str, cameras: &[CameraAgreement]
 fn every_stereo_headset_camera_renders_its_labels() {
     let cameras = labels_against_pixels(4, &["--rig", "stereo-headset", "--scale", "0.2"]);
     assert_every_camera_renders_its_labels("stereo-headset", &cameras);
+}
+
+#[test]
+fn a_hand_file_of_another_vertex_count_renders_its_labels() {
+    // The default right hand decimated to 1500 vertices, the left its mirror image: masks,
+    // depth and visibility come from the file's mesh, in Rust and in Blender alike.
+    let dir = tempfile::tempdir().unwrap();
+    let hand = crate::hand_files::decimated_right_hand(dir.path(), 1500);
+    let cameras = labels_against_pixels(4, &["--rig", "stereo-headset", "--scale", "0.2", "--hand-right", hand.to_str().unwrap()]);
+    assert_every_camera_renders_its_labels("stereo-headset, a 1500-vertex hand file", &cameras);
 }
 
 #[test]

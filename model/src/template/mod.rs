@@ -141,6 +141,10 @@ impl SpectralFilter {
     }
 }
 
+/// Vertices per hand of the paper's (and synthgen's default) mesh, which the default
+/// [`TemplateConfig::level_sizes`] are for.
+pub const PAPER_VERTICES: usize = 4023;
+
 /// Settings of the precomputation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -381,10 +385,12 @@ impl TemplateSet {
         }
         let ascending = config.level_sizes.windows(2).all(|w| w[0] < w[1]);
         if !ascending || config.level_sizes.first() == Some(&0) || config.level_sizes.last().is_some_and(|&s| s >= v) {
+            // The defaults are the paper's for 4023 vertices; the same ratios suit other meshes.
+            let scaled: Vec<usize> = TemplateConfig::default().level_sizes.iter().map(|&s| (s * v).div_ceil(PAPER_VERTICES).max(1)).collect();
             return bad(
                 "level_sizes",
                 format!("{:?}", config.level_sizes),
-                format!("strictly increasing sizes between 1 and the template's {v} vertices"),
+                format!("strictly increasing sizes between 1 and the template's {v} vertices, e.g. {scaled:?} (the paper's ratios)"),
             );
         }
         match config.filter {
@@ -627,6 +633,7 @@ mod tests {
         let mesh = grid(5, 5);
         let cfg = TemplateConfig { level_sizes: vec![10, 30], ..small_config() };
         let err = TemplateSet::compute([&mesh, &mesh], &cfg).unwrap_err();
-        assert!(err.to_string().contains("level_sizes"), "{err}");
+        // The paper's sizes scaled from 4023 vertices to the grid's 25.
+        assert!(err.to_string().contains("level_sizes") && err.to_string().contains("[4, 8, 16]"), "{err}");
     }
 }

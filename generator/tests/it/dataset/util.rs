@@ -5,7 +5,9 @@
 
 use std::path::{Path, PathBuf};
 
-use dataset_spec::{FrameLabels, HandPoints, HandTriangles, Member, RgbFormat, Sample, SampleKey, ShardInfo, ShardWriter, Templates, VERTS_PER_HAND};
+use dataset_spec::{
+    FrameLabels, HandPoints, HandTriangles, Member, RgbFormat, Sample, SampleKey, ShardInfo, ShardWriter, Templates, DEFAULT_VERTS_PER_HAND,
+};
 use image::{GrayImage, RgbImage};
 use synthgen::dataset::{open_output, DatasetDescription, DatasetPlan, OutputState};
 
@@ -36,7 +38,7 @@ pub fn templates() -> Templates {
         })
         .collect();
     let verts = [hand(-0.1), hand(0.1)];
-    assert_eq!(verts[0].len(), VERTS_PER_HAND);
+    assert_eq!(verts[0].len(), DEFAULT_VERTS_PER_HAND);
     let faces: HandTriangles = [faces.clone(), faces];
     Templates { verts, faces }
 }
