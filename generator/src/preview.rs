@@ -1,6 +1,6 @@
 //! Contact sheets of a rendered dataset: every camera's image of a few frames with the
 //! labels drawn over it (mask tint, 2D skeleton, keypoint visibility), to check at a glance
-//! that labels and pixels agree.
+//! that labels and pixels agree, or as rendered, to judge the pixels themselves.
 //!
 //! The two drawing primitives (a disc, a line) are written here: `imageproc` would do
 //! them, but pulls in a second `nalgebra` for two functions.
@@ -18,16 +18,36 @@ const OCCLUDED: [u8; 3] = [230, 40, 40];
 /// Share of the hand colour in a tinted mask pixel.
 const TINT: f32 = 0.35;
 
-/// One tile per camera of each sample, cameras left to right, samples top to bottom.
-pub fn contact_sheet(samples: &[Sample]) -> Result<RgbImage> {
+/// Tiles in a row of a sheet at most: a rig of more cameras (studio-18) wraps each frame
+/// onto several rows.
+const MAX_TILES_PER_ROW: usize = 6;
+
+/// What a tile of a contact sheet shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Tile {
+    /// The camera's image with its labels drawn over it.
+    Labelled,
+    /// The camera's image as rendered.
+    Raw,
+}
+
+/// One tile per camera of each sample, cameras left to right (wrapped after
+/// [`MAX_TILES_PER_ROW`]), samples top to bottom.
+pub fn contact_sheet(samples: &[Sample], tile: Tile) -> Result<RgbImage> {
     let mut rows = Vec::new();
     for sample in samples {
         let labels: FrameLabels = sample.labels().context("reading the labels")?;
         let tiles = (0..labels.cameras.len())
-            .map(|c| annotated(sample, &labels, c))
+            .map(|c| match tile {
+                Tile::Labelled => annotated(sample, &labels, c),
+                Tile::Raw => Ok(sample.rgb(u8::try_from(c)?)?),
+            })
             .collect::<Result<Vec<_>>>()
             .with_context(|| format!("sample {}", sample.key()))?;
-        rows.push(tiles);
+        let mut tiles = tiles.into_iter().peekable();
+        while tiles.peek().is_some() {
+            rows.push(tiles.by_ref().take(MAX_TILES_PER_ROW).collect::<Vec<_>>());
+        }
     }
     let width = rows.iter().map(|r| r.iter().map(RgbImage::width).sum::<u32>()).max().unwrap_or(0);
     let height: u32 = rows.iter().map(|r| r.iter().map(RgbImage::height).max().unwrap_or(0)).sum();

@@ -6,18 +6,21 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use dataset_spec::{list_shards, shard_path, DatasetManifest, ShardReader, SHARDS_DIR};
 
-use synthgen::preview::contact_sheet;
+use synthgen::preview::{contact_sheet, Tile};
 
 /// Draw a few frames of a rendered dataset, every camera side by side, with the labels over
 /// the pixels: mask tint (blue left, orange right), the 2D skeleton, keypoints green where
-/// visible and red where occluded.
+/// visible and red where occluded; or, with --raw, the images as rendered.
 #[derive(Debug, Args)]
 pub struct PreviewArgs {
     /// The dataset directory.
     dir: PathBuf,
-    /// The PNG to write.
+    /// The image to write: PNG, or JPEG by the extension `.jpg`.
     #[arg(long)]
     out: PathBuf,
+    /// The images as rendered, without the labels drawn over them.
+    #[arg(long)]
+    raw: bool,
     /// Frames to show, spread evenly over the shards present.
     #[arg(long, default_value_t = 4)]
     frames: usize,
@@ -46,7 +49,7 @@ pub fn run(args: PreviewArgs) -> Result<()> {
     if samples[0].members().all(|(m, _)| m.camera().is_none()) {
         bail!("{} has labels only (rendered with --labels-only): there are no images to preview", args.dir.display());
     }
-    let sheet = contact_sheet(&samples)?;
+    let sheet = contact_sheet(&samples, if args.raw { Tile::Raw } else { Tile::Labelled })?;
     sheet.save(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
     println!("{}: {} frames, {}×{} px", args.out.display(), samples.len(), sheet.width(), sheet.height());
     Ok(())

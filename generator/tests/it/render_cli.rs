@@ -129,6 +129,24 @@ fn rendered_shards_line_up_with_their_labels_and_resume_byte_for_byte() {
     let (w, h) = image::image_dimensions(&sheet).unwrap();
     let labels: FrameLabels = ShardReader::open(&shard(&out, 0)).unwrap().next().unwrap().unwrap().labels().unwrap();
     assert_eq!((w, h), (2 * labels.cameras[0].width, 3 * labels.cameras[0].height));
+    // Raw, one frame: the first frame's two images as rendered, side by side.
+    let raw = dir.path().join("raw.png");
+    let status = Command::new(env!("CARGO_BIN_EXE_synthgen"))
+        .arg("preview")
+        .arg(&out)
+        .arg("--out")
+        .arg(&raw)
+        .args(["--frames", "1", "--raw"])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let raw = image::open(&raw).unwrap().into_rgb8();
+    let first = ShardReader::open(&shard(&out, 0)).unwrap().next().unwrap().unwrap();
+    for camera in 0..2u8 {
+        let rendered = first.rgb(camera).unwrap();
+        let tile = image::imageops::crop_imm(&raw, u32::from(camera) * rendered.width(), 0, rendered.width(), rendered.height()).to_image();
+        assert!(tile == rendered, "camera {camera}: the raw sheet's tile is not the rendered image");
+    }
 
     // Losing a shard and running the same command again redoes it, byte for byte.
     let before = std::fs::read(shard(&out, 1)).unwrap();
