@@ -27,7 +27,7 @@ import traceback
 # ---------------------------------------------------------------------------------------------
 
 MAGIC = b"\x00SYNTHGEN-WORKER-1\n"
-PROTOCOL_VERSION = 5
+PROTOCOL_VERSION = 6
 
 # Keep the real stdout for protocol messages; send every other write to fd 1 into the log.
 PROTO_OUT = os.fdopen(os.dup(1), "wb", buffering=0)
@@ -384,6 +384,47 @@ def build_world(scene):
             "plate_fit": fit, "use_plate": use_plate}
 
 
+# Half the side of the ground plane, metres: the camera's clip distance, so that it reaches
+# the horizon to within a pixel.
+GROUND_HALF_SIDE = 1e4
+
+
+def build_ground(scene):
+    """The level ground under a sky (which is black below its horizon): a diffuse plane whose
+    albedo varies by noise at metre scale, lit by the sky like the hands. Its pass index is 0,
+    the background's, so the mask leaves it out, and the compositor zeroes depth off the hands."""
+    s = GROUND_HALF_SIDE
+    mesh = bpy.data.meshes.new("ground")
+    mesh.from_pydata([(-s, -s, 0), (s, -s, 0), (s, s, 0), (-s, s, 0)], [], [(0, 1, 2, 3)])
+    material = bpy.data.materials.new("ground")
+    material.use_nodes = True
+    nodes, links = material.node_tree.nodes, material.node_tree.links
+    bsdf = nodes["Principled BSDF"]
+    bsdf.inputs["Roughness"].default_value = 0.9
+    noise = nodes.new("ShaderNodeTexNoise")
+    noise.inputs["Scale"].default_value = 0.5
+    noise.inputs["Detail"].default_value = 8.0
+    links.new(nodes.new("ShaderNodeTexCoord").outputs["Object"], noise.inputs["Vector"])
+    variation = nodes.new("ShaderNodeMapRange")  # noise about 0.5 -> a factor about 1
+    variation.inputs["To Min"].default_value = 0.4
+    variation.inputs["To Max"].default_value = 1.6
+    links.new(noise.outputs["Fac"], variation.inputs["Value"])
+    albedo = nodes.new("ShaderNodeRGB")
+    tinted = nodes.new("ShaderNodeMix")
+    tinted.data_type = "RGBA"
+    tinted.blend_type = "MULTIPLY"
+    tinted.inputs["Factor"].default_value = 1.0
+    links.new(albedo.outputs["Color"], tinted.inputs["A"])
+    links.new(variation.outputs["Result"], tinted.inputs["B"])
+    links.new(tinted.outputs["Result"], bsdf.inputs["Base Color"])
+    mesh.materials.append(material)
+    obj = bpy.data.objects.new("ground", mesh)
+    obj.pass_index = 0
+    obj.hide_render = True
+    scene.collection.objects.link(obj)
+    return {"ground": obj, "ground_albedo": albedo}
+
+
 def fit_plate(state, width, height):
     """Scales the plate's window coordinates about the centre so that it covers a
     width × height frame without distortion (the longer side is cropped)."""
@@ -437,11 +478,12 @@ def build_compositor(scene, r):
     z_scale.operation = "MULTIPLY"
     links.new(layers.outputs["Depth"], z_scale.inputs[0])
     links.new(z_image.outputs["Image"], z_scale.inputs[1])
-    # Pixels that hit nothing get Cycles' background depth (1e10); store 0 there instead.
+    # Depth is the hands' only (pass index 1 or 2): 0 where nothing is hit (Cycles' background
+    # depth, 1e10) and on the ground under a sky.
     is_surface = nodes.new("CompositorNodeMath")
-    is_surface.operation = "LESS_THAN"
-    is_surface.inputs[1].default_value = 1e9
-    links.new(layers.outputs["Depth"], is_surface.inputs[0])
+    is_surface.operation = "GREATER_THAN"
+    is_surface.inputs[1].default_value = 0.5
+    links.new(layers.outputs["IndexOB"], is_surface.inputs[0])
     depth_out = nodes.new("CompositorNodeMath")
     depth_out.operation = "MULTIPLY"
     links.new(z_scale.outputs["Value"], depth_out.inputs[0])
@@ -556,8 +598,9 @@ def setup(header, buffers):
     cameras = [build_camera(scene, spec, i, buffers, clip)
                for i, spec in enumerate(header["cameras"])]
     world = build_world(scene)
+    ground = build_ground(scene)
     scene.frame_set(1)
-    return {"scene": scene, "meshes": meshes, "cameras": cameras, **world,
+    return {"scene": scene, "meshes": meshes, "cameras": cameras, **world, **ground,
             "compositor": build_compositor(scene, header["render"])}
 
 
@@ -581,6 +624,12 @@ def update_frame(state, header, buffers):
         for name, value in sky.items():
             assign(state["sky"], name, value)
         assign(state["sky"], "sun_rotation", w["rotation_euler"][2])  # turns with the map's spin
+    ground = w["ground"]
+    assign(state["ground"], "hide_render", ground is None)
+    assign(state["ground"], "visible_camera", w["plate"] is None)  # a plate stays the backdrop
+    if ground is not None:
+        assign(state["ground"], "location", (0.0, 0.0, ground["height"]))
+        assign(state["ground_albedo"].outputs["Color"], "default_value", (*ground["albedo"], 1.0))
     assign(state["mapping"].inputs["Rotation"], "default_value", w["rotation_euler"])
     assign(state["background"].inputs["Strength"], "default_value", w["strength"])
     # A greyscale sensor has no white balance (it would tint the grey).

@@ -7,7 +7,7 @@
 //! these are drawn once per sequence from the stream `(seed, Scene, sequence)`
 //! and repeated in every frame's labels ([`SceneParams`], a type of the labels record).
 
-use dataset_spec::{Environment, SceneParams, Sensor, Skin, Sky, Sleeve, WhiteBalance};
+use dataset_spec::{Environment, Ground, SceneParams, Sensor, Skin, Sky, Sleeve, WhiteBalance};
 use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
@@ -121,10 +121,18 @@ impl SceneConfig {
                 air: rng.random_range(0.5..2.0),
                 dust: rng.random_range(0.0..5.0),
                 ozone: rng.random_range(0.5..2.0),
+                ground: Self::sample_ground(&mut rng),
             });
             environment.hdri = None;
         }
         SceneParams { environment, white_balance, skin, sleeve, plate, sensor }
+    }
+
+    /// The ground under a sky: a grey log-uniform over asphalt's to dry sand's albedo
+    /// (about 0.05 to 0.4), each channel tinted by up to ±15 %.
+    fn sample_ground(rng: &mut impl Rng) -> Ground {
+        let grey = rng.random_range(0.05f64.ln()..0.4f64.ln()).exp();
+        Ground { depth_m: rng.random_range(1.2..1.8), albedo: std::array::from_fn(|_| grey * rng.random_range(0.85..1.15)) }
     }
 
     /// The exposure offset, and the raw-noise variances of Brooks et al. ("Unprocessing Images

@@ -72,6 +72,20 @@ pub struct Sky {
     pub dust: f64,
     /// Density of ozone relative to Earth's (1), in [0.5, 2]: the horizon's tint.
     pub ozone: f64,
+    /// The ground the sky stands over (the sky has none: below its horizon it is black).
+    pub ground: Ground,
+}
+
+/// A level diffuse ground under a [`Sky`], lit by it: what a person outdoors sees below the
+/// horizon and what lights the hands from below.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Ground {
+    /// How far below the head frame's origin at rest (along +y, down) the ground lies,
+    /// metres in [1.2, 1.8] (seated to standing eye height).
+    pub depth_m: f64,
+    /// Mean diffuse albedo, linear RGB, each in [0.04, 0.46] (asphalt to dry sand), varied
+    /// across the ground by the renderer's texture.
+    pub albedo: [f64; 3],
 }
 
 /// Camera white balance: the scene light's colour temperature as the camera

@@ -43,7 +43,14 @@ fn example() -> FrameLabels {
         scene: SceneParams {
             environment: Environment {
                 hdri: Some("city".into()),
-                sky: Some(Sky { sun_elevation_deg: 30.0, altitude_m: 500.0, air: 1.0, dust: 2.5, ozone: 0.75 }),
+                sky: Some(Sky {
+                    sun_elevation_deg: 30.0,
+                    altitude_m: 500.0,
+                    air: 1.0,
+                    dust: 2.5,
+                    ozone: 0.75,
+                    ground: Ground { depth_m: 1.5, albedo: [0.2, 0.18, 0.15] },
+                }),
                 rotation_deg: 85.5,
                 strength: 0.75,
             },

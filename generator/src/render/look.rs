@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use dataset_spec::{Environment, Sensor, Skin, Sky, Sleeve, WhiteBalance};
 
-use super::{SensorParams, SkinParams, SkyParams, SleeveParams, WorldParams};
+use super::{GroundParams, SensorParams, SkinParams, SkyParams, SleeveParams, WorldParams};
 
 /// Linear-RGB diffuse albedo of the lightest and darkest skin the melanin axis spans
 /// (Fitzpatrick I and VI, from measured skin reflectance averaged over each channel's band;
@@ -69,6 +69,8 @@ pub fn world_params(environment: &Environment, white_balance: &WhiteBalance, hdr
     WorldParams {
         hdri,
         sky: environment.sky.as_ref().map(sky_params),
+        // World up is −y, Blender's +z: the ground `depth_m` down lies at z = −depth_m.
+        ground: environment.sky.as_ref().map(|sky| GroundParams { height: -sky.ground.depth_m as f32, albedo: sky.ground.albedo.map(|a| a as f32) }),
         rotation_euler: [0.0, 0.0, environment.rotation_deg.to_radians() as f32],
         strength: (environment.strength * sky_scale) as f32,
         white_balance_temperature: white_balance.temperature_k as f32,

@@ -38,8 +38,8 @@ pub mod worker;
 pub use hdri::{HdriError, HdriLibrary};
 pub use pool::{PoolConfig, PoolEvent, PoolSummary, RenderError, RenderPool, DEFAULT_REPLY_TIMEOUT};
 pub use protocol::{
-    CameraFrame, CameraSetup, Device, FrameDone, FrameRequest, InvalidSetting, MeshSetup, OutputPaths, RenderSettings, SceneSetup, SensorParams,
-    SkinParams, SkyParams, SleeveParams, WorldParams, ZFromRay,
+    CameraFrame, CameraSetup, Device, FrameDone, FrameRequest, GroundParams, InvalidSetting, MeshSetup, OutputPaths, RenderSettings, SceneSetup,
+    SensorParams, SkinParams, SkyParams, SleeveParams, WorldParams, ZFromRay,
 };
 pub use provision::{Blender, BlenderInfo, ProvisionError, Provisioner};
 pub use worker::{Worker, WorkerError};

@@ -26,7 +26,7 @@ use super::camera::BlenderCamera;
 /// Written by the worker before its first message.
 pub const MAGIC: &[u8] = b"\x00SYNTHGEN-WORKER-1\n";
 /// Bumped whenever a message changes shape; the worker reports its own in [`Hello`].
-pub const PROTOCOL_VERSION: u32 = 5;
+pub const PROTOCOL_VERSION: u32 = 6;
 /// Largest reply header accepted; replies are small JSON objects.
 const MAX_REPLY_BYTES: u32 = 16 << 20;
 
@@ -138,7 +138,7 @@ impl Default for RenderSettings {
             threads: 1,
             filter_width: 1.5,
             max_bounces: 8,
-            clip: [0.005, 100.0],
+            clip: [0.005, 10_000.0],
             view_transform: "AgX".to_owned(),
             image_format: RgbFormat::Png,
             jpeg_quality: 90,
@@ -291,6 +291,9 @@ pub struct WorldParams {
     pub hdri: Option<PathBuf>,
     /// A physical sky that lights the scene and forms the background instead of the HDRI.
     pub sky: Option<SkyParams>,
+    /// The ground plane under the sky (present with it): seen below the horizon, lit by the
+    /// sky, in neither mask nor depth.
+    pub ground: Option<GroundParams>,
     /// XYZ Euler rotation (radians) of the HDRI's direction lookup.
     pub rotation_euler: [f32; 3],
     /// Strength of the background shader: scales the HDRI's (or sky's) radiance, as light and
@@ -321,12 +324,22 @@ pub struct SkyParams {
     pub ozone_density: f32,
 }
 
+/// A level diffuse plane, Blender's z up.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroundParams {
+    /// Height of the plane in Blender's world (metres; negative, below the head).
+    pub height: f32,
+    /// Mean diffuse albedo, linear RGB.
+    pub albedo: [f32; 3],
+}
+
 impl WorldParams {
     /// `hdri` unrotated at strength 1 with neutral white balance.
     pub fn neutral(hdri: PathBuf) -> WorldParams {
         WorldParams {
             hdri: Some(hdri),
             sky: None,
+            ground: None,
             rotation_euler: [0.0; 3],
             strength: 1.0,
             white_balance_temperature: 6500.0,

@@ -12,9 +12,9 @@ use handmesh::TriMesh;
 use nalgebra::{Isometry3, Point2};
 use synthgen::render::camera::blender_camera;
 use synthgen::render::{
-    Blender, CameraFrame, CameraSetup, FrameRequest, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner, RenderError, RenderPool,
-    RenderSettings, SceneSetup, SensorParams, SkinParams, SkyParams, SleeveParams, Worker, WorkerError, WorldParams, DEFAULT_REPLY_TIMEOUT,
-    MASK_LEFT, MASK_RIGHT,
+    Blender, CameraFrame, CameraSetup, FrameRequest, GroundParams, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner, RenderError,
+    RenderPool, RenderSettings, SceneSetup, SensorParams, SkinParams, SkyParams, SleeveParams, Worker, WorkerError, WorldParams,
+    DEFAULT_REPLY_TIMEOUT, MASK_LEFT, MASK_RIGHT,
 };
 use synthgen::rig::{unproject, Camera, CameraSpec, IntrinsicsSpec, PoseSpec};
 
@@ -554,9 +554,10 @@ fn a_procedural_sky_lights_the_hands_about_as_brightly_as_a_studio_map() {
     let (meshes, cameras) = (spheres(), [pinhole()]);
     let under = |id, sky: Option<SkyParams>| {
         let mut request = frame(id, &meshes, &cameras, dir.path());
-        // The sky's strength as the pipeline sets it (environment strength 1).
+        // The sky's strength as the pipeline sets it (environment strength 1), over a ground.
         if sky.is_some() {
             request.world.strength = synthgen::render::look::SKY_STRENGTH as f32;
+            request.world.ground = Some(GroundParams { height: -1.5, albedo: [0.2, 0.18, 0.15] });
         }
         request.world.sky = sky;
         request
@@ -587,15 +588,21 @@ fn a_procedural_sky_lights_the_hands_about_as_brightly_as_a_studio_map() {
         let expected = if i == 1 { 0.5..2.0 } else { 0.1..2.0 };
         assert!(expected.contains(&ratio), "{name} sky: hands {ratio:.2} × as bright as under the map, expected {expected:?}");
     }
-    // The camera looks at the horizon: sky above it, the dark ground below (a sky turned with
-    // its zenith ahead of the headset would fill the frame evenly).
-    let rows = |image: &image::RgbImage, range: std::ops::Range<u32>| {
-        let levels: Vec<f64> =
-            range.flat_map(|y| (0..image.width()).map(move |x| (x, y))).map(|(x, y)| luma(image.get_pixel(x, y).0.map(f64::from))).collect();
-        levels.iter().sum::<f64>() / levels.len() as f64
+    // The camera looks at the horizon: the blue sky above it, the ground below, as bright as a
+    // sunlit ground is and of its warm albedo (a sky turned with its zenith ahead of the
+    // headset would fill the frame with blue; without the ground, the sky is black below its
+    // horizon). The ground is in neither mask nor depth (above: both as under the map).
+    let rows = |image: &image::RgbImage, range: std::ops::Range<u32>| -> [f64; 3] {
+        let pixels: Vec<[f64; 3]> = range.flat_map(|y| (0..image.width()).map(move |x| image.get_pixel(x, y).0.map(f64::from))).collect();
+        std::array::from_fn(|c| pixels.iter().map(|p| p[c]).sum::<f64>() / pixels.len() as f64)
     };
     let (top, bottom) = (rows(&out[1].0, 0..6), rows(&out[1].0, 42..48));
-    assert!(top > 2.0 * bottom, "noon sky: the top rows ({top:.0}) are not brighter than the bottom rows ({bottom:.0})");
+    eprintln!("noon sky: top rows {top:.0?}, bottom rows (the ground) {bottom:.0?}");
+    let (sky_blue, ground_warm) = (top[2] > top[0], bottom[0] > bottom[2]);
+    assert!(
+        sky_blue && ground_warm && luma(bottom) > 0.2 * luma(top),
+        "noon sky: top rows {top:.0?}, bottom rows {bottom:.0?}: expected a blue sky above a lit, warm ground"
+    );
     assert!(out[1].0 != out[2].0, "two skies gave the same image");
     assert!(out[3].0 == out[0].0, "the map after a sky renders differently from before it");
 }
