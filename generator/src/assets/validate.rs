@@ -9,8 +9,12 @@ use handmesh::TriMesh;
 use super::joint_map::{self, JointMap};
 use super::{AssetError, HandAsset, HandSide, Keypoint, ShapeTarget, Skeleton, SkinInfluences, KEYPOINT_NAMES};
 
-/// Builds and validates an asset from welded parts. Vertices with more than
-/// four influences keep the four largest (renormalised) with a warning. Keypoints come
+/// How far a vertex's skin weights may sum from 1.
+const WEIGHT_SUM_TOLERANCE: f32 = 0.01;
+
+/// Builds and validates an asset from welded parts. Skin weights must sum to 1 per
+/// vertex (within [`WEIGHT_SUM_TOLERANCE`]); vertices with more than four influences keep
+/// the four largest (renormalised) with a warning. Keypoints come
 /// from `joint_map` when one is given, else from the file (`keypoints`), else from the
 /// joint names.
 #[allow(clippy::too_many_arguments)]
@@ -41,6 +45,12 @@ pub(crate) fn assemble(
         }
         if inf.iter().any(|(_, w)| !w.is_finite() || *w < 0.0) {
             return Err(invalid(format!("vertex {v} has a negative or non-finite skin weight: {inf:?}")));
+        }
+        // glTF asks for weights that sum to 1; 8-bit normalised weights miss it by a few 1/255.
+        let total: f32 = inf.iter().map(|(_, w)| w).sum();
+        if total > 0.0 && (total - 1.0).abs() > WEIGHT_SUM_TOLERANCE {
+            let named: Vec<String> = inf.iter().map(|&(b, w)| format!("{} {w}", skeleton.bones[usize::from(b)].name)).collect();
+            return Err(invalid(format!("the skin weights of vertex {v} sum to {total}, not 1: {}", named.join(", "))));
         }
         inf.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
         if inf.len() > 4 {

@@ -251,7 +251,7 @@ mod bad_input {
     }
 
     #[test]
-    fn more_than_four_influences_are_renormalised() {
+    fn more_than_four_influences_are_renormalised_and_weights_must_sum_to_one() {
         let dir = tempfile::tempdir().unwrap();
         let right = assets::gltf_io::write_glb(&hand(HandSide::Right)).unwrap();
         // Re-export the default hand as OBJ + skin with a fifth influence on vertex 0.
@@ -271,20 +271,31 @@ mod bad_input {
             .collect();
         let mut weights: std::collections::BTreeMap<String, Vec<(u32, f32)>> = Default::default();
         for (v, s) in h.skin.iter().enumerate() {
+            // Vertex 0 keeps half its weights and gives the other half to five more bones.
+            let share = if v == 0 { 0.5 } else { 1.0 };
             for k in 0..4 {
                 if s.weights[k] > 0.0 {
-                    weights.entry(h.skeleton.bones[s.bones[k] as usize].name.clone()).or_default().push((v as u32, s.weights[k]));
+                    weights.entry(h.skeleton.bones[s.bones[k] as usize].name.clone()).or_default().push((v as u32, share * s.weights[k]));
                 }
             }
         }
         for extra in ["finger5-3", "finger4-3", "finger3-3", "finger2-3", "finger1-3"] {
-            weights.entry(extra.into()).or_default().push((0, 0.5));
+            weights.entry(extra.into()).or_default().push((0, 0.1));
         }
         let path = write(dir.path(), "hand.obj", &obj);
-        write(dir.path(), "hand.skin.json", &serde_json::json!({"side": "right", "bones": bones, "weights": weights}).to_string());
+        let skin = |weights: &std::collections::BTreeMap<String, Vec<(u32, f32)>>| {
+            write(dir.path(), "hand.skin.json", &serde_json::json!({"side": "right", "bones": bones, "weights": weights}).to_string());
+        };
+        skin(&weights);
         let loaded = assets::load_file(&path).expect("loads with a warning");
         let s = loaded.skin[0];
         assert!((s.weights.iter().sum::<f32>() - 1.0).abs() < 1e-6);
         assert_eq!(loaded.mesh.positions.len(), 4023);
+
+        // Weights that do not sum to 1 are refused, naming the vertex and its bones.
+        weights.get_mut("finger1-3").unwrap().last_mut().unwrap().1 = 0.6;
+        skin(&weights);
+        let err = error_of(&path);
+        assert!(err.contains("hand.obj") && err.contains("vertex 0") && err.contains("sum to 1.5") && err.contains("finger1-3 0.6"), "{err}");
     }
 }
