@@ -331,25 +331,28 @@ fn load_file_for(path: &Path, side: Option<HandSide>, joint_map: Option<&JointMa
 /// same vertex and triangle counts: every array of a dataset holds them side by side.
 pub fn hand_pair(files: [Option<&Path>; 2], joint_map: Option<&JointMap>) -> Result<[HandAsset; 2], AssetError> {
     let [left, right] = [HandSide::Left, HandSide::Right].map(|side| files[side.index()].map(|path| load_file_as(path, side, joint_map)));
-    let [left, right] = match (left.transpose()?, right.transpose()?) {
-        (None, None) => return Ok([HandAsset::default_hand(HandSide::Left)?, HandAsset::default_hand(HandSide::Right)?]),
+    match (left.transpose()?, right.transpose()?) {
+        (None, None) => Ok([HandAsset::default_hand(HandSide::Left)?, HandAsset::default_hand(HandSide::Right)?]),
         (Some(left), None) => {
             let right = bake::mirror(&left);
-            [left, right]
+            Ok([left, right])
         }
-        (None, Some(right)) => [bake::mirror(&right), right],
-        (Some(left), Some(right)) => [left, right],
-    };
-    let counts = |h: &HandAsset| (h.mesh.positions.len(), h.mesh.triangles.len());
-    if counts(&left) != counts(&right) {
-        let [(lv, lt), (rv, rt)] = [counts(&left), counts(&right)];
-        return Err(AssetError::Pair {
-            left: files[0].expect("a mirror has its file's counts").to_path_buf(),
-            right: files[1].expect("a mirror has its file's counts").to_path_buf(),
-            problem: format!("the left hand has {lv} vertices and {lt} triangles, the right {rv} and {rt}: both hands need one topology"),
-        });
+        (None, Some(right)) => Ok([bake::mirror(&right), right]),
+        // A mirror has its file's counts; two files need not.
+        (Some(left), Some(right)) => {
+            let counts = |h: &HandAsset| (h.mesh.positions.len(), h.mesh.triangles.len());
+            let [(lv, lt), (rv, rt)] = [counts(&left), counts(&right)];
+            if (lv, lt) != (rv, rt) {
+                let [left_file, right_file] = files.map(|f| f.expect("both files given").to_path_buf());
+                return Err(AssetError::Pair {
+                    left: left_file,
+                    right: right_file,
+                    problem: format!("the left hand has {lv} vertices and {lt} triangles, the right {rv} and {rt}: both hands need one topology"),
+                });
+            }
+            Ok([left, right])
+        }
     }
-    Ok([left, right])
 }
 
 /// Everything that can be wrong with a hand asset or its sources.

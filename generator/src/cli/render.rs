@@ -227,16 +227,20 @@ pub fn run(args: RenderArgs) -> Result<()> {
 /// which file, so that a dataset names its hands and a resume with others is refused.
 fn hand_records(files: [Option<&Path>; 2], assets: &[HandAsset; 2]) -> Result<Vec<serde_json::Value>> {
     use md5::{Digest, Md5};
+    let md5s = files
+        .iter()
+        .map(|file| {
+            file.map(|f| std::fs::read(f).with_context(|| format!("reading {}", f.display())).map(|b| format!("{:x}", Md5::digest(b)))).transpose()
+        })
+        .collect::<Result<Vec<_>>>()?;
     let mut records = Vec::with_capacity(2);
     for (side, hand) in assets.iter().enumerate() {
         // A hand given by no file of its own is the embedded default or the other file's mirror.
-        let (file, mirrored) = match (files[side], files[1 - side]) {
-            (Some(file), _) => (Some(file), false),
-            (None, other) => (other, other.is_some()),
+        let (from, mirrored) = match files[side] {
+            Some(_) => (side, false),
+            None => (1 - side, files[1 - side].is_some()),
         };
-        let md5 = file
-            .map(|f| std::fs::read(f).with_context(|| format!("reading {}", f.display())).map(|b| format!("{:x}", Md5::digest(b))))
-            .transpose()?;
+        let (file, md5) = (files[from], &md5s[from]);
         records.push(serde_json::json!({
             "side": hand.side.name(),
             "source": file.map_or_else(|| "embedded".to_owned(), |f| f.display().to_string()),

@@ -141,10 +141,6 @@ impl SpectralFilter {
     }
 }
 
-/// Vertices per hand of the paper's (and synthgen's default) mesh, which the default
-/// [`TemplateConfig::level_sizes`] are for.
-pub const PAPER_VERTICES: usize = 4023;
-
 /// Settings of the precomputation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -385,8 +381,10 @@ impl TemplateSet {
         }
         let ascending = config.level_sizes.windows(2).all(|w| w[0] < w[1]);
         if !ascending || config.level_sizes.first() == Some(&0) || config.level_sizes.last().is_some_and(|&s| s >= v) {
-            // The defaults are the paper's for 4023 vertices; the same ratios suit other meshes.
-            let scaled: Vec<usize> = TemplateConfig::default().level_sizes.iter().map(|&s| (s * v).div_ceil(PAPER_VERTICES).max(1)).collect();
+            // The defaults are the paper's, for its (and synthgen's default) 4023 vertices; the
+            // same ratios suit other meshes.
+            let paper = dataset_spec::DEFAULT_VERTS_PER_HAND;
+            let scaled: Vec<usize> = TemplateConfig::default().level_sizes.iter().map(|&s| (s * v).div_ceil(paper).max(1)).collect();
             return bad(
                 "level_sizes",
                 format!("{:?}", config.level_sizes),
