@@ -26,7 +26,7 @@ use std::time::{Duration, Instant};
 
 use common::Layout;
 use dataset_spec::verify::check_sample;
-use dataset_spec::{shard_path, RgbFormat, Sample, ShardReader, ShardWriter};
+use dataset_spec::{shard_path, RgbFormat, Sample, ShardReader, ShardWriter, DEFAULT_VERTS_PER_HAND};
 
 /// Realistic members: two 256×192 RGB PNGs of about 100 KB each (gradient plus 5 bits of
 /// noise), depth and masks at the same size, 4023-vertex and 21-joint arrays, labels.

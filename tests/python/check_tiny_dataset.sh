@@ -2,7 +2,8 @@
 # The Python reader check: reads a dataset with the PyPI `webdataset` package
 # (tests/python/read_webdataset.py). Without an argument it writes the tiny dataset of
 # dataset_spec's example first; generator/tests/it/python_reader.rs passes a dataset that
-# `synthgen render` made.
+# `synthgen render` made, which is also loaded with Hugging Face `datasets`
+# (tests/python/load_with_hf_datasets.py, through the dataset card `synthgen index` writes).
 #
 #   bash tests/python/check_tiny_dataset.sh [DATASET_DIR]
 #
@@ -16,7 +17,8 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$repo/tests/python/requirements.txt"
 if [ $# -ge 1 ]; then
-    exec "$venv/bin/python" "$repo/tests/python/read_webdataset.py" "$1"
+    "$venv/bin/python" "$repo/tests/python/read_webdataset.py" "$1"
+    exec "$venv/bin/python" "$repo/tests/python/load_with_hf_datasets.py" "$1"
 fi
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT

@@ -1,18 +1,20 @@
-//! `synthgen index DIR`: read every shard present, write `shardindex.json`, report the
-//! dataset's totals and what is missing.
+//! `synthgen index DIR`: read every shard present, write `shardindex.json` and the dataset
+//! card (`README.md`, for Hugging Face `datasets`), report the dataset's totals and what is
+//! missing.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use dataset_spec::{list_shards, Counts, DatasetManifest, IndexReport, ShardListing, INDEX_FILE};
+use dataset_spec::{list_shards, write_card, Counts, DatasetManifest, IndexReport, ShardListing, CARD_FILE, INDEX_FILE};
 use synthgen::dataset::default_threads;
 use synthgen::dataset::index::{format_ranges, index_shards};
 
 use super::progress::bytes_bar;
 
-/// Build shardindex.json from the shards present and report what is missing.
+/// Build shardindex.json (and the dataset card README.md) from the shards present and
+/// report what is missing.
 ///
 /// Reads every shard whole (MD5, sample count, tar framing), so the index lists only
 /// complete, valid shards. Run it after all render tasks have finished; run it again
@@ -39,7 +41,7 @@ pub fn run(args: IndexArgs) -> Result<()> {
     let shards = report.index.shardlist.len();
     let frames = report.index.total_samples();
     let bytes: u64 = report.index.shardlist.iter().map(|e| e.filesize).sum();
-    println!("wrote {}", root.join(INDEX_FILE).display());
+    println!("wrote {} and {}", root.join(INDEX_FILE).display(), root.join(CARD_FILE).display());
     println!("shards: {shards} of {} ({frames} of {} frames, {:.1} MB)", counts.sequences, counts.frames, bytes as f64 / 1e6);
     if !report.missing.is_empty() {
         println!("missing sequences ({}): {}", report.missing.len(), format_ranges(&report.missing));
@@ -60,11 +62,12 @@ pub fn run(args: IndexArgs) -> Result<()> {
 }
 
 /// Reads every shard of `listing` (with a progress bar) and writes `shardindex.json` of the
-/// valid ones.
+/// valid ones, then the dataset card that names them.
 pub(super) fn write_index(root: &Path, counts: &Counts, listing: ShardListing, threads: usize) -> Result<IndexReport> {
     let bar = bytes_bar(listing.bytes(), "indexing");
     let report = index_shards(root, counts, listing, threads, &|bytes: u64| bar.inc(bytes))?;
     bar.finish_and_clear();
     report.index.write(&root.join(INDEX_FILE))?;
+    write_card(root)?;
     Ok(report)
 }

@@ -359,7 +359,7 @@ fn warm_up(job: &Job, description: &DatasetDescription, frames: u32) -> Result<W
     Ok(WarmUp { seconds, bytes: list_shards(scratch.path(), &plan.counts())?.bytes() })
 }
 
-/// Writes `shardindex.json` when every planned sequence has its shard: the process that
+/// Writes `shardindex.json` and the dataset card when every planned sequence has its shard: the process that
 /// finishes a dataset (the only one, or the last task of a sharded run) leaves it ready for
 /// `wids`, `verify` and `split`. Any other task says what is left to do.
 fn index_if_complete(out: &std::path::Path, counts: &Counts) -> Result<()> {
@@ -371,7 +371,7 @@ fn index_if_complete(out: &std::path::Path, counts: &Counts) -> Result<()> {
     }
     let report = super::index::write_index(out, counts, listing, default_threads())?;
     match report.is_complete() {
-        true => eprintln!("every shard is present: wrote {}", out.join(INDEX_FILE).display()),
+        true => eprintln!("every shard is present: wrote {} and the dataset card", out.join(INDEX_FILE).display()),
         false => {
             eprintln!("wrote {} without {} invalid shards; resume the render to redo them", out.join(INDEX_FILE).display(), report.invalid.len())
         }

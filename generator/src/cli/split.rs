@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use dataset_spec::{write_split, DatasetManifest, ShardEntry, ShardIndex, INDEX_FILE};
+use dataset_spec::{write_card, write_split, DatasetManifest, ShardEntry, ShardIndex, INDEX_FILE};
 use synthgen::dataset::index::format_ranges;
 use synthgen::dataset::{split_shards, DatasetError, TestSize};
 
@@ -42,6 +42,7 @@ pub fn run(args: SplitArgs) -> Result<()> {
     let split = split_shards(&index.shardlist, args.test, seed)?;
     let train = write_split(root, "train", &split.train)?;
     let test = write_split(root, "test", &split.test)?;
+    let card = write_card(root)?;
     let describe = |entries: &[ShardEntry]| {
         let frames: u64 = entries.iter().map(|e| e.nsamples).sum();
         format!("{} sequences, {frames} frames", entries.len())
@@ -49,6 +50,7 @@ pub fn run(args: SplitArgs) -> Result<()> {
     println!("seed {seed}");
     println!("train: {} -> {}", describe(&split.train), train.display());
     println!("test:  {} -> {}", describe(&split.test), test.display());
+    println!("the dataset card names both: {}", card.display());
     if !missing.is_empty() {
         println!("not in the index, so in neither split ({}): {}", missing.len(), format_ranges(&missing));
     }

@@ -364,7 +364,8 @@ fn the_task_that_completes_a_dataset_indexes_it_and_the_others_say_what_is_left(
     };
     let index_file = out.join(dataset_spec::INDEX_FILE);
     let first = task("0");
-    assert!(!index_file.exists(), "a task that leaves shards to others must not index");
+    let card_file = out.join(dataset_spec::CARD_FILE);
+    assert!(!index_file.exists() && !card_file.exists(), "a task that leaves shards to others must not index");
     assert!(first.contains("of 3 shards are present") && first.contains("synthgen index"), "{first}");
     let last = task("1");
     assert!(last.contains("every shard is present: wrote"), "{last}");
@@ -372,4 +373,7 @@ fn the_task_that_completes_a_dataset_indexes_it_and_the_others_say_what_is_left(
     let report = dataset_spec::build_index(&out, &dataset_spec::DatasetManifest::read(&out).unwrap().counts).unwrap();
     assert_eq!(index, report.index, "the render's index is the one `synthgen index` would write");
     assert_eq!(index.shardlist.len(), 3);
+    let card = std::fs::read_to_string(&card_file).unwrap();
+    let shards: Vec<&str> = index.shardlist.iter().map(|entry| entry.url.as_str()).collect();
+    assert!(card.starts_with("---\n") && shards.iter().all(|url| card.contains(&format!("\"{url}\""))), "the card names every shard:\n{card}");
 }
