@@ -223,8 +223,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
     index_if_complete(&args.out, &plan.counts())
 }
 
-/// What `dataset.json` says of each hand (SPEC.md, `config.hands`): where it came from and
-/// which file, so that a dataset names its hands and a resume with others is refused.
+/// What `dataset.json` says of each hand (SPEC.md, `config.hands`): which file it came from
+/// and its MD5, so that a dataset names its hands and a resume with others is refused.
 fn hand_records(files: [Option<&Path>; 2], assets: &[HandAsset; 2]) -> Result<Vec<serde_json::Value>> {
     use md5::{Digest, Md5};
     let md5s = files
@@ -243,7 +243,9 @@ fn hand_records(files: [Option<&Path>; 2], assets: &[HandAsset; 2]) -> Result<Ve
         let (file, md5) = (files[from], &md5s[from]);
         records.push(serde_json::json!({
             "side": hand.side.name(),
-            "source": file.map_or_else(|| "embedded".to_owned(), |f| f.display().to_string()),
+            // The file's name, not its path: the same hand sits under other paths on other
+            // nodes and from other working directories, and its MD5 says which it is.
+            "source": file.map_or_else(|| "embedded".to_owned(), |f| f.file_name().map_or_else(|| f.display().to_string(), |n| n.to_string_lossy().into_owned())),
             "mirrored": mirrored,
             "vertices": hand.mesh.positions.len(),
             "md5": md5,

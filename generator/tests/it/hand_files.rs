@@ -86,7 +86,7 @@ fn a_hand_file_of_another_vertex_count_makes_a_dataset_of_that_count_that_verifi
     let mirrored: Vec<[f32; 3]> = templates.verts[1].iter().map(|p| [-p[0], p[1], p[2]]).collect();
     assert_eq!(templates.verts[0], mirrored);
     let hands = &manifest.config["hands"];
-    assert_eq!(hands[1]["source"], hand.display().to_string());
+    assert_eq!(hands[1]["source"], hand.file_name().unwrap().to_string_lossy().as_ref());
     assert_eq!((hands[1]["mirrored"].as_bool(), hands[1]["vertices"].as_u64()), (Some(false), Some(1500)));
     assert_eq!((hands[0]["side"].as_str(), hands[0]["mirrored"].as_bool()), (Some("left"), Some(true)));
     assert_eq!(hands[1]["md5"].as_str(), Some(md5_of(&hand).as_str()));
@@ -106,6 +106,17 @@ fn a_hand_file_of_another_vertex_count_makes_a_dataset_of_that_count_that_verifi
     }
     let verify = synthgen(&["verify"], &[&out]);
     assert!(verify.status.success(), "{}{}", String::from_utf8_lossy(&verify.stdout), String::from_utf8_lossy(&verify.stderr));
+
+    // The same hand resumes from another working directory (another path to the file).
+    let elsewhere = Command::new(env!("CARGO_BIN_EXE_synthgen"))
+        .current_dir(hand.parent().unwrap())
+        .args(&labels_only)
+        .arg(hand.file_name().unwrap())
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(elsewhere.status.success(), "{}", String::from_utf8_lossy(&elsewhere.stderr));
 
     // Resuming with the default hands is refused: the dataset names other ones.
     let resumed = synthgen(&labels_only[..8], &[Path::new("--out"), &out]);
