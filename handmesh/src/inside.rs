@@ -512,7 +512,9 @@ impl WindingGrid {
     }
 
     fn index(&self, v: f64, axis: usize) -> usize {
-        (((v - self.lo[axis]) / self.cell[axis]).floor().max(0.0) as usize).min(CELLS - 1)
+        // Truncation is floor once clamped at 0, and much cheaper (x86-64's baseline has no
+        // rounding instruction, so `floor` is a call).
+        (((v - self.lo[axis]) / self.cell[axis]).max(0.0) as usize).min(CELLS - 1)
     }
 
     /// The winding number of the surface around `p`: exits minus entries of the ray `p + t·z`, `t > 0`.

@@ -125,58 +125,51 @@ impl Prefilter {
         Prefilter { spheres: hands.each_ref().map(|hand| hand.clusters.spheres(hand.vertices)) }
     }
 
-    /// The vertices of each hand inside an overlapping sphere of the other when hand 0 is
-    /// moved by `shift` and hand 1 by `-shift`. A vertex lies inside its own cluster's
-    /// sphere, so only clusters whose sphere overlaps one of the other hand's can hold any
-    /// (the vertices come in cluster order).
-    fn candidates(&self, hands: &[CollisionHand; 2], shift: V3) -> [Vec<usize>; 2] {
-        let moved = |h: usize| -> Vec<Option<(V3, f64)>> {
-            let sign = side_sign(h);
-            self.spheres[h].iter().map(|s| s.map(|(c, r)| (c + shift * sign, r))).collect()
-        };
-        let spheres = [moved(0), moved(1)];
-        let mut near = [vec![false; spheres[0].len()], vec![false; spheres[1].len()]];
-        for (i, a) in spheres[0].iter().enumerate() {
-            for (j, b) in spheres[1].iter().enumerate() {
+    /// Whether `test(h, v)` holds for some vertex `v` of a hand `h` that lies inside a sphere
+    /// of the other hand when hand 0 is moved by `shift` and hand 1 by `−shift`, asking hand
+    /// 0's vertices first, in cluster order, and stopping at the first that holds.
+    ///
+    /// A vertex lies inside its own cluster's sphere, so a sphere of the other hand can hold
+    /// it only if the two spheres overlap: each cluster's vertices are tested against the
+    /// spheres that overlap it, and clusters that overlap none are skipped.
+    fn any_candidate(&self, hands: &[CollisionHand; 2], shift: V3, mut test: impl FnMut(usize, usize) -> bool) -> bool {
+        // Relative to hand 1, hand 0 moves by twice the shift: the overlapping pairs are those
+        // of the unmoved spheres with hand 0's moved so.
+        let relative = shift * 2.0;
+        let mut overlaps: [Vec<Vec<usize>>; 2] = [vec![Vec::new(); self.spheres[0].len()], vec![Vec::new(); self.spheres[1].len()]];
+        for (i, a) in self.spheres[0].iter().enumerate() {
+            for (j, b) in self.spheres[1].iter().enumerate() {
                 if let (Some((ca, ra)), Some((cb, rb))) = (a, b) {
-                    if (ca - cb).norm() < ra + rb {
-                        near[0][i] = true;
-                        near[1][j] = true;
+                    if (ca + relative - cb).norm() < ra + rb {
+                        overlaps[0][i].push(j);
+                        overlaps[1][j].push(i);
                     }
                 }
             }
         }
-        std::array::from_fn(|h| {
-            let sign = side_sign(h);
-            let other = 1 - h;
-            let hits: Vec<(V3, f64)> = spheres[other].iter().zip(&near[other]).filter(|(_, n)| **n).filter_map(|(s, _)| *s).collect();
-            if hits.is_empty() {
-                return Vec::new();
-            }
-            hands[h]
-                .clusters
-                .members
-                .iter()
-                .zip(&near[h])
-                .filter(|(_, near)| **near)
-                .flat_map(|(members, _)| members)
-                .map(|&v| v as usize)
-                .filter(|&v| {
-                    let q = point(&hands[h].vertices[v]) + shift * sign;
-                    hits.iter().any(|(c, r)| (q - c).norm_squared() < r * r)
+        (0..2).any(|h| {
+            // The other hand's spheres in hand h's unmoved frame.
+            let offset = relative * side_sign(h);
+            let other = &self.spheres[1 - h];
+            hands[h].clusters.members.iter().zip(&overlaps[h]).filter(|(_, partners)| !partners.is_empty()).any(|(members, partners)| {
+                let spheres: Vec<(V3, f64)> = partners.iter().filter_map(|&j| other[j]).map(|(c, r)| (c - offset, r * r)).collect();
+                members.iter().map(|&v| v as usize).any(|v| {
+                    let q = point(&hands[h].vertices[v]);
+                    spheres.iter().any(|(c, r2)| (q - c).norm_squared() < *r2) && test(h, v)
                 })
-                .collect()
+            })
         })
+    }
+
+    /// Whether any vertex of one hand lies near the other (inside one of its spheres).
+    fn near(&self, hands: &[CollisionHand; 2], shift: V3) -> bool {
+        self.any_candidate(hands, shift, |_, _| true)
     }
 
     /// Whether any candidate vertex of one hand, moved by its shift, lies inside the other (unmoved) solid.
     fn penetrates(&self, hands: &[CollisionHand; 2], solids: &[WindingGrid; 2], shift: V3) -> bool {
-        let cand = self.candidates(hands, shift);
-        (0..2).any(|h| {
-            let sign = side_sign(h);
-            // Hand h moves by sign·shift and the other by −sign·shift: relative to the other, 2·sign·shift.
-            cand[h].iter().any(|&v| solids[1 - h].winding(point(&hands[h].vertices[v]) + shift * (2.0 * sign)) >= 1)
-        })
+        // Hand h moves by sign·shift and the other by −sign·shift: relative to the other, 2·sign·shift.
+        self.any_candidate(hands, shift, |h, v| solids[1 - h].winding(point(&hands[h].vertices[v]) + shift * (2.0 * side_sign(h))) >= 1)
     }
 }
 
@@ -200,7 +193,7 @@ pub const PUSH_AXES: [V3; 6] = [
 /// instead, so each axis costs a few rounds of inside tests.
 pub fn separations(hands: &[CollisionHand; 2]) -> Option<[f64; 6]> {
     let prefilter = Prefilter::new(hands);
-    if prefilter.candidates(hands, V3::zeros()).iter().all(Vec::is_empty) {
+    if !prefilter.near(hands, V3::zeros()) {
         return None;
     }
     let solids = hands.each_ref().map(|hand| WindingGrid::new(hand.vertices, hand.triangles, hand.boundary_loops));
@@ -216,7 +209,7 @@ pub fn separations(hands: &[CollisionHand; 2]) -> Option<[f64; 6]> {
 pub fn extra_separation(hands: &[CollisionHand; 2], shift: &V3, direction: &V3) -> Option<f64> {
     let moved = |d: f64| shift + direction * (0.5 * d);
     let prefilter = Prefilter::new(hands);
-    if prefilter.candidates(hands, moved(0.0)).iter().all(Vec::is_empty) {
+    if !prefilter.near(hands, moved(0.0)) {
         return Some(0.0);
     }
     let solids = hands.each_ref().map(|hand| WindingGrid::new(hand.vertices, hand.triangles, hand.boundary_loops));
