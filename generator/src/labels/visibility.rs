@@ -64,10 +64,16 @@ pub const OCCLUSION_EPSILON: f32 = 1e-3;
 /// that the ray enters its hand through may lie for the joint to count as seen.
 pub const JOINT_DEPTH_TOLERANCE: f32 = 0.025;
 
-/// Tile edge of the broad-phase grid, in pixels. Hand triangles project to a
-/// few pixels at working distances; 4-pixel tiles keep about 40 triangles per
-/// ray (8-pixel tiles had 350).
-const TILE: f64 = 4.0;
+/// Tile edge of the broad-phase grid, as a multiple of the binned triangles' mean extent in
+/// the image (the larger side of each one's padded pixel box): tiles much larger than the
+/// triangles give each ray many triangles to test, much smaller ones bin each triangle into
+/// many tiles. Measured with `cargo bench --bench labels` over fixed edges of 2–4 pixels:
+/// 2.5 pixels was best on the stereo rig, whose triangles' boxes span 3.0 pixels on average,
+/// and 4 on the quad fisheye rig, whose boxes (4.6 pixels) carry a pad for the bowed edges.
+const TILE_PER_EXTENT: f64 = 0.95;
+/// Bounds of the tile edge (pixels): a camera whose triangles are tiny or huge keeps a grid
+/// of a sensible size.
+const TILE_RANGE: (f64, f64) = (2.0, 32.0);
 
 /// One hand as the visibility pass sees it: world vertices and triangles.
 pub struct HandGeometry<'a> {
@@ -195,6 +201,8 @@ impl Prepared {
 
 /// The broad-phase grid of one camera: triangles per image tile.
 struct Grid {
+    /// Tile edge, pixels.
+    tile: f64,
     cols: usize,
     rows: usize,
     start: Vec<u32>,
@@ -207,7 +215,7 @@ struct Grid {
 
 impl Grid {
     fn tile_range(&self, lo: f64, hi: f64, n: usize) -> Option<(usize, usize)> {
-        let (a, b) = ((lo + 0.5) / TILE, (hi + 0.5) / TILE);
+        let (a, b) = ((lo + 0.5) / self.tile, (hi + 0.5) / self.tile);
         if b < 0.0 || a >= n as f64 {
             return None;
         }
@@ -215,12 +223,44 @@ impl Grid {
         Some((a.max(0.0) as usize, (b as usize).min(n - 1)))
     }
 
+    /// The padded pixel box `[x0, x1, y0, y1]` of a triangle whose corners are all imaged:
+    /// for a pinhole camera the corners' pixels bound its image exactly (the pad only covers
+    /// rounding); a fisheye's edges bow, covered by a few percent of its extent plus a pixel.
+    fn pixel_box(corners: [Point2<f64>; 3], fisheye: bool) -> [f64; 4] {
+        let [a, b, d] = corners;
+        let (x0, x1) = (a.x.min(b.x).min(d.x), a.x.max(b.x).max(d.x));
+        let (y0, y1) = (a.y.min(b.y).min(d.y), a.y.max(b.y).max(d.y));
+        let pad = 1e-3 + if fisheye { 0.05 * (x1 - x0).max(y1 - y0) + 1.0 } else { 0.0 };
+        [x0 - pad, x1 + pad, y0 - pad, y1 + pad]
+    }
+
+    /// The tile edge for these triangles: [`TILE_PER_EXTENT`] times the mean larger side of
+    /// the boxes of those on the image.
+    fn tile_edge(camera: &Camera, hands: &[HandGeometry; 2], pixels: &[Vec<Option<Point2<f64>>>; 2], fisheye: bool) -> f64 {
+        let k = camera.intrinsics();
+        let (width, height) = (f64::from(k.width), f64::from(k.height));
+        let (mut sum, mut count) = (0.0, 0usize);
+        for (hand, px) in hands.iter().zip(pixels) {
+            for t in hand.triangles {
+                if let [Some(a), Some(b), Some(d)] = t.map(|v| px[v as usize]) {
+                    let [x0, x1, y0, y1] = Grid::pixel_box([a, b, d], fisheye);
+                    if x1 >= -0.5 && y1 >= -0.5 && x0 + 0.5 < width && y0 + 0.5 < height {
+                        sum += (x1 - x0).max(y1 - y0);
+                        count += 1;
+                    }
+                }
+            }
+        }
+        (TILE_PER_EXTENT * sum / count.max(1) as f64).clamp(TILE_RANGE.0, TILE_RANGE.1)
+    }
+
     fn build(camera: &Camera, hands: &[HandGeometry; 2], cam_vertices: &[Vec<[f32; 3]>; 2], pixels: &[Vec<Option<Point2<f64>>>; 2]) -> Grid {
         let k = camera.intrinsics();
-        let cols = (f64::from(k.width) / TILE).ceil() as usize;
-        let rows = (f64::from(k.height) / TILE).ceil() as usize;
         let fisheye = matches!(camera.model(), CameraModel::FisheyeEquidistant { .. });
-        let mut grid = Grid { cols, rows, start: vec![0; cols * rows + 1], items: Vec::new(), everywhere: Vec::new(), triangles: Vec::new() };
+        let tile = Grid::tile_edge(camera, hands, pixels, fisheye);
+        let cols = (f64::from(k.width) / tile).ceil() as usize;
+        let rows = (f64::from(k.height) / tile).ceil() as usize;
+        let mut grid = Grid { tile, cols, rows, start: vec![0; cols * rows + 1], items: Vec::new(), everywhere: Vec::new(), triangles: Vec::new() };
         // Binned triangles as (nearest depth, hand, triangle, tile rectangle); those tested by every ray.
         let mut binned: Vec<(f32, u8, u32, [u16; 4])> = Vec::new();
         let mut everywhere: Vec<Prepared> = Vec::new();
@@ -230,11 +270,7 @@ impl Grid {
             for (i, t) in hand.triangles.iter().enumerate() {
                 match t.map(|v| px[v as usize]) {
                     [Some(a), Some(b), Some(d)] => {
-                        let (mut x0, mut x1) = (a.x.min(b.x).min(d.x), a.x.max(b.x).max(d.x));
-                        let (mut y0, mut y1) = (a.y.min(b.y).min(d.y), a.y.max(b.y).max(d.y));
-                        // Pinhole: the corners' pixels bound the image exactly; the pad only covers rounding.
-                        let pad = 1e-3 + if fisheye { 0.05 * (x1 - x0).max(y1 - y0) + 1.0 } else { 0.0 };
-                        (x0, x1, y0, y1) = (x0 - pad, x1 + pad, y0 - pad, y1 + pad);
+                        let [x0, x1, y0, y1] = Grid::pixel_box([a, b, d], fisheye);
                         let (Some((c0, c1)), Some((r0, r1))) = (grid.tile_range(x0, x1, cols), grid.tile_range(y0, y1, rows)) else {
                             continue; // Projects outside the image: blocks no ray to an image pixel.
                         };
