@@ -13,7 +13,7 @@ first samples, so those fields are where a card-less load breaks.
 
     python tests/python/load_with_hf_datasets.py DATASET_DIR
 
-Needs: datasets pillow (pip).
+Needs: datasets pillow (pip), and read_webdataset.py beside it (its checks).
 """
 
 import json
@@ -22,14 +22,7 @@ import sys
 
 import datasets
 
-
-def fail(message):
-    sys.exit(f"load_with_hf_datasets.py: {message}")
-
-
-def check(condition, message):
-    if not condition:
-        fail(message)
+from read_webdataset import check
 
 
 def shard_lists(root):

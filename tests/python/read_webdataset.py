@@ -26,7 +26,8 @@ HANDS, JOINTS = 2, 21
 
 
 def fail(message):
-    sys.exit(f"read_webdataset.py: {message}")
+    """Exits naming the script that runs (this one, or one that imports these checks)."""
+    sys.exit(f"{os.path.basename(sys.argv[0])}: {message}")
 
 
 def check(condition, message):
