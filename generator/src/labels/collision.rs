@@ -161,15 +161,21 @@ impl Prefilter {
         })
     }
 
-    /// Whether any vertex of one hand lies near the other (inside one of its spheres).
-    fn near(&self, hands: &[CollisionHand; 2], shift: V3) -> bool {
-        self.any_candidate(hands, shift, |_, _| true)
-    }
-
     /// Whether any candidate vertex of one hand, moved by its shift, lies inside the other (unmoved) solid.
-    fn penetrates(&self, hands: &[CollisionHand; 2], solids: &[WindingGrid; 2], shift: V3) -> bool {
+    fn penetrates(&self, hands: &[CollisionHand; 2], solids: &Solids, shift: V3) -> bool {
         // Hand h moves by sign·shift and the other by −sign·shift: relative to the other, 2·sign·shift.
-        self.any_candidate(hands, shift, |h, v| solids[1 - h].winding(point(&hands[h].vertices[v]) + shift * (2.0 * side_sign(h))) >= 1)
+        self.any_candidate(hands, shift, |h, v| solids.of(hands, 1 - h).winding(point(&hands[h].vertices[v]) + shift * (2.0 * side_sign(h))) >= 1)
+    }
+}
+
+/// The inside tests of both unmoved hands, each built when a candidate first needs it: a
+/// measurement whose candidates all lie on one hand never builds the other's.
+#[derive(Default)]
+struct Solids([std::cell::OnceCell<WindingGrid>; 2]);
+
+impl Solids {
+    fn of(&self, hands: &[CollisionHand; 2], h: usize) -> &WindingGrid {
+        self.0[h].get_or_init(|| WindingGrid::new(hands[h].vertices, hands[h].triangles, hands[h].boundary_loops))
     }
 }
 
@@ -189,14 +195,12 @@ pub const PUSH_AXES: [V3; 6] = [
 /// The separation each of [`PUSH_AXES`] needs, if the hands interpenetrate: the smallest
 /// distance (to [`RESOLUTION`]) that clears them when each moves rigidly half of it along
 /// the axis (hand 0 along it, hand 1 against it), or infinity where [`MAX_SEPARATION`] does
-/// not. The solids are built once, for the unmoved meshes, and the query points are shifted
-/// instead, so each axis costs a few rounds of inside tests.
+/// not. The solids are built once (and only when a candidate needs them), for the unmoved
+/// meshes, and the query points are shifted instead, so each axis costs a few rounds of
+/// inside tests.
 pub fn separations(hands: &[CollisionHand; 2]) -> Option<[f64; 6]> {
     let prefilter = Prefilter::new(hands);
-    if !prefilter.near(hands, V3::zeros()) {
-        return None;
-    }
-    let solids = hands.each_ref().map(|hand| WindingGrid::new(hand.vertices, hand.triangles, hand.boundary_loops));
+    let solids = Solids::default();
     if !prefilter.penetrates(hands, &solids, V3::zeros()) {
         return None;
     }
@@ -209,10 +213,7 @@ pub fn separations(hands: &[CollisionHand; 2]) -> Option<[f64; 6]> {
 pub fn extra_separation(hands: &[CollisionHand; 2], shift: &V3, direction: &V3) -> Option<f64> {
     let moved = |d: f64| shift + direction * (0.5 * d);
     let prefilter = Prefilter::new(hands);
-    if !prefilter.near(hands, moved(0.0)) {
-        return Some(0.0);
-    }
-    let solids = hands.each_ref().map(|hand| WindingGrid::new(hand.vertices, hand.triangles, hand.boundary_loops));
+    let solids = Solids::default();
     if !prefilter.penetrates(hands, &solids, moved(0.0)) {
         return Some(0.0);
     }
