@@ -10,7 +10,6 @@
 //! derived from the label types themselves (an exemplar with every optional field set,
 //! read back in field order), so it cannot drift from what the generator writes.
 
-use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
@@ -30,7 +29,7 @@ pub const CARD_FILE: &str = "README.md";
 
 /// A column type of the `datasets` library, as its YAML writes it.
 #[derive(Clone, Debug, PartialEq)]
-pub enum Feature {
+enum Feature {
     /// A scalar: `int64`, `float32`, `float64`, `bool`, `string`, `binary`.
     Value(&'static str),
     /// An encoded image, decoded to a PIL image on access.
@@ -148,7 +147,7 @@ fn exemplar() -> FrameLabels {
 }
 
 /// The schema of the `json` member.
-pub fn labels_feature() -> Feature {
+fn labels_feature() -> Feature {
     let text = serde_json::to_string(&exemplar()).expect("labels serialise");
     serde_json::from_str(&text).expect("the exemplar sets every field (tested)")
 }
@@ -167,7 +166,7 @@ fn member_feature(member: &Member) -> Feature {
 
 /// Every column of a sample of a dataset with these members: the key and the shard
 /// `datasets` adds, then the members by name.
-pub fn sample_features(members: &[Member]) -> Vec<(String, Feature)> {
+fn sample_features(members: &[Member]) -> Vec<(String, Feature)> {
     let key_columns = ["__key__", "__url__"].map(|name| (name.to_owned(), Feature::Value("string")));
     key_columns.into_iter().chain(members.iter().map(|m| (m.name(), member_feature(m)))).collect()
 }
@@ -219,14 +218,12 @@ fn card_text(manifest: &DatasetManifest, index: &ShardIndex, splits: &[(String, 
         None => "labels only, no images",
     };
     let split_list = splits.iter().map(|(name, paths)| format!("{name} ({} shards)", paths.len())).collect::<Vec<_>>().join(", ");
-    let mut text = String::new();
     let counts = &manifest.counts;
     let planned = match index.shardlist.len() == counts.sequences as usize {
         true => String::new(),
         false => format!(" of the {} planned", counts.frames),
     };
-    let _ = write!(
-        text,
+    format!(
         "---\nconfigs:\n  {}\ndataset_info:\n  {}\n---\n\n# Two hands seen from the `{rig}` rig\n\n\
          Synthetic egocentric frames of two hands with forearms, {pixels}: {} frames{planned} in {} sequences \
          ({} cameras, {} vertices per hand). Made by {} {}{revision} from seed {}; `dataset.json` holds \
@@ -244,8 +241,7 @@ fn card_text(manifest: &DatasetManifest, index: &ShardIndex, splits: &[(String, 
         generator.version,
         manifest.seed,
         manifest.spec_version,
-    );
-    text
+    )
 }
 
 /// Writes `root/README.md` (atomically) for the dataset's manifest, index and splits as

@@ -33,7 +33,7 @@ mod sample;
 mod shard;
 pub mod verify;
 
-pub use card::{labels_feature, sample_features, write_card, Feature, CARD_FILE};
+pub use card::{write_card, CARD_FILE};
 pub use codec::{DepthMap, HandPoints, HandTriangles, DEFAULT_VERTS_PER_HAND, HANDS, JOINTS_PER_HAND};
 pub use error::{Error, ErrorKind, Location, Result};
 pub use fsutil::{rename_durably, write_atomic};

@@ -22,21 +22,16 @@ import sys
 
 import datasets
 
-from read_webdataset import check
+from read_webdataset import check, load_index
 
 
 def shard_lists(root):
-    """{split: [shard path relative to root]} from splits/*.json, or train = the index."""
+    """{split: its wids entries, "path" resolved} from splits/*.json, or train = the index."""
     splits_dir = os.path.join(root, "splits")
     names = sorted(f[:-5] for f in os.listdir(splits_dir) if f.endswith(".json")) if os.path.isdir(splits_dir) else []
     if not names:
-        with open(os.path.join(root, "shardindex.json")) as f:
-            return {"train": [e for e in json.load(f)["shardlist"]]}
-    lists = {}
-    for name in names:
-        with open(os.path.join(splits_dir, name + ".json")) as f:
-            lists[name] = [dict(e, url=os.path.normpath(os.path.join("splits", e["url"]))) for e in json.load(f)["shardlist"]]
-    return lists
+        return {"train": load_index(os.path.join(root, "shardindex.json"))}
+    return {name: load_index(os.path.join(splits_dir, name + ".json")) for name in names}
 
 
 def optional_fields(labels):
@@ -53,7 +48,6 @@ def optional_fields(labels):
 def check_rows(split, rows, expected_rows, manifest, sizes):
     vertices = manifest["templates"].get("vertices_per_hand", 4023)
     check(len(rows) == expected_rows, f"{split}: {len(rows)} rows, the split files list {expected_rows}")
-    present = {}
     for row in rows:
         key, labels = row["__key__"], row["json"]
         check(key == f"s{labels['sequence']:06d}f{labels['frame']:04d}", f"{split}: row {key} holds the labels of {labels['sequence']}/{labels['frame']}")
@@ -65,9 +59,6 @@ def check_rows(split, rows, expected_rows, manifest, sizes):
         for member, rows_per_hand in (("verts.npy", vertices), ("joints.npy", 21)):
             points = row[member]
             check(len(points) == 2 and all(len(h) == rows_per_hand and all(len(p) == 3 for p in h) for h in points), f"{split} {key}: {member} is not [2, {rows_per_hand}, 3]")
-        for field, has in optional_fields(labels).items():
-            present[field] = present.get(field, False) or has
-    return present
 
 
 def main():
@@ -88,17 +79,17 @@ def main():
             sizes = [(c["width"], c["height"]) for c in rows[0]["json"]["cameras"]]
         check_rows(split, rows, sum(e["nsamples"] for e in entries), manifest, sizes)
 
-    data_files = {split: [os.path.join(root, e["url"]) for e in entries] for split, entries in lists.items()}
+    data_files = {split: [e["path"] for e in entries] for split, entries in lists.items()}
     direct = datasets.load_dataset("webdataset", data_files=data_files, features=features)
     for split, entries in lists.items():
         check(direct[split]["__key__"] == loaded[split]["__key__"], f"{split}: load_dataset('webdataset', ...) gives other rows than load_dataset(DIR)")
 
     # Which optional fields the first shard lacks and a later one has.
-    first_shard = min(e["url"] for entries in lists.values() for e in entries)
+    first_shard = os.path.basename(min(e["path"] for entries in lists.values() for e in entries))
     first, later = {}, {}
     for split in lists:
         for row in loaded[split]:
-            target = first if os.path.normpath(row["__url__"]).endswith(first_shard) else later
+            target = first if os.path.basename(row["__url__"]) == first_shard else later
             for field, has in optional_fields(row["json"]).items():
                 target[field] = target.get(field, False) or has
     gaps = sorted(f for f in later if later[f] and not first.get(f, False))

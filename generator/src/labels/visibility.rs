@@ -235,7 +235,9 @@ impl Grid {
     }
 
     /// The tile edge for these triangles: [`TILE_PER_EXTENT`] times the mean larger side of
-    /// the boxes of those on the image.
+    /// the boxes of those on the image. [`Grid::build`] computes the boxes again rather than
+    /// keeping them: a buffer of every triangle's box per camera and frame cost more (page
+    /// faults) than the arithmetic.
     fn tile_edge(camera: &Camera, hands: &[HandGeometry; 2], pixels: &[Vec<Option<Point2<f64>>>; 2], fisheye: bool) -> f64 {
         let k = camera.intrinsics();
         let (width, height) = (f64::from(k.width), f64::from(k.height));
