@@ -20,6 +20,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use dataset_spec::RendererInfo;
+use sha2::{Digest, Sha256};
 
 use super::protocol::RenderSettings;
 
@@ -379,17 +380,21 @@ impl Provisioner {
         (found.cloned(), tried)
     }
 
-    /// Writes the embedded worker script into the cache (when it differs from what is there)
-    /// and returns its path.
+    /// Writes the embedded worker script into the cache (unless it is there already) and
+    /// returns its path. The file is named by the script's hash: two synthgen versions
+    /// rendering from one cache (a node's home directory, a shared one on a farm) each keep
+    /// their own, where one name would let a worker that one version starts run the script
+    /// the other wrote last.
     pub fn worker_script(&self) -> Result<PathBuf, ProvisionError> {
         let dir = self.cache_dir.join("blender_scripts");
-        let path = dir.join("worker.py");
+        let hash: String = Sha256::digest(WORKER_SCRIPT).iter().take(8).map(|b| format!("{b:02x}")).collect();
+        let path = dir.join(format!("worker-{hash}.py"));
         if fs::read_to_string(&path).is_ok_and(|s| s == WORKER_SCRIPT) {
             return Ok(path);
         }
         fs::create_dir_all(&dir).map_err(io_error("cannot create", &dir))?;
         // Write beside it and rename, so a worker never starts from a half-written script.
-        let scratch = dir.join(format!("worker.py.{}", std::process::id()));
+        let scratch = dir.join(format!("worker-{hash}.py.{}", std::process::id()));
         fs::write(&scratch, WORKER_SCRIPT).map_err(io_error("cannot write", &scratch))?;
         fs::rename(&scratch, &path).map_err(io_error("cannot write", &path))?;
         Ok(path)
@@ -463,8 +468,24 @@ mod tests {
         let provisioner = Provisioner { explicit: None, cache_dir: dir.path().to_path_buf(), python_candidates: vec![] };
         let path = provisioner.worker_script().unwrap();
         assert_eq!(fs::read_to_string(&path).unwrap(), WORKER_SCRIPT);
-        fs::write(&path, "stale").unwrap();
+        fs::write(&path, "damaged").unwrap();
         assert_eq!(provisioner.worker_script().unwrap(), path);
         assert_eq!(fs::read_to_string(&path).unwrap(), WORKER_SCRIPT);
+    }
+
+    #[test]
+    fn another_versions_worker_script_is_left_alone() {
+        // Another synthgen version extracted its script into the same cache, and may be
+        // rendering with it.
+        let dir = tempfile::tempdir().unwrap();
+        let scripts = dir.path().join("blender_scripts");
+        fs::create_dir_all(&scripts).unwrap();
+        let theirs = scripts.join("worker-0123456789abcdef.py");
+        fs::write(&theirs, "# protocol of another version").unwrap();
+        let provisioner = Provisioner { explicit: None, cache_dir: dir.path().to_path_buf(), python_candidates: vec![] };
+        let ours = provisioner.worker_script().unwrap();
+        assert_ne!(ours, theirs);
+        assert_eq!(fs::read_to_string(&ours).unwrap(), WORKER_SCRIPT);
+        assert_eq!(fs::read_to_string(&theirs).unwrap(), "# protocol of another version");
     }
 }
