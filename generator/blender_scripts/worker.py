@@ -27,7 +27,7 @@ import traceback
 # ---------------------------------------------------------------------------------------------
 
 MAGIC = b"\x00SYNTHGEN-WORKER-1\n"
-PROTOCOL_VERSION = 6
+PROTOCOL_VERSION = 7
 
 # Keep the real stdout for protocol messages; send every other write to fd 1 into the log.
 PROTO_OUT = os.fdopen(os.dup(1), "wb", buffering=0)
@@ -171,11 +171,52 @@ def mix_shader(links, nodes, fac, first, second):
     return mix.outputs["Shader"]
 
 
+def math(links, nodes, operation, a, b, name=None):
+    """A Math node computing `a operation b` (sockets or numbers); returns its output."""
+    node = nodes.new("ShaderNodeMath")
+    node.operation = operation
+    if name is not None:
+        node.name = name
+    for socket, value in zip(node.inputs, (a, b)):
+        if isinstance(value, (int, float)):
+            socket.default_value = value
+        else:
+            links.new(value, socket)
+    return node.outputs["Value"]
+
+
+def fade(links, nodes, value, name):
+    """1 where `value` is at most the node's From Min, 0 from its From Max (set per hand),
+    smooth in between; returns its output."""
+    node = nodes.new("ShaderNodeMapRange")
+    node.name = name
+    node.interpolation_type = "SMOOTHSTEP"
+    node.inputs["To Min"].default_value = 1.0
+    node.inputs["To Max"].default_value = 0.0
+    links.new(value, node.inputs["Value"])
+    return node.outputs["Result"]
+
+
+def mix_color(links, nodes, name, fac, a=None, blend="MIX"):
+    """An RGBA Mix node named `name`: `a` (or its own A colour) toward its B colour by `fac`."""
+    node = nodes.new("ShaderNodeMix")
+    node.name = name
+    node.data_type = "RGBA"
+    node.blend_type = blend
+    links.new(fac, node.inputs["Factor"])
+    if a is not None:
+        links.new(a, node.inputs["A"])
+    return node
+
+
 def build_skin_material(name):
-    """Principled skin with subsurface scattering; tone varies with noise in rest-pose space.
+    """Principled skin with subsurface scattering; tone varies with noise in rest-pose space
+    and with the regions synthgen computed per vertex (regions.rs): palmar tone, redness,
+    flexion creases and dorsal wrinkles at the digits' joints, nails with their lunulae.
 
     The noise reads the mesh attribute "rest" (rest-pose positions), so blotches and pores
-    move with the skin instead of swimming through it as the hand deforms.
+    move with the skin instead of swimming through it as the hand deforms. Creases and the
+    lunula are lines drawn at values of "digit", which is linear along each bone.
     """
     mat = bpy.data.materials.new(name)
     mat.use_nodes = True
@@ -185,10 +226,14 @@ def build_skin_material(name):
     bsdf = nodes.new("ShaderNodeBsdfPrincipled")
     bsdf.subsurface_method = "RANDOM_WALK"
 
-    # Nails: a glossier, non-scattering surface wherever the vertex attribute "nail" is 1.
+    # Nails: a glossier, non-scattering surface wherever the vertex attribute "nail" is 1,
+    # paler at the root (the lunula, fading out over the digit coordinates lunula_fade).
+    digit = attribute(nodes, "digit").outputs["Fac"]
     nail = nodes.new("ShaderNodeBsdfPrincipled")
     nail.name = "nail"
     nail.inputs["Coat Weight"].default_value = 0.3
+    lunula = mix_color(links, nodes, "lunula", fade(links, nodes, digit, "lunula_fade"))
+    links.new(lunula.outputs["Result"], nail.inputs["Base Color"])
     skin_or_nail = mix_shader(links, nodes, attribute(nodes, "nail").outputs["Fac"], bsdf.outputs["BSDF"], nail.outputs["BSDF"])
     # Sleeve: fabric wherever the vertex attribute "arm" (distance toward the elbow) passes the cuff.
     fabric = nodes.new("ShaderNodeBsdfPrincipled")
@@ -215,16 +260,20 @@ def build_skin_material(name):
     pores.inputs["Detail"].default_value = 2.0
     links.new(mapping.outputs["Vector"], pores.inputs["Vector"])
 
-    # base = mix(tone, blotch colour, blotch noise * strength), then optionally the user texture
+    # albedo: the back's tone toward the palm's, blotches, redness, then darker at creases
+    # (and optionally the user texture)
+    palm_tone = mix_color(links, nodes, "palm_tone", attribute(nodes, "palm").outputs["Fac"])
     blotch_fac = nodes.new("ShaderNodeMath")
     blotch_fac.name = "blotch_strength"
     blotch_fac.operation = "MULTIPLY"
     blotch_fac.use_clamp = True
     links.new(blotch.outputs["Fac"], blotch_fac.inputs[0])
-    tone = nodes.new("ShaderNodeMix")
-    tone.name = "tone"
-    tone.data_type = "RGBA"
-    links.new(blotch_fac.outputs["Value"], tone.inputs["Factor"])
+    tone = mix_color(links, nodes, "tone", blotch_fac.outputs["Value"], palm_tone.outputs["Result"])
+    flush = mix_color(links, nodes, "flush", attribute(nodes, "flush").outputs["Fac"], tone.outputs["Result"])
+    # A crease: within crease_width of an integer digit coordinate, where "crease" says one shows.
+    near_joint = fade(links, nodes, math(links, nodes, "PINGPONG", digit, 0.5), "crease_width")
+    crease = math(links, nodes, "MULTIPLY", near_joint, attribute(nodes, "crease").outputs["Fac"])
+    creased = mix_color(links, nodes, "crease_color", crease, flush.outputs["Result"], "MULTIPLY")
     uv = nodes.new("ShaderNodeUVMap")
     uv.uv_map = "UVMap"
     albedo = nodes.new("ShaderNodeTexImage")
@@ -234,13 +283,18 @@ def build_skin_material(name):
     textured.name = "albedo_texture_weight"
     textured.data_type = "RGBA"
     textured.blend_type = "MULTIPLY"
-    links.new(tone.outputs["Result"], textured.inputs["A"])
+    links.new(creased.outputs["Result"], textured.inputs["A"])
     links.new(albedo.outputs["Color"], textured.inputs["B"])
     links.new(textured.outputs["Result"], bsdf.inputs["Base Color"])
 
+    # height = pores - crease depth + transverse wrinkles over the knuckles
+    wave = math(links, nodes, "PINGPONG", math(links, nodes, "MULTIPLY", digit, 1.0, "wrinkle_frequency"), 0.5)
+    knuckle = math(links, nodes, "MULTIPLY", wave, attribute(nodes, "knuckle").outputs["Fac"])
+    wrinkles = math(links, nodes, "MULTIPLY", knuckle, 1.0, "wrinkle_depth")
+    height = math(links, nodes, "SUBTRACT", pores.outputs["Fac"], math(links, nodes, "MULTIPLY", crease, 1.0, "crease_depth"))
     bump = nodes.new("ShaderNodeBump")
     bump.name = "pore_strength"
-    links.new(pores.outputs["Fac"], bump.inputs["Height"])
+    links.new(math(links, nodes, "ADD", height, wrinkles), bump.inputs["Height"])
     links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
     return mat
 
@@ -268,8 +322,15 @@ def apply_skin(mat, s):
         (nodes["blotch"].inputs["Scale"], s["blotch_scale"]),
         (nodes["pores"].inputs["Scale"], s["pore_scale"]),
         (nodes["blotch_strength"].inputs[1], s["blotch_strength"]),
-        (nodes["tone"].inputs["A"], list(s["base_color"]) + [1.0]),
+        (nodes["palm_tone"].inputs["A"], list(s["base_color"]) + [1.0]),
+        (nodes["palm_tone"].inputs["B"], list(s["palm_color"]) + [1.0]),
         (nodes["tone"].inputs["B"], list(s["blotch_color"]) + [1.0]),
+        (nodes["flush"].inputs["B"], list(s["flush_color"]) + [1.0]),
+        (nodes["crease_color"].inputs["B"], list(s["crease_color"]) + [1.0]),
+        (nodes["crease_width"].inputs["From Max"], s["crease_width"]),
+        (nodes["crease_depth"].inputs[1], s["crease_depth"]),
+        (nodes["wrinkle_frequency"].inputs[1], s["wrinkle_frequency"]),
+        (nodes["wrinkle_depth"].inputs[1], s["wrinkle_depth"]),
         (nodes["pore_strength"].inputs["Strength"], s["pore_strength"]),
         (bsdf["Roughness"], s["roughness"]),
         (bsdf["Specular IOR Level"], s["specular_ior_level"]),
@@ -279,7 +340,10 @@ def apply_skin(mat, s):
         (bsdf["Subsurface Scale"], s["subsurface_scale"]),
     ]
     values += [
-        (nodes["nail"].inputs["Base Color"], list(s["nail_color"]) + [1.0]),
+        (nodes["lunula"].inputs["A"], list(s["nail_color"]) + [1.0]),
+        (nodes["lunula"].inputs["B"], list(s["lunula_color"]) + [1.0]),
+        (nodes["lunula_fade"].inputs["From Min"], s["lunula_fade"][0]),
+        (nodes["lunula_fade"].inputs["From Max"], s["lunula_fade"][1]),
         (nodes["nail"].inputs["Roughness"], s["nail_roughness"]),
     ]
     sleeve = s["sleeve"]
@@ -334,7 +398,7 @@ def build_mesh(scene, spec, index, buffers):
         raise ValueError("mesh %s: Blender rejected the triangles (see log)" % spec["name"])
     mesh.uv_layers.new(name="UVMap").uv.foreach_set("vector", uvs)
     mesh.attributes.new("rest", "FLOAT_VECTOR", "POINT").data.foreach_set("vector", rest)
-    for attribute in ("arm", "nail"):
+    for attribute in spec["attributes"]:  # regions.rs: arm, nail, palm, digit, ...
         mesh.attributes.new(attribute, "FLOAT", "POINT").data.foreach_set("value", buffers["mesh%d.%s" % (index, attribute)])
     mesh.materials.append(build_skin_material(spec["name"] + "_skin"))
     obj = bpy.data.objects.new(spec["name"], mesh)

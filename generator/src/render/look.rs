@@ -18,10 +18,18 @@ const ALBEDO_DARK: [f64; 3] = [0.060, 0.035, 0.025];
 const NAIL_BED: [f32; 3] = [0.78, 0.56, 0.52];
 /// How much full haemoglobin absorbs in green and blue (redder skin), as a factor.
 const HAEMOGLOBIN_ABSORPTION: [f64; 3] = [0.0, 0.14, 0.10];
+/// Melanin of palmar skin relative to the back of the hand: palmoplantar skin has a fifth of
+/// the melanocyte density of other sites (Yamaguchi et al., J. Cell Biol. 165:275, 2004).
+const PALM_MELANIN: f64 = 0.2;
+/// Haemoglobin that flushed skin (fingertips, knuckles, palm) carries beyond the sequence's
+/// level, on the scale of [`skin_albedo`] (chosen by eye, not from a measurement).
+const FLUSH_HAEMOGLOBIN: f64 = 0.8;
+/// Albedo of the lunula's white before the nail's own colour (linear RGB).
+const LUNULA_WHITE: [f32; 3] = [0.9, 0.88, 0.85];
 
-/// Skin albedo for a melanin fraction and a haemoglobin level, both in [0, 1]: geometric
-/// interpolation between the two ends (melanin absorbs multiplicatively), then haemoglobin's
-/// green and blue absorption.
+/// Skin albedo for a melanin fraction in [0, 1] and a haemoglobin level (1 the most of the
+/// sequences' range; flushed skin goes beyond): geometric interpolation between the two ends
+/// (melanin absorbs multiplicatively), then haemoglobin's green and blue absorption.
 pub fn skin_albedo(melanin: f64, haemoglobin: f64) -> [f32; 3] {
     std::array::from_fn(|c| {
         let tone = ALBEDO_LIGHT[c].powf(1.0 - melanin) * ALBEDO_DARK[c].powf(melanin);
@@ -33,6 +41,7 @@ pub fn skin_albedo(melanin: f64, haemoglobin: f64) -> [f32; 3] {
 pub fn skin_params(skin: &Skin, sleeve: Option<&Sleeve>) -> SkinParams {
     let base = SkinParams::default();
     let base_color = skin_albedo(skin.melanin, skin.haemoglobin);
+    let nail_color: [f32; 3] = std::array::from_fn(|c| 0.45 * base_color[c] + 0.55 * NAIL_BED[c]);
     SkinParams {
         base_color,
         // Blotches: the same skin with more blood and a little more melanin.
@@ -41,8 +50,11 @@ pub fn skin_params(skin: &Skin, sleeve: Option<&Sleeve>) -> SkinParams {
         noise_offset: skin.pattern_offset_m.map(|x| x as f32),
         roughness: skin.roughness as f32,
         subsurface_scale: base.subsurface_scale * skin.subsurface_scale as f32,
+        palm_color: skin_albedo(PALM_MELANIN * skin.melanin, skin.haemoglobin),
+        flush_color: skin_albedo(skin.melanin, skin.haemoglobin + FLUSH_HAEMOGLOBIN),
         // The nail plate is translucent over the pink nail bed: the skin tone lifted toward pink-white.
-        nail_color: std::array::from_fn(|c| 0.45 * base_color[c] + 0.55 * NAIL_BED[c]),
+        nail_color,
+        lunula_color: std::array::from_fn(|c| 0.5 * nail_color[c] + 0.5 * LUNULA_WHITE[c]),
         sleeve: sleeve.map(|s| SleeveParams { cuff_m: s.cuff_from_wrist_m as f32, color: s.colour.map(|c| c as f32), roughness: s.roughness as f32 }),
         ..base
     }

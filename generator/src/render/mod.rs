@@ -39,7 +39,7 @@ pub use hdri::{HdriError, HdriLibrary};
 pub use pool::{PoolConfig, PoolEvent, PoolSummary, RenderError, RenderPool, DEFAULT_REPLY_TIMEOUT};
 pub use protocol::{
     CameraFrame, CameraSetup, Device, FrameDone, FrameRequest, GroundParams, InvalidSetting, MeshSetup, OutputPaths, RenderSettings, SceneSetup,
-    SensorParams, SkinParams, SkyParams, SleeveParams, WorldParams, ZFromRay,
+    SensorParams, SkinParams, SkyParams, SleeveParams, SurfaceRegions, WorldParams, ZFromRay,
 };
 pub use provision::{Blender, BlenderInfo, ProvisionError, Provisioner};
 pub use worker::{Worker, WorkerError};

@@ -26,7 +26,7 @@ use super::camera::BlenderCamera;
 /// Written by the worker before its first message.
 pub const MAGIC: &[u8] = b"\x00SYNTHGEN-WORKER-1\n";
 /// Bumped whenever a message changes shape; the worker reports its own in [`Hello`].
-pub const PROTOCOL_VERSION: u32 = 6;
+pub const PROTOCOL_VERSION: u32 = 7;
 /// Largest reply header accepted; replies are small JSON objects.
 const MAX_REPLY_BYTES: u32 = 16 << 20;
 
@@ -161,11 +161,47 @@ pub struct MeshSetup {
     /// Rest-pose positions, metres: the skin texture's coordinates, so that it moves with
     /// the skin.
     pub rest_positions: Vec<[f32; 3]>,
-    /// Per vertex, the rest-pose distance (m) from the wrist joint toward the elbow along
-    /// the forearm (negative on the hand): a sleeve covers the vertices beyond its cuff.
-    pub arm_coordinate: Vec<f32>,
-    /// Per vertex, 1 on a fingernail and 0 elsewhere (blended across triangles).
-    pub nail_weight: Vec<f32>,
+    /// The per-vertex values the skin material reads.
+    pub regions: SurfaceRegions,
+}
+
+/// Per-vertex values of a hand's surface that the skin material reads (one per vertex each;
+/// computed by [`super::regions`]). Weights are blended across triangles.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurfaceRegions {
+    /// The rest-pose distance (m) from the wrist joint toward the elbow along the forearm
+    /// (negative on the hand): a sleeve covers the vertices beyond its cuff.
+    pub arm: Vec<f32>,
+    /// 1 on a fingernail, 0 elsewhere.
+    pub nail: Vec<f32>,
+    /// 1 on the palmar skin of the hand and digits, 0 on the back: its own tone.
+    pub palm: Vec<f32>,
+    /// Where the vertex lies along its digit, linear along each bone, each joint an integer:
+    /// a finger's MCP 0, PIP 1, DIP 2 and tip 3, the thumb's MCP 1 and IP 2, the wrist −2.
+    /// The worker draws flexion creases at integers and the lunula from it.
+    pub digit: Vec<f32>,
+    /// How strongly a flexion crease shows at the nearest integer of `digit`, 0–1 (palmar
+    /// skin at the wrist and the digits' joints).
+    pub crease: Vec<f32>,
+    /// How red the skin is beyond its tone, 0–1: fingertips, knuckles, the palm.
+    pub flush: Vec<f32>,
+    /// Dorsal skin over a digit's joint, 0–1: where its fine transverse wrinkles show.
+    pub knuckle: Vec<f32>,
+}
+
+impl SurfaceRegions {
+    /// Each value with the name of the mesh attribute the worker stores it in.
+    pub fn attributes(&self) -> [(&'static str, &[f32]); 7] {
+        [
+            ("arm", &self.arm),
+            ("nail", &self.nail),
+            ("palm", &self.palm),
+            ("digit", &self.digit),
+            ("crease", &self.crease),
+            ("flush", &self.flush),
+            ("knuckle", &self.knuckle),
+        ]
+    }
 }
 
 /// One camera of the rig, sent once.
@@ -236,15 +272,35 @@ pub struct SkinParams {
     pub albedo_texture: Option<PathBuf>,
     /// Weight of the albedo image, 0–1.
     pub albedo_texture_weight: f32,
-    /// Fingernail albedo (linear RGB) and roughness, where [`MeshSetup::nail_weight`] is 1.
+    /// Albedo of the palmar skin (linear RGB), where [`SurfaceRegions::palm`] is 1, before
+    /// blotches and redness.
+    pub palm_color: [f32; 3],
+    /// Albedo of flushed skin (linear RGB), blended in by [`SurfaceRegions::flush`].
+    pub flush_color: [f32; 3],
+    /// Factor on the albedo (linear RGB) at the centre of a flexion crease.
+    pub crease_color: [f32; 3],
+    /// Half-width of a flexion crease, in [`SurfaceRegions::digit`] units (a phalanx is one).
+    pub crease_width: f32,
+    /// Bump depth of a crease, in units of the pores' noise.
+    pub crease_depth: f32,
+    /// Dorsal wrinkles per [`SurfaceRegions::digit`] unit over the knuckles.
+    pub wrinkle_frequency: f32,
+    /// Bump depth of the dorsal wrinkles, in units of the pores' noise.
+    pub wrinkle_depth: f32,
+    /// Fingernail albedo (linear RGB) and roughness, where [`SurfaceRegions::nail`] is 1.
     pub nail_color: [f32; 3],
     /// Principled BSDF roughness of the fingernails, 0–1.
     pub nail_roughness: f32,
+    /// Albedo of the lunula, the pale crescent at the nail's root (linear RGB).
+    pub lunula_color: [f32; 3],
+    /// Where the lunula fades into the nail toward the fingertip, in [`SurfaceRegions::digit`]
+    /// units (the distal phalanx spans 2–3): all lunula before the first, none after the second.
+    pub lunula_fade: [f32; 2],
     /// Fabric over the forearm, or bare skin.
     pub sleeve: Option<SleeveParams>,
 }
 
-/// A sleeve: fabric on every vertex whose [`MeshSetup::arm_coordinate`] exceeds the cuff.
+/// A sleeve: fabric on every vertex whose [`SurfaceRegions::arm`] exceeds the cuff.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SleeveParams {
     /// Where the cuff ends, metres from the wrist joint toward the elbow.
@@ -276,8 +332,17 @@ impl Default for SkinParams {
             subsurface_scale: 0.001,
             albedo_texture: None,
             albedo_texture_weight: 0.0,
+            palm_color: [0.68, 0.47, 0.38],
+            flush_color: [0.55, 0.27, 0.22],
+            crease_color: [0.8, 0.7, 0.7],
+            crease_width: 0.03,
+            crease_depth: 0.5,
+            wrinkle_frequency: 12.0,
+            wrinkle_depth: 0.3,
             nail_color: [0.75, 0.55, 0.5],
             nail_roughness: 0.25,
+            lunula_color: [0.82, 0.72, 0.68],
+            lunula_fade: super::regions::LUNULA_FADE,
             sleeve: None,
         }
     }
@@ -514,8 +579,9 @@ pub(crate) fn write_setup(out: &mut impl Write, setup: &SceneSetup) -> io::Resul
         buffers.push(Buffer::u32s(format!("mesh{i}.triangles"), mesh.triangles.iter().flatten()));
         buffers.push(Buffer::f32s(format!("mesh{i}.uv"), mesh.corner_uvs.iter().flatten()));
         buffers.push(Buffer::f32s(format!("mesh{i}.rest"), mesh.rest_positions.iter().flatten()));
-        buffers.push(Buffer::f32s(format!("mesh{i}.arm"), &mesh.arm_coordinate));
-        buffers.push(Buffer::f32s(format!("mesh{i}.nail"), &mesh.nail_weight));
+        for (name, values) in mesh.regions.attributes() {
+            buffers.push(Buffer::f32s(format!("mesh{i}.{name}"), values));
+        }
     }
     for (i, camera) in setup.cameras.iter().enumerate() {
         if let Some(z) = &camera.z_from_ray {
@@ -530,6 +596,7 @@ pub(crate) fn write_setup(out: &mut impl Write, setup: &SceneSetup) -> io::Resul
             "pass_index": m.pass_index,
             "vertex_count": m.rest_positions.len(),
             "triangle_count": m.triangles.len(),
+            "attributes": m.regions.attributes().map(|(name, _)| name),
         })).collect::<Vec<_>>(),
         "cameras": setup.cameras.iter().map(|c| serde_json::json!({
             "name": c.name,

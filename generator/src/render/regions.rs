@@ -1,12 +1,23 @@
 //! Regions of a hand's surface that get their own material, computed from the asset's rest
 //! pose and skeleton (geometry stays in Rust; the worker only reads per-vertex values).
+//!
+//! Values that vary slowly over the skin (where the palm is, how red, where the nail is) are
+//! weights the worker blends across triangles. Lines finer than a triangle (flexion creases,
+//! the lunula's edge) are drawn by the worker from the digit coordinate
+//! ([`SurfaceRegions::digit`]), which varies linearly along each bone, so that interpolating it
+//! across a triangle stays exact.
 
 use nalgebra::Vector3;
 
+use super::protocol::SurfaceRegions;
 use crate::assets::HandAsset;
 
 /// Share of the distal phalanx, from its head, where the nail begins.
 const NAIL_START: f64 = 0.4;
+/// Where the lunula, the pale root of the nail, fades into the nail, in digit coordinate
+/// ([`SurfaceRegions::digit`]: every distal phalanx spans 2–3): from 0.08 to 0.12 of the
+/// phalanx past where the nail begins.
+pub const LUNULA_FADE: [f32; 2] = [2.0 + NAIL_START as f32 + 0.08, 2.0 + NAIL_START as f32 + 0.12];
 /// Half the angle around the finger's dorsal direction that the nail covers (degrees).
 const NAIL_HALF_ANGLE_DEG: f64 = 50.0;
 
@@ -17,7 +28,7 @@ fn position(p: &[f32; 3]) -> Vector3<f64> {
 /// Per vertex, the rest-pose distance (m) from the wrist joint toward the elbow (the head of
 /// the bone playing the `forearm` role) along the forearm, negative on the hand; `-∞`
 /// everywhere for a hand without a forearm bone.
-pub fn arm_coordinate(asset: &HandAsset) -> Vec<f32> {
+fn arm_coordinate(asset: &HandAsset) -> Vec<f32> {
     let bone = |role: &str| asset.joints.bone(role).map(|b| asset.skeleton.bones[b].head);
     match (bone("wrist"), bone("forearm")) {
         (Some(wrist), Some(elbow)) => {
@@ -34,7 +45,7 @@ pub fn arm_coordinate(asset: &HandAsset) -> Vec<f32> {
 /// `NAIL_HALF_ANGLE_DEG` of its dorsal direction. Flexion about a bone's x axis curls the
 /// finger toward the palm, i.e. toward the bone's +z, so the back of the finger is −z (for
 /// the mirrored left hand too, whose bone frames are the mirrored ones).
-pub fn nail_weight(asset: &HandAsset) -> Vec<f32> {
+fn nail_weight(asset: &HandAsset) -> Vec<f32> {
     let distal: Vec<Option<usize>> = ["thumb_ip", "index_dip", "middle_dip", "ring_dip", "little_dip"].map(|role| asset.joints.bone(role)).into();
     let cos_limit = NAIL_HALF_ANGLE_DEG.to_radians().cos();
     asset
@@ -59,11 +70,165 @@ pub fn nail_weight(asset: &HandAsset) -> Vec<f32> {
         .collect()
 }
 
+/// What lies at one end of a bone, for the lines the skin draws there.
+#[derive(Clone, Copy, PartialEq)]
+enum JointKind {
+    /// No crease (a carpometacarpal joint, a fingertip, the middle of the forearm).
+    Plain,
+    /// The wrist: a flexion crease on the palm side.
+    Wrist,
+    /// A finger or thumb joint: a flexion crease on the palm side, a knuckle on the back.
+    Digit,
+}
+
+/// Each bone role of a hand along its digit: the digit coordinate of its head (its tail is
+/// one more) and what lies at its head and tail. Every digit's distal phalanx spans 2–3, so a
+/// nail is the same stretch of coordinate on all five; the fingers' metacarpals span −1–0 and
+/// the thumb's first bone 0–1, the wrist bone −2–−1 and the forearm −4–−2.
+const DIGIT_BONES: [(&str, f32, JointKind, JointKind); 22] = {
+    use JointKind::{Digit, Plain, Wrist};
+    [
+        ("forearm", -4.0, Plain, Plain),
+        ("forearm_twist", -3.0, Plain, Wrist),
+        ("wrist", -2.0, Wrist, Plain),
+        ("thumb_cmc", 0.0, Plain, Digit),
+        ("thumb_mcp", 1.0, Digit, Digit),
+        ("thumb_ip", 2.0, Digit, Plain),
+        ("index_metacarpal", -1.0, Plain, Digit),
+        ("index_mcp", 0.0, Digit, Digit),
+        ("index_pip", 1.0, Digit, Digit),
+        ("index_dip", 2.0, Digit, Plain),
+        ("middle_metacarpal", -1.0, Plain, Digit),
+        ("middle_mcp", 0.0, Digit, Digit),
+        ("middle_pip", 1.0, Digit, Digit),
+        ("middle_dip", 2.0, Digit, Plain),
+        ("ring_metacarpal", -1.0, Plain, Digit),
+        ("ring_mcp", 0.0, Digit, Digit),
+        ("ring_pip", 1.0, Digit, Digit),
+        ("ring_dip", 2.0, Digit, Plain),
+        ("little_metacarpal", -1.0, Plain, Digit),
+        ("little_mcp", 0.0, Digit, Digit),
+        ("little_pip", 1.0, Digit, Digit),
+        ("little_dip", 2.0, Digit, Plain),
+    ]
+};
+
+/// The digit coordinate given to vertices skinned to no bone of [`DIGIT_BONES`] (a rig
+/// without those roles): far from every joint, so they get no lines.
+const NO_DIGIT: f32 = -10.0;
+/// Half-width, in digit coordinate, of the stretch around a joint where its knuckle (dorsal
+/// wrinkles, redness) fades out.
+const KNUCKLE_REACH: [f32; 2] = [0.1, 0.3];
+/// Where fingertip redness starts and is full, in digit coordinate (the distal pad).
+const FINGERTIP: [f32; 2] = [2.5, 2.9];
+/// Redness of the palm relative to the knuckles and fingertips.
+const PALM_FLUSH: f32 = 0.6;
+/// The palm weight's ramp over the cosine between a vertex's direction from its bones and
+/// their palmward direction: the palmar skin ends at the digits' sides.
+const PALM_RAMP: [f32; 2] = [-0.25, 0.25];
+/// Where the palmar skin ends toward the forearm, in metres of [`arm_coordinate`] (the
+/// distal wrist crease lies at the wrist joint).
+const PALM_END: [f32; 2] = [-0.005, 0.005];
+
+/// Every per-vertex value the skin material reads.
+pub fn surface_regions(asset: &HandAsset) -> SurfaceRegions {
+    let arm = arm_coordinate(asset);
+    let nail = nail_weight(asset);
+    let per_bone = bone_places(asset);
+    let digit: Vec<f32> = per_bone.iter().map(|p| p.map_or(NO_DIGIT, |p| p.coordinate)).collect();
+    let palm = palm_weight(asset, &arm);
+    let near_joint = |d: f32| 1.0 - smoothstep(KNUCKLE_REACH, (d - d.round()).abs());
+    let crease = per_bone.iter().zip(&palm).map(|(p, &palm)| p.map_or(0.0, |p| palm * p.crease)).collect();
+    let knuckle: Vec<f32> =
+        per_bone.iter().zip(&palm).map(|(p, &palm)| p.map_or(0.0, |p| (1.0 - palm) * p.knuckle * near_joint(p.coordinate))).collect();
+    let flush =
+        digit.iter().zip(&palm).zip(&knuckle).map(|((&d, &palm), &knuckle)| smoothstep(FINGERTIP, d).max(knuckle).max(PALM_FLUSH * palm)).collect();
+    SurfaceRegions { arm, nail, palm, digit, crease, flush, knuckle }
+}
+
+/// Where a vertex lies along its digit, blended over its skin weights.
+#[derive(Clone, Copy)]
+struct BonePlace {
+    /// See [`SurfaceRegions::digit`].
+    coordinate: f32,
+    /// Share of the vertex's weight on bones whose nearer end has a flexion crease.
+    crease: f32,
+    /// Share of the vertex's weight on bones whose nearer end is a digit joint.
+    knuckle: f32,
+}
+
+/// Per vertex, its place along the digits from its skin weights; `None` for a vertex on no
+/// bone of [`DIGIT_BONES`].
+fn bone_places(asset: &HandAsset) -> Vec<Option<BonePlace>> {
+    let roles: Vec<Option<(usize, f32, JointKind, JointKind)>> =
+        DIGIT_BONES.iter().map(|&(role, head, at_head, at_tail)| asset.joints.bone(role).map(|b| (b, head, at_head, at_tail))).collect();
+    asset
+        .mesh
+        .positions
+        .iter()
+        .zip(&asset.skin)
+        .map(|(p, skin)| {
+            let (mut total, mut coordinate, mut crease, mut knuckle) = (0.0, 0.0, 0.0, 0.0);
+            for (&bone, &w) in skin.bones.iter().zip(&skin.weights) {
+                let Some(&(_, at_head_coordinate, at_head, at_tail)) = roles.iter().flatten().find(|r| r.0 == usize::from(bone)) else { continue };
+                let b = &asset.skeleton.bones[usize::from(bone)];
+                let axis = b.tail - b.head;
+                let along = ((position(p) - b.head).dot(&axis) / axis.norm_squared()).clamp(0.0, 1.0) as f32;
+                let end = if along < 0.5 { at_head } else { at_tail };
+                total += w;
+                coordinate += w * (at_head_coordinate + along);
+                crease += w * f32::from(u8::from(end != JointKind::Plain));
+                knuckle += w * f32::from(u8::from(end == JointKind::Digit));
+            }
+            (total > 0.0).then(|| BonePlace { coordinate: coordinate / total, crease: crease / total, knuckle: knuckle / total })
+        })
+        .collect()
+}
+
+/// Per vertex, 1 on the palmar skin of the hand and digits and 0 on the back: which side of
+/// its bones it lies on (the direction from the nearest point of each bone's axis, against the
+/// bone's +z, toward which flexion curls it, as in [`nail_weight`]), blended over its skin
+/// weights and ending at the wrist. Palmar skin carries a fifth of the melanocytes of the back
+/// of the hand (Yamaguchi et al., J. Cell Biol. 165:275, 2004), hence its own tone.
+fn palm_weight(asset: &HandAsset, arm: &[f32]) -> Vec<f32> {
+    let forearm: Vec<Option<usize>> = ["forearm", "forearm_twist"].map(|role| asset.joints.bone(role)).into();
+    asset
+        .mesh
+        .positions
+        .iter()
+        .zip(&asset.skin)
+        .zip(arm)
+        .map(|((p, skin), &arm)| {
+            let (mut total, mut facing) = (0.0, 0.0);
+            for (&bone, &w) in skin.bones.iter().zip(&skin.weights) {
+                if w == 0.0 || forearm.contains(&Some(usize::from(bone))) {
+                    continue;
+                }
+                let b = &asset.skeleton.bones[usize::from(bone)];
+                let axis = b.tail - b.head;
+                let nearest = b.head + axis * ((position(p) - b.head).dot(&axis) / axis.norm_squared()).clamp(0.0, 1.0);
+                if let Some(out) = (position(p) - nearest).try_normalize(1e-9) {
+                    total += w;
+                    facing += w * out.dot(&(b.frame * Vector3::z())) as f32;
+                }
+            }
+            let facing = if total > 0.0 { facing / total } else { -1.0 };
+            smoothstep(PALM_RAMP, facing) * (1.0 - smoothstep(PALM_END, arm))
+        })
+        .collect()
+}
+
+/// 0 below `edges[0]`, 1 above `edges[1]`, Hermite in between (GLSL's `smoothstep`).
+fn smoothstep(edges: [f32; 2], x: f32) -> f32 {
+    let t = ((x - edges[0]) / (edges[1] - edges[0])).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::assets::skinning::{Pose, Shape};
-    use crate::assets::HandSide;
+    use crate::assets::{HandSide, Keypoint};
 
     #[test]
     fn every_finger_has_a_nail_on_its_back_mirrored_between_the_hands() {
@@ -85,5 +250,63 @@ mod tests {
         let normals = right.mesh.vertex_normals();
         let mean: Vector3<f64> = (0..r.len()).filter(|&v| r[v] > 0.0).map(|v| normals[v]).sum();
         assert!(mean.normalize().dot(&palmward.normalize()) < -0.5, "nail normals {mean} against the fist's palmward motion {palmward}");
+    }
+
+    #[test]
+    fn the_palm_faces_where_a_fist_closes_and_creases_lie_on_it() {
+        let [left, right] = [HandSide::Left, HandSide::Right].map(|s| HandAsset::default_hand(s).unwrap());
+        let r = surface_regions(&right);
+        assert_eq!(surface_regions(&left), r, "the left hand is the right's mirror, vertex for vertex");
+        let n = right.mesh.positions.len();
+        for (name, values) in r.attributes() {
+            assert_eq!(values.len(), n, "{name}");
+        }
+        // The palm: the hand's vertices whose normals face where a fist moves the fingertips.
+        let fist = crate::poses::default_key_poses().poses.into_iter().find(|p| p.name == "fist").unwrap();
+        let curled = right.pose(&fist.pose(&right), &Shape::default());
+        let rest = right.pose(&Pose::rest(right.skeleton.bones.len()), &Shape::default());
+        let palmward: Vector3<f64> = [4, 8, 12, 16, 20].iter().map(|&k| position(&curled.keypoints[k]) - position(&rest.keypoints[k])).sum();
+        let normals = right.mesh.vertex_normals();
+        let facing = |v: usize| normals[v].dot(&palmward.normalize());
+        let on_hand: Vec<usize> = (0..n).filter(|&v| r.arm[v] < -0.02).collect();
+        let palm: Vec<usize> = on_hand.iter().copied().filter(|&v| r.palm[v] > 0.9).collect();
+        let back: Vec<usize> = on_hand.iter().copied().filter(|&v| r.palm[v] < 0.1).collect();
+        assert!(
+            palm.len() > on_hand.len() / 4 && back.len() > on_hand.len() / 4,
+            "{} palm and {} back of {} hand vertices",
+            palm.len(),
+            back.len(),
+            on_hand.len()
+        );
+        let mean = |set: &[usize]| set.iter().map(|&v| facing(v)).sum::<f64>() / set.len() as f64;
+        // (A curling fingertip also moves toward the wrist, so neither side faces it squarely.)
+        assert!(
+            mean(&palm) > 0.25 && mean(&back) < -0.25,
+            "palm vertices face the fist's motion by {:.2}, back vertices by {:.2}",
+            mean(&palm),
+            mean(&back)
+        );
+        assert!((0..n).filter(|&v| r.nail[v] > 0.0).all(|v| r.palm[v] < 0.5), "a nail on palmar skin");
+        assert!((0..n).filter(|&v| r.arm[v] > 0.01).all(|v| r.palm[v] == 0.0), "palmar skin past the wrist");
+        // The digit coordinate: a fingertip vertex at the end of its distal phalanx, each PIP
+        // joint's nearest vertex at 1 (the thumb's IP joint at 2).
+        for (k, expected) in [(4, 3.0), (8, 3.0), (20, 3.0), (3, 2.0), (6, 1.0), (10, 1.0), (18, 1.0)] {
+            let at = match right.keypoints[k] {
+                Keypoint::Vertex(v) => v as usize,
+                Keypoint::BoneHead(b) => {
+                    let head = right.skeleton.bones[b].head;
+                    (0..n)
+                        .min_by(|&a, &b| {
+                            (position(&right.mesh.positions[a]) - head).norm().total_cmp(&(position(&right.mesh.positions[b]) - head).norm())
+                        })
+                        .unwrap()
+                }
+            };
+            assert!((r.digit[at] - expected).abs() < 0.2, "keypoint {k}: digit coordinate {} at vertex {at}, expected about {expected}", r.digit[at]);
+        }
+        // Creases only on palmar skin; redness fullest at the fingertips; knuckles on the back.
+        assert!((0..n).all(|v| r.crease[v] <= r.palm[v] + 1e-6 && r.knuckle[v] <= 1.0 - r.palm[v] + 1e-6));
+        assert!((0..n).filter(|&v| r.digit[v] > 2.9).all(|v| r.flush[v] > 0.95), "fingertips not flushed");
+        assert!((0..n).any(|v| r.crease[v] > 0.9) && (0..n).any(|v| r.knuckle[v] > 0.9));
     }
 }

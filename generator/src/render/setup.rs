@@ -24,8 +24,7 @@ impl MeshSetup {
             triangles: asset.mesh.triangles.clone(),
             corner_uvs: asset.corner_uvs.iter().flatten().copied().collect(),
             rest_positions: asset.mesh.positions.clone(),
-            arm_coordinate: regions::arm_coordinate(asset),
-            nail_weight: regions::nail_weight(asset),
+            regions: regions::surface_regions(asset),
         }
     }
 }

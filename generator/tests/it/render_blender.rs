@@ -13,7 +13,7 @@ use nalgebra::{Isometry3, Point2};
 use synthgen::render::camera::blender_camera;
 use synthgen::render::{
     Blender, CameraFrame, CameraSetup, FrameRequest, GroundParams, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner, RenderError,
-    RenderPool, RenderSettings, SceneSetup, SensorParams, SkinParams, SkyParams, SleeveParams, Worker, WorkerError, WorldParams,
+    RenderPool, RenderSettings, SceneSetup, SensorParams, SkinParams, SkyParams, SleeveParams, SurfaceRegions, Worker, WorkerError, WorldParams,
     DEFAULT_REPLY_TIMEOUT, MASK_LEFT, MASK_RIGHT,
 };
 use synthgen::rig::{unproject, Camera, CameraSpec, IntrinsicsSpec, PoseSpec};
@@ -95,15 +95,50 @@ fn setup(meshes: &[TriMesh; 2], cameras: &[Camera], render: RenderSettings) -> S
         triangles: mesh.triangles.clone(),
         corner_uvs: vec![[0.5, 0.5]; 3 * mesh.triangles.len()],
         rest_positions: mesh.positions.clone(),
-        // The spheres' x: a sleeve with its cuff at 0 covers their +x halves.
-        arm_coordinate: mesh.positions.iter().map(|p| p[0]).collect(),
-        nail_weight: vec![0.0; mesh.positions.len()],
+        regions: plain_regions(mesh),
     };
     SceneSetup {
         render,
         meshes: vec![mesh("hand_left", MASK_LEFT, &meshes[0]), mesh("hand_right", MASK_RIGHT, &meshes[1])],
         cameras: cameras.iter().map(CameraSetup::for_camera).collect(),
     }
+}
+
+/// Skin without palm, nails, creases or redness; the arm coordinate is x, so a sleeve with its
+/// cuff at 0 covers a mesh's +x half.
+fn plain_regions(mesh: &TriMesh) -> SurfaceRegions {
+    let zeros = vec![0.0; mesh.positions.len()];
+    SurfaceRegions {
+        arm: mesh.positions.iter().map(|p| p[0]).collect(),
+        nail: zeros.clone(),
+        palm: zeros.clone(),
+        // Far from the integers where creases are drawn.
+        digit: vec![0.5; mesh.positions.len()],
+        crease: zeros.clone(),
+        flush: zeros.clone(),
+        knuckle: zeros,
+    }
+}
+
+/// A square of `cells × cells` quads facing the camera at depth `z`, `half` metres each side
+/// of the optical axis.
+fn facing_square(half: f32, z: f32, cells: u32) -> TriMesh {
+    let side = cells + 1;
+    let positions = (0..side * side)
+        .map(|i| {
+            let at = |k: u32| -half + 2.0 * half * k as f32 / cells as f32;
+            [at(i % side), at(i / side), z]
+        })
+        .collect();
+    let triangles = (0..cells * cells)
+        .flat_map(|c| {
+            let (x, y) = (c % cells, c / cells);
+            let v = y * side + x;
+            // Counter-clockwise seen from the camera at the origin (x right, y down).
+            [[v, v + side, v + 1], [v + 1, v + side, v + side + 1]]
+        })
+        .collect();
+    TriMesh::new(positions, triangles)
 }
 
 fn frame(frame_id: u64, meshes: &[TriMesh; 2], cameras: &[Camera], dir: &Path) -> FrameRequest {
@@ -301,6 +336,54 @@ fn a_sleeve_covers_the_vertices_past_its_cuff() {
     };
     let (skin, sleeve) = (green_share(10..30), green_share(34..54));
     assert!(sleeve > 0.6 && skin < 0.4, "green share: skin side {skin:.2}, sleeve side {sleeve:.2}");
+}
+
+#[test]
+fn the_palm_is_paler_and_a_crease_darker_where_the_regions_say() {
+    // A square facing the camera: palmar skin on its right half (x > 0), the digit coordinate
+    // y / 5 cm with a crease wherever it is an integer (y = 0 lies between image rows 23 and 24).
+    let tb = test_blender();
+    let dir = tempfile::tempdir().unwrap();
+    let cameras = [camera("centred", "pinhole", [60.0, 60.0, 31.5, 23.5], [64, 48], None, [0.0, 0.0, 0.0])];
+    let square = facing_square(0.1, 0.35, 20);
+    let mut regions = plain_regions(&square);
+    regions.palm = square.positions.iter().map(|p| f32::from(u8::from(p[0] > 0.0))).collect();
+    regions.digit = square.positions.iter().map(|p| p[1] / 0.05).collect();
+    regions.crease = vec![1.0; square.positions.len()];
+    let meshes = [square, icosphere([0.3, 0.0, 0.9], 0.05, 2)];
+    let mut scene = setup(&meshes, &cameras, exact_settings());
+    scene.meshes[0].regions = regions;
+    let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log"), DEFAULT_REPLY_TIMEOUT).unwrap();
+    worker.setup(&scene).unwrap();
+    let mut request = frame(0, &meshes, &cameras, dir.path());
+    let skin = &mut request.skins[0];
+    (skin.base_color, skin.palm_color, skin.blotch_strength) = ([0.03, 0.02, 0.015], [0.6, 0.45, 0.35], 0.0);
+    // Half a digit unit wide (2.5 cm, four pixels); multiplied to a third at its centre line.
+    (skin.crease_width, skin.crease_color) = (0.25, [0.3, 0.3, 0.3]);
+    request.world.strength = 0.3;
+    worker.render(&request).unwrap();
+    let rgb = image::open(&request.cameras[0].outputs.rgb).unwrap().to_rgb8();
+    let mask = read_mask(&request.cameras[0].outputs.mask);
+    let brightness = |columns: std::ops::Range<u32>, rows: std::ops::Range<u32>| {
+        let (mut sum, mut count) = (0.0, 0);
+        for v in rows.clone() {
+            for u in columns.clone() {
+                if mask[(v * 64 + u) as usize] == MASK_LEFT {
+                    sum += rgb.get_pixel(u, v).0.iter().map(|&c| f64::from(c)).sum::<f64>();
+                    count += 1;
+                }
+            }
+        }
+        assert!(count > 0, "no square pixels in {columns:?} × {rows:?}");
+        sum / f64::from(count)
+    };
+    // Away from the creases (digit coordinate ±0.3 to ±0.5 about 0: rows 19–21 and 26–28).
+    let plain_rows = || [19..22, 26..29];
+    let plain = |columns: std::ops::Range<u32>| plain_rows().map(|r| brightness(columns.clone(), r)).iter().sum::<f64>() / 2.0;
+    let (back, palm) = (plain(10..28), plain(36..54));
+    assert!(palm > 2.0 * back, "brightness: back of the hand {back:.1}, palm {palm:.1}");
+    let crease = brightness(36..54, 23..25);
+    assert!(crease < 0.8 * palm, "brightness on the palm: at the crease {crease:.1}, beside it {palm:.1}");
 }
 
 #[test]
