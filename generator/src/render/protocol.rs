@@ -248,9 +248,9 @@ pub struct SkinParams {
     pub blotch_strength: f32,
     /// Blotch noise frequency, per metre of rest-pose space.
     pub blotch_scale: f32,
-    /// Pore/crease noise frequency, per metre.
+    /// Pore noise frequency, per metre.
     pub pore_scale: f32,
-    /// Bump strength of pores and creases, 0–1.
+    /// Bump strength of pores, creases and wrinkles, 0–1.
     pub pore_strength: f32,
     /// Offset of the noise in rest-pose space, metres: a different skin per sequence.
     pub noise_offset: [f32; 3],

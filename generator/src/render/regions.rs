@@ -85,35 +85,26 @@ enum JointKind {
 /// one more) and what lies at its head and tail. Every digit's distal phalanx spans 2–3, so a
 /// nail is the same stretch of coordinate on all five; the fingers' metacarpals span −1–0 and
 /// the thumb's first bone 0–1, the wrist bone −2–−1 and the forearm −4–−2.
-const DIGIT_BONES: [(&str, f32, JointKind, JointKind); 22] = {
+fn digit_bones() -> Vec<(String, f32, JointKind, JointKind)> {
     use JointKind::{Digit, Plain, Wrist};
-    [
+    let mut bones: Vec<_> = [
         ("forearm", -4.0, Plain, Plain),
         ("forearm_twist", -3.0, Plain, Wrist),
         ("wrist", -2.0, Wrist, Plain),
         ("thumb_cmc", 0.0, Plain, Digit),
         ("thumb_mcp", 1.0, Digit, Digit),
         ("thumb_ip", 2.0, Digit, Plain),
-        ("index_metacarpal", -1.0, Plain, Digit),
-        ("index_mcp", 0.0, Digit, Digit),
-        ("index_pip", 1.0, Digit, Digit),
-        ("index_dip", 2.0, Digit, Plain),
-        ("middle_metacarpal", -1.0, Plain, Digit),
-        ("middle_mcp", 0.0, Digit, Digit),
-        ("middle_pip", 1.0, Digit, Digit),
-        ("middle_dip", 2.0, Digit, Plain),
-        ("ring_metacarpal", -1.0, Plain, Digit),
-        ("ring_mcp", 0.0, Digit, Digit),
-        ("ring_pip", 1.0, Digit, Digit),
-        ("ring_dip", 2.0, Digit, Plain),
-        ("little_metacarpal", -1.0, Plain, Digit),
-        ("little_mcp", 0.0, Digit, Digit),
-        ("little_pip", 1.0, Digit, Digit),
-        ("little_dip", 2.0, Digit, Plain),
     ]
-};
+    .map(|(role, at, head, tail)| (role.to_owned(), at, head, tail))
+    .into();
+    for finger in ["index", "middle", "ring", "little"] {
+        let bone = [("metacarpal", -1.0, Plain, Digit), ("mcp", 0.0, Digit, Digit), ("pip", 1.0, Digit, Digit), ("dip", 2.0, Digit, Plain)];
+        bones.extend(bone.map(|(joint, at, head, tail)| (format!("{finger}_{joint}"), at, head, tail)));
+    }
+    bones
+}
 
-/// The digit coordinate given to vertices skinned to no bone of [`DIGIT_BONES`] (a rig
+/// The digit coordinate given to vertices skinned to no bone of [`digit_bones`] (a rig
 /// without those roles): far from every joint, so they get no lines.
 const NO_DIGIT: f32 = -10.0;
 /// Half-width, in digit coordinate, of the stretch around a joint where its knuckle (dorsal
@@ -158,10 +149,10 @@ struct BonePlace {
 }
 
 /// Per vertex, its place along the digits from its skin weights; `None` for a vertex on no
-/// bone of [`DIGIT_BONES`].
+/// bone of [`digit_bones`].
 fn bone_places(asset: &HandAsset) -> Vec<Option<BonePlace>> {
     let roles: Vec<Option<(usize, f32, JointKind, JointKind)>> =
-        DIGIT_BONES.iter().map(|&(role, head, at_head, at_tail)| asset.joints.bone(role).map(|b| (b, head, at_head, at_tail))).collect();
+        digit_bones().into_iter().map(|(role, head, at_head, at_tail)| asset.joints.bone(&role).map(|b| (b, head, at_head, at_tail))).collect();
     asset
         .mesh
         .positions
