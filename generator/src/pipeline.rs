@@ -62,18 +62,32 @@ impl PixelSource for RenderPool {
     }
 }
 
+/// The image files a run's labels name by id (the ids of its scene config), resolved.
+#[derive(Debug, Default)]
+pub struct SceneFiles {
+    /// Environment maps (none with `--labels-only`).
+    pub hdris: BTreeMap<String, PathBuf>,
+    /// Background plates.
+    pub plates: BTreeMap<String, PathBuf>,
+    /// Skin albedo maps in the templates' UV layout.
+    pub skin_textures: BTreeMap<String, PathBuf>,
+}
+
+/// The file of `id` in `files`, or an error naming it as a `what` the labels refer to.
+fn file_of(files: &BTreeMap<String, PathBuf>, what: &str, id: &str) -> Result<PathBuf> {
+    files.get(id).cloned().with_context(|| format!("{what} `{id}` of the labels is not among the {what}s of this run"))
+}
+
 /// What turns labels into pixels: the source of pixels, the rig it was set up with, the
-/// environment maps by id, and where the source's files land before they go into a shard.
+/// scene's image files by id, and where the source's files land before they go into a shard.
 pub struct PixelStage<'a> {
     /// What renders the requests: a [`RenderPool`], or a fake in tests.
     pub source: &'a dyn PixelSource,
     /// The rig whose cameras the source was set up with, in the same order; each frame's
     /// camera poses come from it and the frame's head pose.
     pub rig: &'a Rig,
-    /// Environment maps by id (the ids the labels record), resolved to files.
-    pub hdris: &'a BTreeMap<String, PathBuf>,
-    /// Background plates by id.
-    pub plates: &'a BTreeMap<String, PathBuf>,
+    /// The environment maps, plates and skin textures the labels name.
+    pub files: &'a SceneFiles,
     /// The RGB encoding the source writes and the shards store; JPEG files go in as written.
     pub image_format: RgbFormat,
     /// A scratch directory; every frame's files are removed once they are in its sample.
@@ -91,18 +105,12 @@ impl PixelStage<'_> {
         let environment = &scene.environment;
         let hdri = match environment.lighting() {
             Lighting::Sky(_) => None,
-            Lighting::Map(id) => {
-                Some(self.hdris.get(id).with_context(|| format!("environment map `{id}` of the labels is not among the maps of this run"))?.clone())
-            }
+            Lighting::Map(id) => Some(file_of(&self.files.hdris, "environment map", id)?),
             Lighting::DefaultWorld => anyhow::bail!("the scene has neither an environment map nor a sky; rendering needs one"),
         };
-        let plate = match &scene.plate {
-            Some(id) => Some(
-                self.plates.get(id).with_context(|| format!("background plate `{id}` of the labels is not among the plates of this run"))?.clone(),
-            ),
-            None => None,
-        };
-        let skin = skin_params(&scene.skin, scene.sleeve.as_ref());
+        let plate = scene.plate.as_deref().map(|id| file_of(&self.files.plates, "background plate", id)).transpose()?;
+        let texture = scene.skin.texture.as_deref().map(|id| file_of(&self.files.skin_textures, "skin texture", id)).transpose()?;
+        let skin = skin_params(&scene.skin, scene.sleeve.as_ref(), texture);
         let cameras = self
             .rig
             .cameras()
@@ -459,17 +467,9 @@ mod tests {
         let staging = tempfile::tempdir().unwrap();
         let members = Member::full_set(f.rig.cameras().len() as u8, RgbFormat::Png);
         let source = FakeSource::new(out.path(), &sequences, fault);
-        let hdris = BTreeMap::from([(HDRI.to_owned(), PathBuf::from("never-read.exr"))]);
-        let plates = BTreeMap::new();
-        let pixels = PixelStage {
-            source: &source,
-            rig: &f.rig,
-            hdris: &hdris,
-            plates: &plates,
-            image_format: RgbFormat::Png,
-            staging: staging.path().to_owned(),
-            seed: 7,
-        };
+        let files = SceneFiles { hdris: BTreeMap::from([(HDRI.to_owned(), PathBuf::from("never-read.exr"))]), ..SceneFiles::default() };
+        let pixels =
+            PixelStage { source: &source, rig: &f.rig, files: &files, image_format: RgbFormat::Png, staging: staging.path().to_owned(), seed: 7 };
         let result = write_shards(out.path(), &plan, &sequences, &generator, &members, Some(&pixels), &ProgressBar::hidden());
         Run { result, source, plan, members, out }
     }

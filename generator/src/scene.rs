@@ -37,11 +37,23 @@ pub struct SceneConfig {
     /// Probability that a sequence is outdoors under a procedural [`Sky`] instead of an
     /// environment map.
     pub sky_probability: f64,
+    /// Skin albedo map ids to draw from ([`Skin::texture`]); empty means the procedural skin
+    /// alone. Absent from configs written before it existed.
+    #[serde(default)]
+    pub skin_textures: Vec<String>,
 }
 
 impl Default for SceneConfig {
     fn default() -> Self {
-        SceneConfig { hdris: Vec::new(), sleeve_probability: 0.5, plates: Vec::new(), exposure_ev: 1.0, sensor_noise: true, sky_probability: 0.5 }
+        SceneConfig {
+            hdris: Vec::new(),
+            sleeve_probability: 0.5,
+            plates: Vec::new(),
+            exposure_ev: 1.0,
+            sensor_noise: true,
+            sky_probability: 0.5,
+            skin_textures: Vec::new(),
+        }
     }
 }
 
@@ -59,10 +71,10 @@ pub enum SceneError {
     /// `exposure_ev` (the value given) is negative, above [`MAX_EXPOSURE_EV`] or not a number.
     #[error("scene config: exposure_ev = {0}: expected a half-range of stops from 0 to {max}", max = MAX_EXPOSURE_EV)]
     ExposureRange(f64),
-    /// An environment map or plate id is empty or listed twice.
+    /// An environment map, plate or skin texture id is empty or listed twice.
     #[error("scene config: {kind} id {id:?} is empty or repeated")]
     Id {
-        /// Which list it is in: `hdri` or `plate`.
+        /// Which list it is in: `hdri`, `plate` or `skin texture`.
         kind: &'static str,
         /// The offending id, as the config lists it.
         id: String,
@@ -81,7 +93,7 @@ impl SceneConfig {
         if !(0.0..=MAX_EXPOSURE_EV).contains(&self.exposure_ev) {
             return Err(SceneError::ExposureRange(self.exposure_ev));
         }
-        for (kind, ids) in [("hdri", &self.hdris), ("plate", &self.plates)] {
+        for (kind, ids) in [("hdri", &self.hdris), ("plate", &self.plates), ("skin texture", &self.skin_textures)] {
             for (i, id) in ids.iter().enumerate() {
                 if id.is_empty() || ids[..i].contains(id) {
                     return Err(SceneError::Id { kind, id: id.clone() });
@@ -104,6 +116,7 @@ impl SceneConfig {
             roughness: rng.random_range(0.3..0.6),
             subsurface_scale: rng.random_range(0.5..1.5),
             pattern_offset_m: [0.0; 3],
+            texture: None,
         };
         let sleeve = rng.random_bool(self.sleeve_probability).then(|| Sleeve {
             cuff_from_wrist_m: rng.random_range(0.03..0.12),
@@ -125,6 +138,8 @@ impl SceneConfig {
             });
             environment.hdri = None;
         }
+        // Last, and only when there are textures: a seed's scenes without them stay as they were.
+        skin.texture = (!self.skin_textures.is_empty()).then(|| self.skin_textures[rng.random_range(0..self.skin_textures.len())].clone());
         SceneParams { environment, white_balance, skin, sleeve, plate, sensor }
     }
 

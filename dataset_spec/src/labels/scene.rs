@@ -113,6 +113,11 @@ pub struct Skin {
     /// Where this person's skin pattern (blotches, pores) is taken from the
     /// renderer's noise field: an offset (m) in [0, 10)³ of the rest-pose coordinates.
     pub pattern_offset_m: [f64; 3],
+    /// Id (from the config's `labels.scene.skin_textures`) of the albedo map multiplied
+    /// into the skin through the template's UVs, or `None` for the procedural skin alone
+    /// (and in labels of spec version 4 and older, which lack the field).
+    #[serde(default)]
+    pub texture: Option<String>,
 }
 
 /// Sleeves over the forearms.

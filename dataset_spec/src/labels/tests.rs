@@ -55,12 +55,26 @@ fn example() -> FrameLabels {
                 strength: 0.75,
             },
             white_balance: WhiteBalance { temperature_k: 5950.0, tint: -0.01 },
-            skin: Skin { melanin: 0.5, haemoglobin: 0.25, roughness: 0.4, subsurface_scale: 1.5, pattern_offset_m: [9.0, 0.5, 3.75] },
+            skin: Skin {
+                melanin: 0.5,
+                haemoglobin: 0.25,
+                roughness: 0.4,
+                subsurface_scale: 1.5,
+                pattern_offset_m: [9.0, 0.5, 3.75],
+                texture: Some("skins/freckled".into()),
+            },
             sleeve: Some(Sleeve { cuff_from_wrist_m: 0.05, colour: [0.5, 0.25, 0.75], roughness: 0.6 }),
             plate: Some("plates/desk".into()),
             sensor: Sensor { exposure_ev: -0.5, shot_noise: 0.001, read_noise: 0.000_004 },
         },
     }
+}
+
+#[test]
+fn a_record_of_spec_version_4_reads_without_a_skin_texture() {
+    let mut json = serde_json::to_value(example()).unwrap();
+    json["scene"]["skin"].as_object_mut().unwrap().remove("texture").unwrap();
+    assert_eq!(serde_json::from_value::<FrameLabels>(json).unwrap().scene.skin.texture, None);
 }
 
 #[test]

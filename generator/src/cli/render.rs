@@ -15,7 +15,7 @@ use synthgen::assets::{hand_pair, HandAsset};
 use synthgen::dataset::{default_threads, open_output, plan_work, DatasetArgs, DatasetDescription, DatasetPlan, TaskAssignment};
 use synthgen::labels::{LabelConfig, LabelGenerator};
 use synthgen::motion::keyframes::KeyPoseLibrary;
-use synthgen::pipeline::{write_shards, PixelStage};
+use synthgen::pipeline::{write_shards, PixelStage, SceneFiles};
 use synthgen::poses::default_key_poses;
 use synthgen::render::{
     Blender, BlenderInfo, CameraSetup, Device, HdriLibrary, MeshSetup, PoolConfig, PoolSummary, Provisioner, RenderPool, RenderSettings, SceneSetup,
@@ -66,6 +66,11 @@ pub struct RenderArgs {
     /// the environment map, which still lights them (id DIRNAME/STEM; repeatable).
     #[arg(long = "plate-dir", value_name = "DIR")]
     plate_dirs: Vec<PathBuf>,
+    /// Multiply a random .png/.jpg of this directory into each sequence's skin, an albedo map
+    /// in the hand templates' UV layout (the glTF's TEXCOORD_0; id DIRNAME/STEM;
+    /// repeatable). Decoded before the first frame like the maps and plates.
+    #[arg(long = "skin-texture-dir", value_name = "DIR")]
+    skin_texture_dirs: Vec<PathBuf>,
     /// Half-range of each sequence's exposure offset, in stops (0: every sequence at the
     /// renderer's exposure).
     #[arg(long, default_value_t = SceneConfig::default().exposure_ev)]
@@ -143,6 +148,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
     config.scene.hdris = hdris.ids();
     let plates = synthgen::render::hdri::plates(&args.plate_dirs)?;
     config.scene.plates = plates.keys().cloned().collect();
+    let skin_textures = synthgen::render::hdri::skin_textures(&args.skin_texture_dirs)?;
+    config.scene.skin_textures = skin_textures.keys().cloned().collect();
     config.scene.exposure_ev = args.exposure_ev;
     config.scene.sensor_noise = !args.no_sensor_noise;
     config.scene.sky_probability = args.sky_probability;
@@ -168,10 +175,14 @@ pub fn run(args: RenderArgs) -> Result<()> {
             Some((provisioner, blender, info))
         }
     };
-    // Every map and plate is found and decoded before anything is written.
-    let hdri_paths = match &blender {
-        Some((_, _, info)) => hdris.resolve(info)?,
-        None => Default::default(),
+    // Every map, plate and texture is found and decoded before anything is written.
+    let files = SceneFiles {
+        hdris: match &blender {
+            Some((_, _, info)) => hdris.resolve(info)?,
+            None => Default::default(),
+        },
+        plates,
+        skin_textures,
     };
     let description = DatasetDescription {
         generator: DatasetDescription::this_generator(),
@@ -198,8 +209,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         generator: &generator,
         members: &members,
         assets: &assets,
-        hdris: &hdri_paths,
-        plates: &plates,
+        files: &files,
         blender: blender.as_ref(),
     };
     if args.plan {
@@ -263,9 +273,8 @@ struct Job<'a> {
     generator: &'a LabelGenerator<'a>,
     members: &'a [Member],
     assets: &'a [HandAsset; 2],
-    /// The environment maps' files (none with --labels-only).
-    hdris: &'a std::collections::BTreeMap<String, PathBuf>,
-    plates: &'a std::collections::BTreeMap<String, PathBuf>,
+    /// The images the labels name (no environment maps with --labels-only).
+    files: &'a SceneFiles,
     /// None with --labels-only.
     blender: Option<&'a (Provisioner, Blender, BlenderInfo)>,
 }
@@ -289,8 +298,7 @@ impl Job<'_> {
         let pixels = PixelStage {
             source: &pool,
             rig: self.rig,
-            hdris: self.hdris,
-            plates: self.plates,
+            files: self.files,
             image_format: cycles.image_format,
             staging: staging.path().to_path_buf(),
             seed: self.args.seed,

@@ -1,5 +1,5 @@
 //! The environment maps that light the scenes and form their backgrounds, and the optional
-//! background plates shown behind the hands instead.
+//! images beside them: background plates shown behind the hands instead, skin textures.
 //!
 //! The default set is `hdri/manifest.toml` (embedded): the eight CC0 maps that Blender
 //! ships, looked up in the Blender that renders. User directories add every `.hdr`/`.exr`
@@ -53,8 +53,9 @@ pub enum HdriError {
         /// The `source` value found.
         kind: String,
     },
-    /// A directory given with `--hdri-dir` or `--plate-dir` cannot be resolved or listed.
-    #[error("cannot list HDRI directory {}", dir.display())]
+    /// A directory given with `--hdri-dir`, `--plate-dir` or `--skin-texture-dir` cannot be
+    /// resolved or listed.
+    #[error("cannot list image directory {}", dir.display())]
     ReadDir {
         /// The directory as given.
         dir: PathBuf,
@@ -70,9 +71,9 @@ pub enum HdriError {
         /// The accepted extensions, without the dot and matched in any case, e.g. `hdr`, `exr`.
         extensions: &'static [&'static str],
     },
-    /// Two maps, or two plates, get the same id, e.g. files of the same stem in directories of
-    /// the same name.
-    #[error("HDRI id `{id}` is given twice ({first} and {second}); rename one of the files or directories")]
+    /// Two maps, plates or textures get the same id, e.g. files of the same stem in
+    /// directories of the same name.
+    #[error("image id `{id}` is given twice ({first} and {second}); rename one of the files or directories")]
     DuplicateId {
         /// The id they share.
         id: String,
@@ -94,11 +95,11 @@ pub enum HdriError {
         /// Appended to the message: a hint for Blender's own maps, empty for a user's file.
         hint: &'static str,
     },
-    /// A map or plate does not decode in full; Blender would render it as its magenta
+    /// A map, plate or texture does not decode in full; Blender would render it as its magenta
     /// "missing texture" without an error.
     #[error("{what} `{id}`: {} does not decode as an image; replace or remove the file", path.display())]
     Undecodable {
-        /// What the file is: `environment map` or `background plate`.
+        /// What the file is: `environment map`, `background plate` or `skin texture`.
         what: &'static str,
         /// Its id, as in the labels.
         id: String,
@@ -185,6 +186,17 @@ impl HdriLibrary {
 /// Background plates: every `.png`/`.jpg`/`.jpeg` of `dirs`, by id `DIRNAME/STEM`, checked
 /// to decode.
 pub fn plates(dirs: &[PathBuf]) -> Result<BTreeMap<String, PathBuf>, HdriError> {
+    images("background plate", dirs)
+}
+
+/// Skin albedo maps in the templates' UV layout, found as [`plates`] are.
+pub fn skin_textures(dirs: &[PathBuf]) -> Result<BTreeMap<String, PathBuf>, HdriError> {
+    images("skin texture", dirs)
+}
+
+/// Every `.png`/`.jpg`/`.jpeg` of `dirs`, by id `DIRNAME/STEM`, checked to decode; `what` names
+/// them in errors.
+fn images(what: &'static str, dirs: &[PathBuf]) -> Result<BTreeMap<String, PathBuf>, HdriError> {
     let mut entries = Vec::new();
     for dir in dirs {
         entries.extend(directory_entries(dir, PLATE_EXTENSIONS)?);
@@ -197,7 +209,7 @@ pub fn plates(dirs: &[PathBuf]) -> Result<BTreeMap<String, PathBuf>, HdriError> 
             HdriSource::Blender { .. } => None,
         })
         .collect();
-    check_decode("background plate", &files)?;
+    check_decode(what, &files)?;
     Ok(files)
 }
 

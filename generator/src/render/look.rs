@@ -37,8 +37,9 @@ pub fn skin_albedo(melanin: f64, haemoglobin: f64) -> [f32; 3] {
     })
 }
 
-/// The worker's skin material for one sequence's skin and sleeve.
-pub fn skin_params(skin: &Skin, sleeve: Option<&Sleeve>) -> SkinParams {
+/// The worker's skin material for one sequence's skin and sleeve, with the file of its
+/// albedo map (if any) multiplied in at full weight.
+pub fn skin_params(skin: &Skin, sleeve: Option<&Sleeve>, texture: Option<PathBuf>) -> SkinParams {
     let base = SkinParams::default();
     let base_color = skin_albedo(skin.melanin, skin.haemoglobin);
     let nail_color: [f32; 3] = std::array::from_fn(|c| 0.45 * base_color[c] + 0.55 * NAIL_BED[c]);
@@ -56,6 +57,8 @@ pub fn skin_params(skin: &Skin, sleeve: Option<&Sleeve>) -> SkinParams {
         nail_color,
         lunula_color: std::array::from_fn(|c| 0.5 * nail_color[c] + 0.5 * LUNULA_WHITE[c]),
         sleeve: sleeve.map(|s| SleeveParams { cuff_m: s.cuff_from_wrist_m as f32, color: s.colour.map(|c| c as f32), roughness: s.roughness as f32 }),
+        albedo_texture_weight: if texture.is_some() { 1.0 } else { 0.0 },
+        albedo_texture: texture,
         ..base
     }
 }

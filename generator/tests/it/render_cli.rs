@@ -192,12 +192,58 @@ fn a_damaged_environment_map_is_refused_before_anything_is_written() {
     image::codecs::hdr::HdrEncoder::new(std::fs::File::create(maps.join("fine.hdr")).unwrap()).encode(&pixels, 16, 8).unwrap();
     let damaged = maps.join("damaged.exr");
     std::fs::write(&damaged, b"v/1\x01 this is not an OpenEXR file").unwrap();
-    let out = dir.path().join("data");
-    let output = render_command(&out, 2, &["--scale", "0.05", "--hdri-dir", maps.to_str().unwrap()]).output().unwrap();
+    assert_refused_before_writing(dir.path(), "--hdri-dir", &damaged, "environment map `maps/damaged`");
+}
+
+/// A render given `flag` with the directory of `damaged` fails naming the file (as `what`)
+/// and its path, and writes no dataset.
+fn assert_refused_before_writing(dir: &Path, flag: &str, damaged: &Path, what: &str) {
+    let out = dir.join("data");
+    let output = render_command(&out, 2, &["--scale", "0.05", flag, damaged.parent().unwrap().to_str().unwrap()]).output().unwrap();
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success(), "{stderr}");
-    assert!(stderr.contains("environment map `maps/damaged`") && stderr.contains(&damaged.display().to_string()), "{stderr}");
+    assert!(stderr.contains(what) && stderr.contains(&damaged.display().to_string()), "{stderr}");
     assert!(!out.exists(), "wrote {}", out.display());
+}
+
+#[test]
+fn a_skin_texture_colours_the_hands_and_the_labels_name_it() {
+    // A generated albedo map, green everywhere: multiplied into any skin tone, it leaves
+    // the hands' pixels greener than red, which no procedural skin is.
+    let dir = tempfile::tempdir().unwrap();
+    let skins = dir.path().join("skins");
+    std::fs::create_dir(&skins).unwrap();
+    image::RgbImage::from_pixel(32, 32, image::Rgb([20, 230, 20])).save(skins.join("green.png")).unwrap();
+    let out = dir.path().join("data");
+    let output = render_command(&out, 2, &["--scale", "0.2", "--skin-texture-dir", skins.to_str().unwrap()]).output().unwrap();
+    assert!(output.status.success(), "synthgen render failed:\n{}", String::from_utf8_lossy(&output.stderr));
+    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("dataset.json")).unwrap()).unwrap();
+    assert_eq!(manifest["config"]["labels"]["scene"]["skin_textures"], serde_json::json!(["skins/green"]));
+    let (mut red, mut green) = (0.0, 0.0);
+    for sample in ShardReader::open(&shard(&out, 0)).unwrap().map(Result::unwrap) {
+        let labels: FrameLabels = sample.labels().unwrap();
+        assert_eq!(labels.scene.skin.texture.as_deref(), Some("skins/green"));
+        for c in 0..labels.cameras.len() as u8 {
+            let (rgb, mask) = (sample.rgb(c).unwrap(), sample.mask(c).unwrap());
+            for (p, m) in rgb.pixels().zip(mask.pixels()) {
+                if m.0[0] != 0 {
+                    red += f64::from(p.0[0]);
+                    green += f64::from(p.0[1]);
+                }
+            }
+        }
+    }
+    assert!(green > 1.3 * red, "the hands' pixels: red {red}, green {green}");
+}
+
+#[test]
+fn a_damaged_skin_texture_is_refused_before_anything_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let skins = dir.path().join("skins");
+    std::fs::create_dir(&skins).unwrap();
+    let damaged = skins.join("torn.png");
+    std::fs::write(&damaged, b"\x89PNG\r\n\x1a\n not really").unwrap();
+    assert_refused_before_writing(dir.path(), "--skin-texture-dir", &damaged, "skin texture `skins/torn`");
 }
 
 /// Which hand (mask value) the ray through each pixel centre meets first, by ray casting
