@@ -10,7 +10,7 @@
 use nalgebra::Vector3;
 
 use super::protocol::SurfaceRegions;
-use crate::assets::HandAsset;
+use crate::assets::{Bone, HandAsset};
 
 /// Share of the distal phalanx, from its head, where the nail begins.
 const NAIL_START: f64 = 0.4;
@@ -163,8 +163,7 @@ fn bone_places(asset: &HandAsset) -> Vec<Option<BonePlace>> {
             for (&bone, &w) in skin.bones.iter().zip(&skin.weights) {
                 let Some(&(_, at_head_coordinate, at_head, at_tail)) = roles.iter().flatten().find(|r| r.0 == usize::from(bone)) else { continue };
                 let b = &asset.skeleton.bones[usize::from(bone)];
-                let axis = b.tail - b.head;
-                let along = ((position(p) - b.head).dot(&axis) / axis.norm_squared()).clamp(0.0, 1.0) as f32;
+                let along = share_along(b, position(p)) as f32;
                 let end = if along < 0.5 { at_head } else { at_tail };
                 total += w;
                 coordinate += w * (at_head_coordinate + along);
@@ -196,8 +195,7 @@ fn palm_weight(asset: &HandAsset, arm: &[f32]) -> Vec<f32> {
                     continue;
                 }
                 let b = &asset.skeleton.bones[usize::from(bone)];
-                let axis = b.tail - b.head;
-                let nearest = b.head + axis * ((position(p) - b.head).dot(&axis) / axis.norm_squared()).clamp(0.0, 1.0);
+                let nearest = b.head + (b.tail - b.head) * share_along(b, position(p));
                 if let Some(out) = (position(p) - nearest).try_normalize(1e-9) {
                     total += w;
                     facing += w * out.dot(&(b.frame * Vector3::z())) as f32;
@@ -207,6 +205,12 @@ fn palm_weight(asset: &HandAsset, arm: &[f32]) -> Vec<f32> {
             smoothstep(PALM_RAMP, facing) * (1.0 - smoothstep(PALM_END, arm))
         })
         .collect()
+}
+
+/// How far along `bone` the point nearest `p` on its axis lies: 0 at the head, 1 at the tail.
+fn share_along(bone: &Bone, p: Vector3<f64>) -> f64 {
+    let axis = bone.tail - bone.head;
+    ((p - bone.head).dot(&axis) / axis.norm_squared()).clamp(0.0, 1.0)
 }
 
 /// 0 below `edges[0]`, 1 above `edges[1]`, Hermite in between (GLSL's `smoothstep`).
