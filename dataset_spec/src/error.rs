@@ -188,8 +188,9 @@ pub enum ErrorKind {
         /// Height in pixels of this image.
         found_height: u32,
     },
-    /// A mask pixel other than 0 (background), 1 (left hand), 2 (right hand).
-    #[error("mask pixel ({x}, {y}) is {value}, expected 0 (background), 1 (left) or 2 (right)")]
+    /// A mask pixel other than 0 (background), 1 (left hand), 2 (right hand), 3 (left arm),
+    /// 4 (right arm).
+    #[error("mask pixel ({x}, {y}) is {value}, expected 0 (background), 1 (left hand), 2 (right hand), 3 (left arm) or 4 (right arm)")]
     MaskValue {
         /// Column of the first such pixel, in pixels from the left.
         x: u32,

@@ -11,6 +11,7 @@
 //! seeds included, derives from the master seed.
 
 pub mod assets;
+pub mod body;
 pub mod dataset;
 pub mod download;
 pub mod labels;

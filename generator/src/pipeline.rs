@@ -131,10 +131,12 @@ impl PixelStage<'_> {
                 })
             })
             .collect::<Result<_>>()?;
+        // The meshes of `MeshSetup::scene_meshes`: the hands, then the arms there are.
+        let positions: Vec<_> = frame.vertices.iter().chain(frame.arms.iter().filter(|arm| !arm.is_empty())).cloned().collect();
         Ok(FrameRequest {
             frame_id,
-            positions: frame.vertices.to_vec(),
-            skins: vec![skin.clone(), skin],
+            skins: vec![skin; positions.len()],
+            positions,
             world: world_params(environment, &scene.white_balance, hdri, plate),
             sensor: sensor_params(&scene.sensor),
             cameras,

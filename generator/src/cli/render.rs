@@ -290,7 +290,7 @@ impl Job<'_> {
         let cycles = &self.args.cycles;
         let setup = SceneSetup {
             render: self.render.clone(),
-            meshes: self.assets.iter().map(MeshSetup::from_hand).collect(),
+            meshes: MeshSetup::scene_meshes(self.assets),
             cameras: self.rig.cameras().iter().map(CameraSetup::for_camera).collect(),
         };
         let pool = RenderPool::new(blender.clone(), provisioner.worker_script()?, setup, cycles.pool_config(out));

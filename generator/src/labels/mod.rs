@@ -29,13 +29,14 @@ use nalgebra::{Isometry3, Matrix4, Point2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::assets::skinning::{PosedHand, Shape};
-use crate::assets::{HandAsset, Keypoint};
+use crate::assets::{HandAsset, HandSide, Keypoint};
+use crate::body::{self, ArmMesh};
 use crate::motion::keyframes::KeyPoseLibrary;
 use crate::motion::{HandState, MotionConfig, MotionContext, MotionError, SequencePlan};
 use crate::rig::{CameraModel, Rig};
 use crate::scene::{SceneConfig, SceneError};
 use collision::{BoneClusters, CollisionHand};
-use visibility::{HandGeometry, Keypoints, OneRing};
+use visibility::{HandGeometry, Keypoints, OneRing, Surface};
 
 /// The whole label-stage configuration; recorded in `dataset.json`.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -109,6 +110,9 @@ pub struct LabelledFrame {
     pub vertices: [Vec<[f32; 3]>; 2],
     /// World keypoints `[hand][keypoint]` (m): `joints.npy`.
     pub keypoints: [[[f32; 3]; 21]; 2],
+    /// World vertices `[hand][vertex]` (m) of each arm beyond its hand's cut ([`ArmMesh`]),
+    /// empty for a hand without one: drawn and hiding the hands, but not in the shards.
+    pub arms: [Vec<[f32; 3]>; 2],
     /// Per camera of `labels.cameras`, the pixel of every vertex `[hand][vertex]`, `None`
     /// where the camera has no image of it. Not in the JSON (it would triple its size); a
     /// reader recomputes it from `verts.npy`.
@@ -122,6 +126,7 @@ struct HandData<'a> {
     clusters: BoneClusters,
     keypoint_vertex: [Option<u32>; 21],
     boundary_loops: Vec<Vec<u32>>,
+    arm: Option<ArmMesh>,
 }
 
 impl<'a> HandData<'a> {
@@ -144,6 +149,7 @@ impl<'a> HandData<'a> {
             clusters: BoneClusters::new(dominant),
             keypoint_vertex,
             boundary_loops: handmesh::Topology::new(&asset.mesh).boundary_loops(),
+            arm: ArmMesh::new(asset),
         }
     }
 }
@@ -244,6 +250,14 @@ impl<'a> LabelGenerator<'a> {
             triangles: &self.hands[h].asset.mesh.triangles,
             one_ring: &self.hands[h].one_ring,
         });
+        // The push moves a whole arm, shoulder included (`hands_at`): the left by +push.
+        let arms: [Vec<[f32; 3]>; 2] = std::array::from_fn(|h| {
+            let side = HandSide::BOTH[h];
+            let push = if side == HandSide::Left { push } else { -push };
+            self.hands[h].arm.as_ref().map_or_else(Vec::new, |arm| arm.posed(&posed[h], &body::shoulder(side, &push)))
+        });
+        let occluders: Vec<Surface> =
+            (0..2).filter_map(|h| self.hands[h].arm.as_ref().map(|arm| Surface { vertices: &arms[h], triangles: arm.triangles() })).collect();
         let keypoints = Keypoints {
             positions: [&posed[0].keypoints, &posed[1].keypoints],
             vertex: [&self.hands[0].keypoint_vertex, &self.hands[1].keypoint_vertex],
@@ -254,7 +268,7 @@ impl<'a> LabelGenerator<'a> {
             .iter()
             .map(|camera| {
                 let camera_from_world = self.rig.world_from_camera(camera, &head).inverse();
-                let view = visibility::camera_view(camera, &camera_from_world, &geometry, &keypoints);
+                let view = visibility::camera_view(camera, &camera_from_world, &geometry, &occluders, &keypoints);
                 let i = camera.intrinsics();
                 let (width, height) = (i.width, i.height);
                 let bbox = std::array::from_fn(|h| {
@@ -317,6 +331,7 @@ impl<'a> LabelGenerator<'a> {
             head,
             vertices: [left.vertices, right.vertices],
             keypoints: [left.keypoints, right.keypoints],
+            arms,
             verts_2d,
         })
     }

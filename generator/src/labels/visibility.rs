@@ -75,6 +75,23 @@ const TILE_PER_EXTENT: f64 = 0.95;
 /// of a sensible size.
 const TILE_RANGE: (f64, f64) = (2.0, 32.0);
 
+/// Unlabelled geometry that hides the hands where it lies in front of them (the arms beyond
+/// the cut, [`crate::body`]): its triangles count in every ray like a hand's.
+pub struct Surface<'a> {
+    /// World positions (m).
+    pub vertices: &'a [[f32; 3]],
+    /// Triangles as vertex indices.
+    pub triangles: &'a [[u32; 3]],
+}
+
+/// A surface in one camera's frame: its triangles, its vertices in camera coordinates and
+/// their pixels (`None` where the camera has no image of one).
+struct Projected<'a> {
+    triangles: &'a [[u32; 3]],
+    vertices: Vec<[f32; 3]>,
+    pixels: Vec<Option<Point2<f64>>>,
+}
+
 /// One hand as the visibility pass sees it: world vertices and triangles.
 pub struct HandGeometry<'a> {
     /// The posed mesh's vertices in the world frame (m).
@@ -238,12 +255,12 @@ impl Grid {
     /// the boxes of those on the image. [`Grid::build`] computes the boxes again rather than
     /// keeping them: a buffer of every triangle's box per camera and frame cost more (page
     /// faults) than the arithmetic.
-    fn tile_edge(camera: &Camera, hands: &[HandGeometry; 2], pixels: &[Vec<Option<Point2<f64>>>; 2], fisheye: bool) -> f64 {
+    fn tile_edge(camera: &Camera, surfaces: &[Projected], fisheye: bool) -> f64 {
         let k = camera.intrinsics();
         let (width, height) = (f64::from(k.width), f64::from(k.height));
         let (mut sum, mut count) = (0.0, 0usize);
-        for (hand, px) in hands.iter().zip(pixels) {
-            for t in hand.triangles {
+        for Projected { triangles, pixels: px, .. } in surfaces {
+            for t in *triangles {
                 if let [Some(a), Some(b), Some(d)] = t.map(|v| px[v as usize]) {
                     let [x0, x1, y0, y1] = Grid::pixel_box([a, b, d], fisheye);
                     if x1 >= -0.5 && y1 >= -0.5 && x0 + 0.5 < width && y0 + 0.5 < height {
@@ -256,20 +273,22 @@ impl Grid {
         (TILE_PER_EXTENT * sum / count.max(1) as f64).clamp(TILE_RANGE.0, TILE_RANGE.1)
     }
 
-    fn build(camera: &Camera, hands: &[HandGeometry; 2], cam_vertices: &[Vec<[f32; 3]>; 2], pixels: &[Vec<Option<Point2<f64>>>; 2]) -> Grid {
+    /// The grid of every triangle of `surfaces`, its tile edge sized by the hands' (the first
+    /// two): the occluders beyond them are few and mostly out of view.
+    fn build(camera: &Camera, surfaces: &[Projected]) -> Grid {
         let k = camera.intrinsics();
         let fisheye = matches!(camera.model(), CameraModel::FisheyeEquidistant { .. });
-        let tile = Grid::tile_edge(camera, hands, pixels, fisheye);
+        let tile = Grid::tile_edge(camera, &surfaces[..2], fisheye);
         let cols = (f64::from(k.width) / tile).ceil() as usize;
         let rows = (f64::from(k.height) / tile).ceil() as usize;
         let mut grid = Grid { tile, cols, rows, start: vec![0; cols * rows + 1], items: Vec::new(), everywhere: Vec::new(), triangles: Vec::new() };
         // Binned triangles as (nearest depth, hand, triangle, tile rectangle); those tested by every ray.
         let mut binned: Vec<(f32, u8, u32, [u16; 4])> = Vec::new();
         let mut everywhere: Vec<Prepared> = Vec::new();
-        let corners = |h: usize, t: &[u32; 3]| t.map(|v| cam_vertices[h][v as usize]);
-        for (h, hand) in hands.iter().enumerate() {
-            let px = &pixels[h];
-            for (i, t) in hand.triangles.iter().enumerate() {
+        let corners = |h: usize, t: &[u32; 3]| t.map(|v| surfaces[h].vertices[v as usize]);
+        for (h, surface) in surfaces.iter().enumerate() {
+            let px = &surface.pixels;
+            for (i, t) in surface.triangles.iter().enumerate() {
                 match t.map(|v| px[v as usize]) {
                     [Some(a), Some(b), Some(d)] => {
                         let [x0, x1, y0, y1] = Grid::pixel_box([a, b, d], fisheye);
@@ -306,8 +325,10 @@ impl Grid {
                 fill[tile] += 1;
             }
         }
-        grid.triangles =
-            binned.iter().map(|&(_, h, i, _)| Prepared::new(corners(usize::from(h), &hands[usize::from(h)].triangles[i as usize]), h, i)).collect();
+        grid.triangles = binned
+            .iter()
+            .map(|&(_, h, i, _)| Prepared::new(corners(usize::from(h), &surfaces[usize::from(h)].triangles[i as usize]), h, i))
+            .collect();
         grid.everywhere = everywhere;
         grid
     }
@@ -351,14 +372,33 @@ pub struct Keypoints<'a> {
     pub vertex: [&'a [Option<u32>; 21]; 2],
 }
 
-/// Projects both hands into `camera` and decides what it sees.
-pub fn camera_view(camera: &Camera, camera_from_world: &Isometry3<f64>, hands: &[HandGeometry; 2], keypoints: &Keypoints) -> CameraView {
+/// Projects both hands into `camera` and decides what it sees, with `occluders` hiding
+/// them where they are in front.
+pub fn camera_view(
+    camera: &Camera,
+    camera_from_world: &Isometry3<f64>,
+    hands: &[HandGeometry; 2],
+    occluders: &[Surface],
+    keypoints: &Keypoints,
+) -> CameraView {
     let k = camera.intrinsics();
     let to_cam = |p: &[f32; 3]| camera_from_world * Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
-    let cam_points: [Vec<Point3<f64>>; 2] = std::array::from_fn(|h| hands[h].vertices.iter().map(to_cam).collect());
-    let cam_vertices: [Vec<[f32; 3]>; 2] = std::array::from_fn(|h| cam_points[h].iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect());
-    let vertex_pixels: [Vec<Option<Point2<f64>>>; 2] = std::array::from_fn(|h| cam_points[h].iter().map(|p| project(camera, p)).collect());
-    let grid = Grid::build(camera, hands, &cam_vertices, &vertex_pixels);
+    let project_surface = |vertices: &[[f32; 3]], triangles| {
+        let points: Vec<Point3<f64>> = vertices.iter().map(to_cam).collect();
+        Projected {
+            triangles,
+            vertices: points.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect(),
+            pixels: points.iter().map(|p| project(camera, p)).collect(),
+        }
+    };
+    let mut surfaces: Vec<Projected> = hands
+        .iter()
+        .map(|hand| project_surface(hand.vertices, hand.triangles))
+        .chain(occluders.iter().map(|o| project_surface(o.vertices, o.triangles)))
+        .collect();
+    let grid = Grid::build(camera, &surfaces);
+    let vertex_pixels = [std::mem::take(&mut surfaces[0].pixels), std::mem::take(&mut surfaces[1].pixels)];
+    let cam_vertices = [&surfaces[0].vertices, &surfaces[1].vertices];
 
     // Rays in tile order, so that consecutive rays test the same (cache-warm) triangles.
     let mut rays: Vec<(u32, u8, u32)> = Vec::new();

@@ -23,7 +23,8 @@
 //!
 //! Per camera a frame yields an RGB image (PNG or JPEG), depth along the camera's z axis in
 //! metres (float32 EXR) and an instance mask (8-bit PNG: 0 background, 1 left hand, 2 right
-//! hand), all at the paths the request names.
+//! hand, 3 and 4 the left and right arm beyond the labelled forearm), all at the paths the
+//! request names.
 
 pub mod camera;
 pub mod hdri;
@@ -48,3 +49,7 @@ pub use worker::{Worker, WorkerError};
 pub const MASK_LEFT: u8 = 1;
 /// Mask value of the right hand's pixels (hand index 1).
 pub const MASK_RIGHT: u8 = 2;
+/// Mask value of the left arm's pixels beyond the labelled forearm ([`crate::body`]).
+pub const MASK_LEFT_ARM: u8 = 3;
+/// Mask value of the right arm's pixels beyond the labelled forearm.
+pub const MASK_RIGHT_ARM: u8 = 4;

@@ -5,12 +5,21 @@
 
 use nalgebra::Point2;
 
-use super::protocol::{CameraSetup, MeshSetup, ZFromRay};
-use super::{regions, MASK_LEFT, MASK_RIGHT};
+use super::protocol::{CameraSetup, MeshSetup, SurfaceRegions, ZFromRay};
+use super::{regions, MASK_LEFT, MASK_LEFT_ARM, MASK_RIGHT, MASK_RIGHT_ARM};
 use crate::assets::{HandAsset, HandSide};
+use crate::body::ArmMesh;
 use crate::rig::{unproject, Camera, CameraModel};
 
 impl MeshSetup {
+    /// Every mesh of the scene of the hand `assets` (`[left, right]`), in the order of a
+    /// frame's positions ([`crate::pipeline::PixelStage::request`]): both hands, then the arm
+    /// beyond each hand's cut that has one ([`ArmMesh`]).
+    pub fn scene_meshes(assets: &[HandAsset]) -> Vec<MeshSetup> {
+        let arms = assets.iter().filter_map(|asset| ArmMesh::new(asset).map(|arm| MeshSetup::from_arm(asset, &arm)));
+        assets.iter().map(MeshSetup::from_hand).chain(arms).collect()
+    }
+
     /// The mesh of a hand asset in its rest pose: `hand_left` with mask value 1 or
     /// `hand_right` with 2.
     pub fn from_hand(asset: &HandAsset) -> MeshSetup {
@@ -25,6 +34,41 @@ impl MeshSetup {
             corner_uvs: asset.corner_uvs.iter().flatten().copied().collect(),
             rest_positions: asset.mesh.positions.clone(),
             regions: regions::surface_regions(asset),
+        }
+    }
+
+    /// The arm beyond `asset`'s cut: `arm_left` with mask value 3 or `arm_right` with 4. Each
+    /// of its vertices takes the UV and skin values of the cut vertex its column starts at,
+    /// with the distance along the arm growing on past the cut (so a sleeve covers it all).
+    pub fn from_arm(asset: &HandAsset, arm: &ArmMesh) -> MeshSetup {
+        let (name, pass_index) = match asset.side {
+            HandSide::Left => ("arm_left", MASK_LEFT_ARM),
+            HandSide::Right => ("arm_right", MASK_RIGHT_ARM),
+        };
+        let mut uv_of = vec![[0.0; 2]; asset.mesh.positions.len()];
+        for (triangle, uvs) in asset.mesh.triangles.iter().zip(&asset.corner_uvs).rev() {
+            for (&v, &uv) in triangle.iter().zip(uvs) {
+                uv_of[v as usize] = uv; // The first corner's UV wins where a seam splits a vertex.
+            }
+        }
+        let columns: Vec<usize> = arm.column_vertices().map(|v| v as usize).collect();
+        let hand = regions::surface_regions(asset);
+        let along = |values: &[f32]| columns.iter().map(|&c| values[c]).collect();
+        MeshSetup {
+            name: name.to_owned(),
+            pass_index,
+            triangles: arm.triangles().to_vec(),
+            corner_uvs: arm.triangles().iter().flatten().map(|&v| uv_of[columns[v as usize]]).collect(),
+            rest_positions: arm.rest_positions().to_vec(),
+            regions: SurfaceRegions {
+                arm: columns.iter().zip(arm.distance_from_cut()).map(|(&c, d)| hand.arm[c] + d).collect(),
+                nail: along(&hand.nail),
+                palm: along(&hand.palm),
+                digit: along(&hand.digit),
+                crease: along(&hand.crease),
+                flush: along(&hand.flush),
+                knuckle: along(&hand.knuckle),
+            },
         }
     }
 }

@@ -10,11 +10,11 @@ use std::path::Path;
 use std::process::Command;
 
 use dataset_spec::{DatasetManifest, FrameLabels, Member, RgbFormat, ShardReader};
-use nalgebra::Point2;
+use nalgebra::{Point2, Point3};
 use parry3d::math::Vector;
 use parry3d::query::{Ray, RayCast};
 use synthgen::labels::visibility::JOINT_DEPTH_TOLERANCE;
-use synthgen::rig::{unproject, Rig};
+use synthgen::rig::{project, unproject, Rig};
 
 /// `synthgen render` of `frames` frames in 2-frame sequences, tiny and noisy, plus `extra` flags.
 fn render_command(out: &Path, frames: u32, extra: &[&str]) -> Command {
@@ -226,7 +226,7 @@ fn a_skin_texture_colours_the_hands_and_the_labels_name_it() {
         for c in 0..labels.cameras.len() as u8 {
             let (rgb, mask) = (sample.rgb(c).unwrap(), sample.mask(c).unwrap());
             for (p, m) in rgb.pixels().zip(mask.pixels()) {
-                if m.0[0] != 0 {
+                if m.0[0] == 1 || m.0[0] == 2 {
                     red += f64::from(p.0[0]);
                     green += f64::from(p.0[1]);
                 }
@@ -290,6 +290,15 @@ struct CameraAgreement {
     /// Per visible keypoint whose surroundings show a surface, by how much (m) that surface
     /// lies in front of it (its depth minus the rendered depth there).
     in_front_of_visible: Vec<f64>,
+    /// Points inside each hand's cut (its centre, and halfway from it to every fourth vertex
+    /// of the rim) that the camera images, and of those how many have a surface rendered at
+    /// their pixel no farther than they are: every one, where an arm continues the forearm;
+    /// where the cut was open, a camera looking into it saw the inside of the forearm behind.
+    cut_points: usize,
+    cut_points_covered: usize,
+    /// Pixels of the rasterised labels' hands, and of those how many the mask gives an arm.
+    hand_pixels: usize,
+    hand_pixels_under_arms: usize,
 }
 
 /// Renders `frames` frames (2-frame sequences) with `extra` flags and compares every camera's
@@ -304,6 +313,12 @@ fn labels_against_pixels(frames: u32, extra: &[&str]) -> Vec<CameraAgreement> {
     let rig: Rig = serde_json::from_value(manifest.rig.clone()).unwrap();
     let templates = dataset_spec::Templates::read(&out, &manifest.templates).unwrap();
     let mut cameras: Vec<CameraAgreement> = rig.cameras().iter().map(|_| CameraAgreement::default()).collect();
+    let cuts: Vec<Vec<u32>> = (0..2)
+        .map(|h| {
+            let mesh = handmesh::TriMesh { positions: templates.verts[h].clone(), triangles: templates.faces[h].clone() };
+            handmesh::Topology::new(&mesh).boundary_loops().into_iter().next().expect("the hand meshes end in a cut")
+        })
+        .collect();
     for sequence in 0..manifest.counts.sequences {
         for sample in ShardReader::open(&shard(&out, sequence)).unwrap().map(Result::unwrap) {
             let labels: FrameLabels = sample.labels().unwrap();
@@ -315,9 +330,15 @@ fn labels_against_pixels(frames: u32, extra: &[&str]) -> Vec<CameraAgreement> {
                 }
                 let rendered = sample.mask(c as u8).unwrap().into_raw();
                 let expected = rasterise(&rig, c, &labels, &verts, &templates.faces);
+                // The arms beyond the cut are not in the labels: where one is rendered (mask 3 or
+                // 4) it may hide a hand the rasterised labels show, so those pixels do not count
+                // (that the arms hide what the labels say they do, the visibility checks show).
+                let pixels = || rendered.iter().zip(&expected).filter(|(r, _)| **r <= 2);
+                agreement.hand_pixels += expected.iter().filter(|&&e| e > 0).count();
+                agreement.hand_pixels_under_arms += rendered.iter().zip(&expected).filter(|(r, e)| **r > 2 && **e > 0).count();
                 for hand in [1u8, 2] {
-                    let both = rendered.iter().zip(&expected).filter(|(r, e)| **r == hand && **e == hand).count();
-                    let either = rendered.iter().zip(&expected).filter(|(r, e)| **r == hand || **e == hand).count();
+                    let both = pixels().filter(|(r, e)| **r == hand && **e == hand).count();
+                    let either = pixels().filter(|(r, e)| **r == hand || **e == hand).count();
                     if either > 20 {
                         let iou = both as f64 / either as f64;
                         agreement.worst_iou = Some(agreement.worst_iou.map_or(iou, |w| w.min(iou)));
@@ -326,6 +347,24 @@ fn labels_against_pixels(frames: u32, extra: &[&str]) -> Vec<CameraAgreement> {
                 let cam = &labels.cameras[c];
                 let depth = sample.depth(c as u8).unwrap();
                 let t = cam.t_cam_world;
+                let to_cam = |p: [f32; 3]| {
+                    let p = p.map(f64::from);
+                    Point3::from(std::array::from_fn(|r| t[r][0] * p[0] + t[r][1] * p[1] + t[r][2] * p[2] + t[r][3]))
+                };
+                for (h, cut) in cuts.iter().enumerate() {
+                    let rim: Vec<Point3<f64>> = cut.iter().map(|&v| to_cam(verts[h][v as usize])).collect();
+                    let centre = Point3::from(rim.iter().map(|p| p.coords).sum::<nalgebra::Vector3<f64>>() / rim.len() as f64);
+                    for point in std::iter::once(centre).chain(rim.iter().step_by(4).map(|p| centre + (p - centre) * 0.5)) {
+                        let Some(px) = project(&rig.cameras()[c], &point) else { continue };
+                        let (x, y) = (px.x.round(), px.y.round());
+                        if x < 0.0 || y < 0.0 || x >= f64::from(cam.width) || y >= f64::from(cam.height) {
+                            continue;
+                        }
+                        let seen = depth.metres[y as usize * cam.width as usize + x as usize];
+                        agreement.cut_points += 1;
+                        agreement.cut_points_covered += usize::from(seen > 0.0 && f64::from(seen) <= point.z);
+                    }
+                }
                 for h in 0..2 {
                     for k in 0..21 {
                         if !cam.keypoints_visible[h][k] {
@@ -355,9 +394,13 @@ fn labels_against_pixels(frames: u32, extra: &[&str]) -> Vec<CameraAgreement> {
         in_front.sort_by(f64::total_cmp);
         let over = |mm: f64| in_front.iter().filter(|&&d| d > mm / 1000.0).count();
         eprintln!(
-            "{extra:?} {}: worst hand IoU {:?}; {} visible keypoints on a surface, {} with > 20 mm, {} > 25 mm, {} > 30 mm in front, largest {:.1} mm",
+            "{extra:?} {}: worst hand IoU {:?} ({} of {} hand pixels under an arm); {} of {} points in the cuts covered; {} visible keypoints on a surface, {} with > 20 mm, {} > 25 mm, {} > 30 mm in front, largest {:.1} mm",
             camera.name(),
             agreement.worst_iou,
+            agreement.hand_pixels_under_arms,
+            agreement.hand_pixels,
+            agreement.cut_points_covered,
+            agreement.cut_points,
             in_front.len(),
             over(20.0),
             over(25.0),
@@ -379,6 +422,11 @@ fn assert_every_camera_renders_its_labels(rig: &str, cameras: &[CameraAgreement]
         let worst = agreement.worst_iou.unwrap_or_else(|| panic!("{rig}: camera index {c} shows no hand in any frame; the test scene is wrong"));
         assert!(worst >= 0.98, "{rig}: camera index {c} renders another view than its labels: hand mask IoU {worst:.3}");
     }
+    // No arm ends in mid-air: wherever a camera images the inside of a cut, skin or sleeve
+    // lies in front of it (the arm continues the forearm, or the forearm itself hides it).
+    let (cut_points, covered) = cameras.iter().fold((0, 0), |(n, k), c| (n + c.cut_points, k + c.cut_points_covered));
+    assert!(cut_points >= 10, "{rig}: only {cut_points} points in the cuts imaged; the test scene is wrong");
+    assert_eq!(covered, cut_points, "{rig}: {} of {cut_points} points inside a cut are seen open", cut_points - covered);
     let in_front: Vec<f64> = cameras.iter().flat_map(|c| c.in_front_of_visible.iter().copied()).collect();
     let limit = f64::from(JOINT_DEPTH_TOLERANCE) + 0.005;
     let hidden = in_front.iter().filter(|&&d| d > limit).count();
