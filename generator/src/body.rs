@@ -112,9 +112,7 @@ impl ArmMesh {
         triangles.extend((0..columns).map(|i| [last + (i + 1) % columns, last + i, pole]));
 
         let mut arm = ArmMesh { cut, inner, elbow_bone, wrist_bone, triangles, rest: Vec::new(), from_cut: Vec::new() };
-        let positions: Vec<V3> = asset.mesh.positions.iter().map(|p| V3::from(p.map(f64::from))).collect();
-        let shoulder = elbow + axis * UPPER_ARM;
-        let rest = arm.tube(&positions, elbow, wrist, shoulder);
+        let rest = arm.tube(|v| point(&v), elbow, wrist, elbow + axis * UPPER_ARM);
         let start = rest.centres[0];
         let columns = arm.cut.len();
         arm.from_cut = (0..rest.points.len()).map(|v| (rest.centres[(v / columns).min(RINGS)] - start).dot(&axis) as f32).collect();
@@ -147,20 +145,20 @@ impl ArmMesh {
     /// The tube's vertices (world, m) for `hand` posed in a frame, with the shoulder at
     /// `shoulder`: its first ring is exactly the hand's cut.
     pub fn posed(&self, hand: &PosedHand, shoulder: &V3) -> Vec<[f32; 3]> {
-        let positions: Vec<V3> = hand.vertices.iter().map(|p| V3::from(p.map(f64::from))).collect();
         let joint = |b: usize| (hand.bones[b] * Point3::origin()).coords;
+        let vertex = |v: u32| V3::from(hand.vertices[v as usize].map(f64::from));
         // The cut goes through f64 and back unchanged: the first ring is the hand's vertices.
-        to_f32(&self.tube(&positions, joint(self.elbow_bone), joint(self.wrist_bone), *shoulder).points)
+        to_f32(&self.tube(vertex, joint(self.elbow_bone), joint(self.wrist_bone), *shoulder).points)
     }
 
-    /// The tube on the hand whose vertices are `hand` (world or model space), with its
-    /// elbow, wrist and shoulder joints there.
-    fn tube(&self, hand: &[V3], elbow: V3, wrist: V3, shoulder: V3) -> Tube {
-        let cut: Vec<V3> = self.cut.iter().map(|&v| hand[v as usize]).collect();
+    /// The tube on the hand whose vertex `v` is at `vertex(v)` (world or model space), with
+    /// its elbow, wrist and shoulder joints there.
+    fn tube(&self, vertex: impl Fn(u32) -> V3, elbow: V3, wrist: V3, shoulder: V3) -> Tube {
+        let cut: Vec<V3> = self.cut.iter().map(|&v| vertex(v)).collect();
         let slopes = cut
             .iter()
             .zip(&self.inner)
-            .map(|(p, inner)| (p - inner.iter().map(|&w| hand[w as usize]).sum::<V3>() / inner.len().max(1) as f64).normalize())
+            .map(|(p, inner)| (p - inner.iter().map(|&w| vertex(w)).sum::<V3>() / inner.len().max(1) as f64).normalize())
             .collect::<Vec<_>>();
         tube(&cut, &slopes, elbow, wrist, shoulder)
     }

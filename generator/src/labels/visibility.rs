@@ -275,13 +275,21 @@ impl Grid {
 
     /// The grid of every triangle of `surfaces`, its tile edge sized by the hands' (the first
     /// two): the occluders beyond them are few and mostly out of view.
-    fn build(camera: &Camera, surfaces: &[Projected]) -> Grid {
+    /// Only the tiles of the pixels in `queried` (`[x0, x1, y0, y1]`) are filled: rays are
+    /// cast only there, and an arm close to the camera would otherwise fill most of the grid.
+    fn build(camera: &Camera, surfaces: &[Projected], queried: [f64; 4]) -> Grid {
         let k = camera.intrinsics();
         let fisheye = matches!(camera.model(), CameraModel::FisheyeEquidistant { .. });
         let tile = Grid::tile_edge(camera, &surfaces[..2], fisheye);
         let cols = (f64::from(k.width) / tile).ceil() as usize;
         let rows = (f64::from(k.height) / tile).ceil() as usize;
-        let mut grid = Grid { tile, cols, rows, start: vec![0; cols * rows + 1], items: Vec::new(), everywhere: Vec::new(), triangles: Vec::new() };
+        let probe = Grid { tile, cols, rows, start: Vec::new(), items: Vec::new(), everywhere: Vec::new(), triangles: Vec::new() };
+        let (Some(query_cols), Some(query_rows)) = (probe.tile_range(queried[0], queried[1], cols), probe.tile_range(queried[2], queried[3], rows))
+        else {
+            return Grid { start: vec![0; cols * rows + 1], ..probe }; // Nothing is queried.
+        };
+        let within = |(a, b): (usize, usize), (lo, hi): (usize, usize)| (a.max(lo) <= b.min(hi)).then(|| (a.max(lo), b.min(hi)));
+        let mut grid = Grid { start: vec![0; cols * rows + 1], ..probe };
         // Binned triangles as (nearest depth, hand, triangle, tile rectangle); those tested by every ray.
         let mut binned: Vec<(f32, u8, u32, [u16; 4])> = Vec::new();
         let mut everywhere: Vec<Prepared> = Vec::new();
@@ -292,8 +300,9 @@ impl Grid {
                 match t.map(|v| px[v as usize]) {
                     [Some(a), Some(b), Some(d)] => {
                         let [x0, x1, y0, y1] = Grid::pixel_box([a, b, d], fisheye);
-                        let (Some((c0, c1)), Some((r0, r1))) = (grid.tile_range(x0, x1, cols), grid.tile_range(y0, y1, rows)) else {
-                            continue; // Projects outside the image: blocks no ray to an image pixel.
+                        let columns = grid.tile_range(x0, x1, cols).and_then(|c| within(c, query_cols));
+                        let (Some((c0, c1)), Some((r0, r1))) = (columns, grid.tile_range(y0, y1, rows).and_then(|r| within(r, query_rows))) else {
+                            continue; // Projects outside the queried pixels: blocks no ray cast.
                         };
                         let min_z = corners(h, t).iter().map(|c| c[2]).fold(f32::INFINITY, f32::min);
                         binned.push((min_z, h as u8, i as u32, [c0, c1, r0, r1].map(|x| x as u16)));
@@ -396,7 +405,15 @@ pub fn camera_view(
         .map(|hand| project_surface(hand.vertices, hand.triangles))
         .chain(occluders.iter().map(|o| project_surface(o.vertices, o.triangles)))
         .collect();
-    let grid = Grid::build(camera, &surfaces);
+    let keypoint_pixels: [[Option<Point2<f64>>; 21]; 2] =
+        std::array::from_fn(|h| std::array::from_fn(|j| project(camera, &to_cam(&keypoints.positions[h][j]))));
+    // Every pixel a ray is cast to: the hands' vertices and keypoints in the image.
+    let hand_pixels = surfaces[..2].iter().flat_map(|s| s.pixels.iter()).chain(keypoint_pixels.iter().flatten());
+    let queried =
+        hand_pixels.flatten().filter(|p| k.contains(p)).fold([f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY], |b, p| {
+            [b[0].min(p.x), b[1].max(p.x), b[2].min(p.y), b[3].max(p.y)]
+        });
+    let grid = Grid::build(camera, &surfaces, queried);
     let vertex_pixels = [std::mem::take(&mut surfaces[0].pixels), std::mem::take(&mut surfaces[1].pixels)];
     let cam_vertices = [&surfaces[0].vertices, &surfaces[1].vertices];
 
@@ -419,8 +436,6 @@ pub fn camera_view(
         vertex_visible[h][v] = grid.crossings(&px, cam_vertices[h][v], OCCLUSION_EPSILON, own).next().is_none();
     }
 
-    let keypoint_pixels: [[Option<Point2<f64>>; 21]; 2] =
-        std::array::from_fn(|h| std::array::from_fn(|j| project(camera, &to_cam(&keypoints.positions[h][j]))));
     let keypoint_visible: [[bool; 21]; 2] = std::array::from_fn(|h| {
         std::array::from_fn(|j| match keypoints.vertex[h][j] {
             Some(v) => vertex_visible[h][v as usize],
