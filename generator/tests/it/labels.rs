@@ -9,6 +9,7 @@ use handmesh::penetration::penetrations_into;
 use handmesh::{Solid, TriMesh};
 use nalgebra::Vector3;
 use synthgen::assets::{is_fingertip, HandAsset, HandSide};
+use synthgen::body::ArmMesh;
 use synthgen::labels::contact::PUSH_RATE;
 use synthgen::labels::visibility::JOINT_DEPTH_TOLERANCE;
 use synthgen::labels::{LabelConfig, LabelGenerator, LabelledFrame};
@@ -246,10 +247,16 @@ fn visibility_matches_brute_force_ray_casting() {
                 let p = p.map(f64::from);
                 std::array::from_fn(|r| t[r][0] * p[0] + t[r][1] * p[1] + t[r][2] * p[2] + t[r][3])
             };
-            let tris: Vec<(usize, usize, [[f64; 3]; 3])> = (0..2)
-                .flat_map(|h| f.assets[h].mesh.triangles.iter().enumerate().map(move |(i, tri)| (h, i, tri.map(|v| v as usize))))
-                .map(|(h, i, tri)| (h, i, tri.map(|v| to_cam(&frame.vertices[h][v]))))
-                .collect();
+            // Both hands, then the arms beyond their cuts (surfaces 2 and 3), which hide them too.
+            let arms = f.assets.each_ref().map(|asset| ArmMesh::new(asset).expect("the default hands end in a cut"));
+            let (vertices, arm_vertices, to_cam) = (&frame.vertices, &frame.arms, &to_cam);
+            let hands = (0..2).flat_map(|h| {
+                f.assets[h].mesh.triangles.iter().enumerate().map(move |(i, tri)| (h, i, tri.map(|v| to_cam(&vertices[h][v as usize]))))
+            });
+            let beyond = (0..2).flat_map(|h| {
+                arms[h].triangles().iter().enumerate().map(move |(i, tri)| (2 + h, i, tri.map(|v| to_cam(&arm_vertices[h][v as usize]))))
+            });
+            let tris: Vec<(usize, usize, [[f64; 3]; 3])> = hands.chain(beyond).collect();
             let mut disagree = 0;
             let mut tested = 0;
             for h in 0..2 {
