@@ -89,13 +89,11 @@ impl ArmMesh {
         let axis = (elbow - wrist).normalize();
         let point = |v: &u32| V3::from(asset.mesh.positions[*v as usize].map(f64::from));
         let along = |ring: &[u32]| ring.iter().map(|v| (point(v) - wrist).dot(&axis)).sum::<f64>() / ring.len() as f64;
-        let cut = handmesh::Topology::new(&asset.mesh)
-            .boundary_loops()
-            .into_iter()
-            .filter(|ring| ring.len() >= 3 && along(ring) > 0.0)
-            .max_by(|a, b| along(a).total_cmp(&along(b)))?;
-        let neighbours = handmesh::Topology::new(&asset.mesh).neighbours();
-        let inner = cut.iter().map(|&v| neighbours[v as usize].iter().copied().filter(|w| !cut.contains(w)).collect()).collect();
+        let topology = handmesh::Topology::new(&asset.mesh);
+        let cut =
+            topology.boundary_loops().into_iter().filter(|ring| ring.len() >= 3 && along(ring) > 0.0).max_by(|a, b| along(a).total_cmp(&along(b)))?;
+        let neighbours = topology.neighbours();
+        let inner: Vec<Vec<u32>> = cut.iter().map(|&v| neighbours[v as usize].iter().copied().filter(|w| !cut.contains(w)).collect()).collect();
         let columns = cut.len() as u32;
         let mut triangles = Vec::with_capacity(2 * RINGS * cut.len());
         // The hand's triangles walk the cut from column i to i + 1, so the tube's walk it back.
@@ -111,13 +109,10 @@ impl ArmMesh {
         let last = (RINGS as u32 - 1) * columns;
         triangles.extend((0..columns).map(|i| [last + (i + 1) % columns, last + i, pole]));
 
-        let mut arm = ArmMesh { cut, inner, elbow_bone, wrist_bone, triangles, rest: Vec::new(), from_cut: Vec::new() };
-        let rest = arm.tube(|v| point(&v), elbow, wrist, elbow + axis * UPPER_ARM);
+        let rest = tube_on(&cut, &inner, |v| point(&v), elbow, wrist, elbow + axis * UPPER_ARM);
         let start = rest.centres[0];
-        let columns = arm.cut.len();
-        arm.from_cut = (0..rest.points.len()).map(|v| (rest.centres[(v / columns).min(RINGS)] - start).dot(&axis) as f32).collect();
-        arm.rest = to_f32(&rest.points);
-        Some(arm)
+        let from_cut = (0..rest.points.len()).map(|v| (rest.centres[(v / cut.len()).min(RINGS)] - start).dot(&axis) as f32).collect();
+        Some(ArmMesh { cut, inner, elbow_bone, wrist_bone, triangles, rest: to_f32(&rest.points), from_cut })
     }
 
     /// The tube's triangles, counter-clockwise seen from outside like the hand's.
@@ -148,20 +143,21 @@ impl ArmMesh {
         let joint = |b: usize| (hand.bones[b] * Point3::origin()).coords;
         let vertex = |v: u32| V3::from(hand.vertices[v as usize].map(f64::from));
         // The cut goes through f64 and back unchanged: the first ring is the hand's vertices.
-        to_f32(&self.tube(vertex, joint(self.elbow_bone), joint(self.wrist_bone), *shoulder).points)
+        to_f32(&tube_on(&self.cut, &self.inner, vertex, joint(self.elbow_bone), joint(self.wrist_bone), *shoulder).points)
     }
+}
 
-    /// The tube on the hand whose vertex `v` is at `vertex(v)` (world or model space), with
-    /// its elbow, wrist and shoulder joints there.
-    fn tube(&self, vertex: impl Fn(u32) -> V3, elbow: V3, wrist: V3, shoulder: V3) -> Tube {
-        let cut: Vec<V3> = self.cut.iter().map(|&v| vertex(v)).collect();
-        let slopes = cut
-            .iter()
-            .zip(&self.inner)
-            .map(|(p, inner)| (p - inner.iter().map(|&w| vertex(w)).sum::<V3>() / inner.len().max(1) as f64).normalize())
-            .collect::<Vec<_>>();
-        tube(&cut, &slopes, elbow, wrist, shoulder)
-    }
+/// The tube on the cut `cut` of the hand whose vertex `v` is at `vertex(v)` (world or model
+/// space), continuing the hand's surface from each cut vertex's `inner` neighbours, with the
+/// elbow, wrist and shoulder joints there.
+fn tube_on(cut: &[u32], inner: &[Vec<u32>], vertex: impl Fn(u32) -> V3, elbow: V3, wrist: V3, shoulder: V3) -> Tube {
+    let rim: Vec<V3> = cut.iter().map(|&v| vertex(v)).collect();
+    let slopes = rim
+        .iter()
+        .zip(inner)
+        .map(|(p, inner)| (p - inner.iter().map(|&w| vertex(w)).sum::<V3>() / inner.len().max(1) as f64).normalize())
+        .collect::<Vec<_>>();
+    tube(&rim, &slopes, elbow, wrist, shoulder)
 }
 
 /// The shoulder joint of `side` (world, m) with its arm moved by `push` (the collision push

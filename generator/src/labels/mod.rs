@@ -32,7 +32,7 @@ use crate::assets::skinning::{PosedHand, Shape};
 use crate::assets::{HandAsset, HandSide, Keypoint};
 use crate::body::{self, ArmMesh};
 use crate::motion::keyframes::KeyPoseLibrary;
-use crate::motion::{HandState, MotionConfig, MotionContext, MotionError, SequencePlan};
+use crate::motion::{arm_push, HandState, MotionConfig, MotionContext, MotionError, SequencePlan};
 use crate::rig::{CameraModel, Rig};
 use crate::scene::{SceneConfig, SceneError};
 use collision::{BoneClusters, CollisionHand};
@@ -250,11 +250,10 @@ impl<'a> LabelGenerator<'a> {
             triangles: &self.hands[h].asset.mesh.triangles,
             one_ring: &self.hands[h].one_ring,
         });
-        // The push moves a whole arm, shoulder included (`hands_at`): the left by +push.
+        // The push moves a whole arm, shoulder included (`hands_at`).
         let arms: [Vec<[f32; 3]>; 2] = std::array::from_fn(|h| {
             let side = HandSide::BOTH[h];
-            let push = if side == HandSide::Left { push } else { -push };
-            self.hands[h].arm.as_ref().map_or_else(Vec::new, |arm| arm.posed(&posed[h], &body::shoulder(side, &push)))
+            self.hands[h].arm.as_ref().map_or_else(Vec::new, |arm| arm.posed(&posed[h], &body::shoulder(side, &arm_push(side, &push))))
         });
         let occluders: Vec<Surface> =
             (0..2).filter_map(|h| self.hands[h].arm.as_ref().map(|arm| Surface { vertices: &arms[h], triangles: arm.triangles() })).collect();

@@ -283,13 +283,12 @@ impl Grid {
         let tile = Grid::tile_edge(camera, &surfaces[..2], fisheye);
         let cols = (f64::from(k.width) / tile).ceil() as usize;
         let rows = (f64::from(k.height) / tile).ceil() as usize;
-        let probe = Grid { tile, cols, rows, start: Vec::new(), items: Vec::new(), everywhere: Vec::new(), triangles: Vec::new() };
-        let (Some(query_cols), Some(query_rows)) = (probe.tile_range(queried[0], queried[1], cols), probe.tile_range(queried[2], queried[3], rows))
+        let mut grid = Grid { tile, cols, rows, start: vec![0; cols * rows + 1], items: Vec::new(), everywhere: Vec::new(), triangles: Vec::new() };
+        let (Some(query_cols), Some(query_rows)) = (grid.tile_range(queried[0], queried[1], cols), grid.tile_range(queried[2], queried[3], rows))
         else {
-            return Grid { start: vec![0; cols * rows + 1], ..probe }; // Nothing is queried.
+            return grid; // Nothing is queried.
         };
         let within = |(a, b): (usize, usize), (lo, hi): (usize, usize)| (a.max(lo) <= b.min(hi)).then(|| (a.max(lo), b.min(hi)));
-        let mut grid = Grid { start: vec![0; cols * rows + 1], ..probe };
         // Binned triangles as (nearest depth, hand, triangle, tile rectangle); those tested by every ray.
         let mut binned: Vec<(f32, u8, u32, [u16; 4])> = Vec::new();
         let mut everywhere: Vec<Prepared> = Vec::new();

@@ -279,9 +279,17 @@ impl SequencePlan {
                 HandSide::Right => right,
                 HandSide::Left => right.mirrored(),
             };
-            let push = if side == HandSide::Left { *push } else { -push };
-            pose.root.append_translation_mut(&Translation3::from(push));
+            pose.root.append_translation_mut(&Translation3::from(arm_push(side, push)));
             HandState { pose, shape: self.shapes[h], blend }
         })
+    }
+}
+
+/// How far the collision push `push` of a frame moves the arm of `side`: the left by `push`,
+/// the right by `−push` ([`SequencePlan::hands_at`]).
+pub fn arm_push(side: HandSide, push: &Vector3<f64>) -> Vector3<f64> {
+    match side {
+        HandSide::Left => *push,
+        HandSide::Right => -push,
     }
 }

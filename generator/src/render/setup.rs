@@ -16,8 +16,13 @@ impl MeshSetup {
     /// frame's positions ([`crate::pipeline::PixelStage::request`]): both hands, then the arm
     /// beyond each hand's cut that has one ([`ArmMesh`]).
     pub fn scene_meshes(assets: &[HandAsset]) -> Vec<MeshSetup> {
-        let arms = assets.iter().filter_map(|asset| ArmMesh::new(asset).map(|arm| MeshSetup::from_arm(asset, &arm)));
-        assets.iter().map(MeshSetup::from_hand).chain(arms).collect()
+        let hands: Vec<MeshSetup> = assets.iter().map(MeshSetup::from_hand).collect();
+        let arms: Vec<MeshSetup> = assets
+            .iter()
+            .zip(&hands)
+            .filter_map(|(asset, hand)| ArmMesh::new(asset).map(|arm| MeshSetup::from_arm(asset, &hand.regions, &arm)))
+            .collect();
+        hands.into_iter().chain(arms).collect()
     }
 
     /// The mesh of a hand asset in its rest pose: `hand_left` with mask value 1 or
@@ -38,9 +43,10 @@ impl MeshSetup {
     }
 
     /// The arm beyond `asset`'s cut: `arm_left` with mask value 3 or `arm_right` with 4. Each
-    /// of its vertices takes the UV and skin values of the cut vertex its column starts at,
-    /// with the distance along the arm growing on past the cut (so a sleeve covers it all).
-    pub fn from_arm(asset: &HandAsset, arm: &ArmMesh) -> MeshSetup {
+    /// of its vertices takes the UV and the skin values (`hand`, the asset's regions) of the
+    /// cut vertex its column starts at, with the distance along the arm growing on past the
+    /// cut (so a sleeve covers it all).
+    pub fn from_arm(asset: &HandAsset, hand: &SurfaceRegions, arm: &ArmMesh) -> MeshSetup {
         let (name, pass_index) = match asset.side {
             HandSide::Left => ("arm_left", MASK_LEFT_ARM),
             HandSide::Right => ("arm_right", MASK_RIGHT_ARM),
@@ -52,7 +58,6 @@ impl MeshSetup {
             }
         }
         let columns: Vec<usize> = arm.column_vertices().map(|v| v as usize).collect();
-        let hand = regions::surface_regions(asset);
         let along = |values: &[f32]| columns.iter().map(|&c| values[c]).collect();
         MeshSetup {
             name: name.to_owned(),
