@@ -27,7 +27,7 @@ import traceback
 # ---------------------------------------------------------------------------------------------
 
 MAGIC = b"\x00SYNTHGEN-WORKER-1\n"
-PROTOCOL_VERSION = 7
+PROTOCOL_VERSION = 8
 
 # Keep the real stdout for protocol messages; send every other write to fd 1 into the log.
 PROTO_OUT = os.fdopen(os.dup(1), "wb", buffering=0)
@@ -212,11 +212,13 @@ def mix_color(links, nodes, name, fac, a=None, blend="MIX"):
 def build_skin_material(name):
     """Principled skin with subsurface scattering; tone varies with noise in rest-pose space
     and with the regions synthgen computed per vertex (regions.rs): palmar tone, redness,
-    flexion creases and dorsal wrinkles at the digits' joints, nails with their lunulae.
+    flexion creases and dorsal wrinkles at the digits' joints, the palm's major creases, nails
+    with their lunulae.
 
     The noise reads the mesh attribute "rest" (rest-pose positions), so blotches and pores
-    move with the skin instead of swimming through it as the hand deforms. Creases and the
-    lunula are lines drawn at values of "digit", which is linear along each bone.
+    move with the skin instead of swimming through it as the hand deforms. Flexion creases and
+    the lunula are lines drawn at values of "digit", which is linear along each bone; the palm
+    lines where each "palm_line<i>" (a distance in the palm's plane) is near 0.
     """
     mat = bpy.data.materials.new(name)
     mat.use_nodes = True
@@ -272,7 +274,15 @@ def build_skin_material(name):
     flush = mix_color(links, nodes, "flush", attribute(nodes, "flush").outputs["Fac"], tone.outputs["Result"])
     # A crease: within crease_width of an integer digit coordinate, where "crease" says one shows.
     near_joint = fade(links, nodes, math(links, nodes, "PINGPONG", digit, 0.5), "crease_width")
-    crease = math(links, nodes, "MULTIPLY", near_joint, attribute(nodes, "crease").outputs["Fac"])
+    flexion = math(links, nodes, "MULTIPLY", near_joint, attribute(nodes, "crease").outputs["Fac"])
+    # The palm's major creases: where a line's |distance| plus its gap (which tapers it and
+    # keeps it on palmar skin) is within palm_line_width metres of 0.
+    nearest = None
+    for i in range(3):
+        distance = math(links, nodes, "ABSOLUTE", attribute(nodes, "palm_line%d" % i).outputs["Fac"], 0.0)
+        line = math(links, nodes, "ADD", distance, attribute(nodes, "palm_line%d_gap" % i).outputs["Fac"])
+        nearest = line if nearest is None else math(links, nodes, "MINIMUM", nearest, line)
+    crease = math(links, nodes, "MAXIMUM", flexion, fade(links, nodes, nearest, "palm_line_width"))
     creased = mix_color(links, nodes, "crease_color", crease, flush.outputs["Result"], "MULTIPLY")
     uv = nodes.new("ShaderNodeUVMap")
     uv.uv_map = "UVMap"
@@ -329,6 +339,7 @@ def apply_skin(mat, s):
         (nodes["crease_color"].inputs["B"], list(s["crease_color"]) + [1.0]),
         (nodes["crease_width"].inputs["From Max"], s["crease_width"]),
         (nodes["crease_depth"].inputs[1], s["crease_depth"]),
+        (nodes["palm_line_width"].inputs["From Max"], s["palm_line_width"]),
         (nodes["wrinkle_frequency"].inputs[1], s["wrinkle_frequency"]),
         (nodes["wrinkle_depth"].inputs[1], s["wrinkle_depth"]),
         (nodes["pore_strength"].inputs["Strength"], s["pore_strength"]),

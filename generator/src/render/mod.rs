@@ -39,8 +39,8 @@ pub mod worker;
 pub use hdri::{HdriError, HdriLibrary};
 pub use pool::{PoolConfig, PoolEvent, PoolSummary, RenderError, RenderPool, DEFAULT_REPLY_TIMEOUT};
 pub use protocol::{
-    CameraFrame, CameraSetup, Device, FrameDone, FrameRequest, GroundParams, InvalidSetting, MeshSetup, OutputPaths, RenderSettings, SceneSetup,
-    SensorParams, SkinParams, SkyParams, SleeveParams, SurfaceRegions, WorldParams, ZFromRay,
+    CameraFrame, CameraSetup, Device, FrameDone, FrameRequest, GroundParams, InvalidSetting, MeshSetup, OutputPaths, PalmLine, RenderSettings,
+    SceneSetup, SensorParams, SkinParams, SkyParams, SleeveParams, SurfaceRegions, WorldParams, ZFromRay,
 };
 pub use provision::{Blender, BlenderInfo, ProvisionError, Provisioner};
 pub use worker::{Worker, WorkerError};

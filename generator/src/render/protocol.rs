@@ -26,7 +26,7 @@ use super::camera::BlenderCamera;
 /// Written by the worker before its first message.
 pub const MAGIC: &[u8] = b"\x00SYNTHGEN-WORKER-1\n";
 /// Bumped whenever a message changes shape; the worker reports its own in [`Hello`].
-pub const PROTOCOL_VERSION: u32 = 7;
+pub const PROTOCOL_VERSION: u32 = 8;
 /// Largest reply header accepted; replies are small JSON objects.
 const MAX_REPLY_BYTES: u32 = 16 << 20;
 
@@ -187,20 +187,57 @@ pub struct SurfaceRegions {
     pub flush: Vec<f32>,
     /// Dorsal skin over a digit's joint, 0–1: where its fine transverse wrinkles show.
     pub knuckle: Vec<f32>,
+    /// The palm's three major creases: thenar, proximal and distal.
+    pub palm_lines: [PalmLine; 3],
 }
+
+/// One major crease of the palm, drawn by the worker where `distance + gap` is within the
+/// skin's [`SkinParams::palm_line_width`] of 0.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PalmLine {
+    /// Signed distance (m), in the palm's plane, from the crease's curve. It is smooth, so
+    /// across a triangle the linear blend of its vertices' values keeps the line sharp and
+    /// curved where an interpolated weight would blur it.
+    pub distance: Vec<f32>,
+    /// How far (m) from being drawn the crease is: 0 where it runs at full width, growing
+    /// toward its ends (so it tapers) and off the palmar skin.
+    pub gap: Vec<f32>,
+}
+
+/// The mesh attribute names of [`SurfaceRegions::palm_lines`]: distance, then gap.
+const PALM_LINE_ATTRIBUTES: [[&str; 2]; 3] = [["palm_line0", "palm_line0_gap"], ["palm_line1", "palm_line1_gap"], ["palm_line2", "palm_line2_gap"]];
 
 impl SurfaceRegions {
     /// Each value with the name of the mesh attribute the worker stores it in.
-    pub fn attributes(&self) -> [(&'static str, &[f32]); 7] {
-        [
-            ("arm", &self.arm),
+    pub fn attributes(&self) -> Vec<(&'static str, &[f32])> {
+        let mut attributes = vec![
+            ("arm", &self.arm[..]),
             ("nail", &self.nail),
             ("palm", &self.palm),
             ("digit", &self.digit),
             ("crease", &self.crease),
             ("flush", &self.flush),
             ("knuckle", &self.knuckle),
-        ]
+        ];
+        for (line, [distance, gap]) in self.palm_lines.iter().zip(PALM_LINE_ATTRIBUTES) {
+            attributes.extend([(distance, &line.distance[..]), (gap, &line.gap[..])]);
+        }
+        attributes
+    }
+
+    /// The values of `vertices`, in that order.
+    pub fn select(&self, vertices: &[usize]) -> SurfaceRegions {
+        let at = |values: &[f32]| vertices.iter().map(|&v| values[v]).collect();
+        SurfaceRegions {
+            arm: at(&self.arm),
+            nail: at(&self.nail),
+            palm: at(&self.palm),
+            digit: at(&self.digit),
+            crease: at(&self.crease),
+            flush: at(&self.flush),
+            knuckle: at(&self.knuckle),
+            palm_lines: self.palm_lines.each_ref().map(|line| PalmLine { distance: at(&line.distance), gap: at(&line.gap) }),
+        }
     }
 }
 
@@ -283,6 +320,8 @@ pub struct SkinParams {
     pub crease_width: f32,
     /// Bump depth of a crease, in units of the pores' noise.
     pub crease_depth: f32,
+    /// Half-width (m) of the palm's major creases ([`SurfaceRegions::palm_lines`]).
+    pub palm_line_width: f32,
     /// Dorsal wrinkles per [`SurfaceRegions::digit`] unit over the knuckles.
     pub wrinkle_frequency: f32,
     /// Bump depth of the dorsal wrinkles, in units of the pores' noise.
@@ -337,6 +376,7 @@ impl Default for SkinParams {
             crease_color: [0.8, 0.7, 0.7],
             crease_width: 0.03,
             crease_depth: 0.5,
+            palm_line_width: 0.0006,
             wrinkle_frequency: 12.0,
             wrinkle_depth: 0.3,
             nail_color: [0.75, 0.55, 0.5],
@@ -596,7 +636,7 @@ pub(crate) fn write_setup(out: &mut impl Write, setup: &SceneSetup) -> io::Resul
             "pass_index": m.pass_index,
             "vertex_count": m.rest_positions.len(),
             "triangle_count": m.triangles.len(),
-            "attributes": m.regions.attributes().map(|(name, _)| name),
+            "attributes": m.regions.attributes().iter().map(|(name, _)| name).collect::<Vec<_>>(),
         })).collect::<Vec<_>>(),
         "cameras": setup.cameras.iter().map(|c| serde_json::json!({
             "name": c.name,

@@ -7,9 +7,11 @@
 //! ([`SurfaceRegions::digit`]), which varies linearly along each bone, so that interpolating it
 //! across a triangle stays exact.
 
-use nalgebra::Vector3;
+use std::f64::consts::TAU;
 
-use super::protocol::SurfaceRegions;
+use nalgebra::{Vector2, Vector3};
+
+use super::protocol::{PalmLine, SurfaceRegions};
 use crate::assets::{Bone, HandAsset};
 
 /// Share of the distal phalanx, from its head, where the nail begins.
@@ -134,7 +136,156 @@ pub fn surface_regions(asset: &HandAsset) -> SurfaceRegions {
         per_bone.iter().zip(&palm).map(|(p, &palm)| p.map_or(0.0, |p| (1.0 - palm) * p.knuckle * near_joint(p.coordinate))).collect();
     let flush =
         digit.iter().zip(&palm).zip(&knuckle).map(|((&d, &palm), &knuckle)| smoothstep(FINGERTIP, d).max(knuckle).max(PALM_FLUSH * palm)).collect();
-    SurfaceRegions { arm, nail, palm, digit, crease, flush, knuckle }
+    let palm_lines = palm_lines(asset, &palm);
+    SurfaceRegions { arm, nail, palm, digit, crease, flush, knuckle, palm_lines }
+}
+
+/// The palm's plane, from the rest pose's joints: the origin at the wrist joint, `along`
+/// toward the middle finger's MCP joint and `across` from the index's MCP toward the little
+/// finger's (radial to ulnar), so that distances in it are the same for both hands.
+struct PalmFrame {
+    origin: Vector3<f64>,
+    along: Vector3<f64>,
+    across: Vector3<f64>,
+    /// The MCP joints of the index, middle, ring and little fingers, in the plane.
+    mcp: [Vector2<f64>; 4],
+}
+
+impl PalmFrame {
+    fn new(asset: &HandAsset) -> Option<PalmFrame> {
+        let head = |role: &str| asset.joints.bone(role).map(|b| asset.skeleton.bones[b].head);
+        let origin = head("wrist")?;
+        let [index, middle, ring, little] = ["index_mcp", "middle_mcp", "ring_mcp", "little_mcp"].map(head);
+        let (index, middle, ring, little) = (index?, middle?, ring?, little?);
+        let along = (middle - origin).try_normalize(1e-9)?;
+        let across = ((little - index) - along * (little - index).dot(&along)).try_normalize(1e-9)?;
+        let mut frame = PalmFrame { origin, along, across, mcp: [Vector2::zeros(); 4] };
+        frame.mcp = [index, middle, ring, little].map(|p| frame.in_plane(p));
+        Some(frame)
+    }
+
+    fn in_plane(&self, p: Vector3<f64>) -> Vector2<f64> {
+        let d = p - self.origin;
+        Vector2::new(d.dot(&self.across), d.dot(&self.along))
+    }
+
+    /// The thenar, proximal and distal palmar creases. The transverse creases lie behind the
+    /// MCP joints by the distances Bugbee and Botte measured on radiographs of 53 hands (Clin.
+    /// Orthop. 296:122, 1993): the distal crease 6.8–10.3 mm behind the MCP joints it spans,
+    /// the proximal 9.1–22.1 mm (here the range's ends, at the index and at the ring finger,
+    /// so it runs obliquely). The distal crease starts at the ulnar border and ends between
+    /// the index and middle fingers; the proximal starts at the radial border together with
+    /// the thenar crease, which curves around the thumb's eminence to the wrist.
+    fn creases(&self) -> [PalmCrease; 3] {
+        let [index, middle, ring, little] = self.mcp;
+        let behind = |p: Vector2<f64>, d: f64| p - Vector2::new(0.0, d);
+        let radial_start = behind(index, PROXIMAL_BEHIND_MCP[0]) - Vector2::new(BORDER_BEYOND_MCP, 0.0);
+        let wrist = Vector2::new(0.0, THENAR_END_PAST_WRIST);
+        let chord = wrist - radial_start;
+        // The thenar crease bows toward the palm's middle (+across) by THENAR_BOW of its chord.
+        let bow = Vector2::new(chord.y, -chord.x) * THENAR_BOW;
+        let bow = if bow.x > 0.0 { bow } else { -bow };
+        [
+            PalmCrease { start: radial_start, through: (radial_start + wrist) / 2.0 + bow, end: wrist },
+            PalmCrease {
+                start: radial_start,
+                through: behind(middle, PROXIMAL_BEHIND_MCP.iter().sum::<f64>() / 2.0),
+                end: behind(ring, PROXIMAL_BEHIND_MCP[1]),
+            },
+            PalmCrease {
+                start: behind(little, DISTAL_BEHIND_MCP) + Vector2::new(BORDER_BEYOND_MCP, 0.0),
+                through: behind(ring, DISTAL_BEHIND_MCP),
+                end: (index + middle) / 2.0,
+            },
+        ]
+    }
+}
+
+/// The distal palmar crease's distance behind the MCP joints (m): the middle of Bugbee and
+/// Botte's 6.8–10.3 mm.
+const DISTAL_BEHIND_MCP: f64 = 0.0085;
+/// The proximal palmar crease's distance behind the index's and the ring finger's MCP joints
+/// (m): the ends of Bugbee and Botte's 9.1–22.1 mm.
+const PROXIMAL_BEHIND_MCP: [f64; 2] = [0.0091, 0.0221];
+/// How far beyond the outer fingers' MCP joints (m) the palm's border lies, where the distal
+/// and the proximal crease start (about half a metacarpal's spacing; by eye).
+const BORDER_BEYOND_MCP: f64 = 0.012;
+/// Where the thenar crease meets the wrist crease, past the wrist joint (m).
+const THENAR_END_PAST_WRIST: f64 = 0.005;
+/// How far the thenar crease bows from its chord, as a share of the chord (a quarter
+/// circle's is 0.21; by eye).
+const THENAR_BOW: f64 = 0.2;
+/// The gap (m) of a crease where it does not run: beyond any [`SkinParams::palm_line_width`].
+///
+/// [`SkinParams::palm_line_width`]: super::protocol::SkinParams::palm_line_width
+const PALM_LINE_GAP: f32 = 0.002;
+/// Where each crease fades in before its start and out before its end, as shares of its arc:
+/// the start lies at the palm's border, which the palm weight ends anyway.
+const CREASE_START: [f32; 2] = [-0.5, -0.3];
+const CREASE_END: [f32; 2] = [0.85, 1.0];
+
+/// A palmar crease: the arc from `start` through `through` to `end` of the circle through
+/// the three (a straight line where they are collinear), in [`PalmFrame`] coordinates.
+struct PalmCrease {
+    start: Vector2<f64>,
+    through: Vector2<f64>,
+    end: Vector2<f64>,
+}
+
+impl PalmCrease {
+    /// The signed distance of `q` from the crease's circle, and where along the arc it lies:
+    /// 0 at the start, 1 at the end, negative before the start.
+    fn place(&self, q: Vector2<f64>) -> (f64, f64) {
+        let Some((centre, radius)) = circle_through(self.start, self.through, self.end) else {
+            let chord = self.end - self.start;
+            let normal = Vector2::new(-chord.y, chord.x).normalize();
+            return ((q - self.start).dot(&normal), (q - self.start).dot(&chord) / chord.norm_squared());
+        };
+        let angle = |p: Vector2<f64>| (p - centre).y.atan2((p - centre).x);
+        let turn = |p: Vector2<f64>, sense: f64| (sense * (angle(p) - angle(self.start))).rem_euclid(TAU);
+        // The sense in which the arc runs from the start through `through` to the end.
+        let sense = if turn(self.through, 1.0) < turn(self.end, 1.0) { 1.0 } else { -1.0 };
+        let (end, at) = (turn(self.end, sense), turn(q, sense));
+        // Past the arc's end on the circle's far side, halfway round, is before its start.
+        let along = if at > end + (TAU - end) / 2.0 { (at - TAU) / end } else { at / end };
+        ((q - centre).norm() - radius, along)
+    }
+}
+
+/// The centre and radius of the circle through `a`, `b` and `c`; `None` where they are
+/// (nearly) collinear.
+fn circle_through(a: Vector2<f64>, b: Vector2<f64>, c: Vector2<f64>) -> Option<(Vector2<f64>, f64)> {
+    let (b, c) = (b - a, c - a);
+    let d = 2.0 * (b.x * c.y - b.y * c.x);
+    if d.abs() < 1e-12 {
+        return None;
+    }
+    let centre = Vector2::new(c.y * b.norm_squared() - b.y * c.norm_squared(), b.x * c.norm_squared() - c.x * b.norm_squared()) / d;
+    Some((a + centre, centre.norm()))
+}
+
+/// Per vertex, each palmar crease's [`PalmLine`]: its distance in the palm's plane, and a
+/// gap that closes where the crease runs on palmar skin. A hand without the joints of
+/// [`PalmFrame`] gets no creases.
+fn palm_lines(asset: &HandAsset, palm: &[f32]) -> [PalmLine; 3] {
+    let n = asset.mesh.positions.len();
+    let Some(frame) = PalmFrame::new(asset) else {
+        return std::array::from_fn(|_| PalmLine { distance: vec![1.0; n], gap: vec![PALM_LINE_GAP; n] });
+    };
+    frame.creases().map(|crease| {
+        let (distance, gap) = asset
+            .mesh
+            .positions
+            .iter()
+            .zip(palm)
+            .map(|(p, &palm)| {
+                let (distance, along) = crease.place(frame.in_plane(position(p)));
+                let reach = smoothstep(CREASE_START, along as f32) * (1.0 - smoothstep(CREASE_END, along as f32));
+                (distance as f32, PALM_LINE_GAP * (1.0 - reach * palm))
+            })
+            .unzip();
+        PalmLine { distance, gap }
+    })
 }
 
 /// Where a vertex lies along its digit, blended over its skin weights.
@@ -303,5 +454,54 @@ mod tests {
         assert!((0..n).all(|v| r.crease[v] <= r.palm[v] + 1e-6 && r.knuckle[v] <= 1.0 - r.palm[v] + 1e-6));
         assert!((0..n).filter(|&v| r.digit[v] > 2.9).all(|v| r.flush[v] > 0.95), "fingertips not flushed");
         assert!((0..n).any(|v| r.crease[v] > 0.9) && (0..n).any(|v| r.knuckle[v] > 0.9));
+    }
+
+    #[test]
+    fn the_palm_lines_run_where_the_measured_creases_lie() {
+        let right = HandAsset::default_hand(HandSide::Right).unwrap();
+        let r = surface_regions(&right);
+        let frame = PalmFrame::new(&right).unwrap();
+        let width = crate::render::SkinParams::default().palm_line_width;
+        // Where each crease is drawn: the points of triangle edges where its distance crosses
+        // 0 with the gap closed to under the line's width, in the palm's plane.
+        let drawn = |line: &PalmLine| -> Vec<Vector2<f64>> {
+            let mut points = Vec::new();
+            for t in &right.mesh.triangles {
+                for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])].map(|(a, b)| (a as usize, b as usize)) {
+                    let (da, db) = (line.distance[a], line.distance[b]);
+                    if da < 0.0 && db >= 0.0 {
+                        let s = da / (da - db);
+                        let gap = line.gap[a] + s * (line.gap[b] - line.gap[a]);
+                        let p = position(&right.mesh.positions[a]) * f64::from(1.0 - s) + position(&right.mesh.positions[b]) * f64::from(s);
+                        if gap < width && r.palm[a].min(r.palm[b]) > 0.5 {
+                            points.push(frame.in_plane(p));
+                        }
+                    }
+                }
+            }
+            points
+        };
+        let [thenar, proximal, distal] = r.palm_lines.each_ref().map(drawn);
+        let span = |points: &[Vector2<f64>]| points.iter().flat_map(|a| points.iter().map(move |b| (a - b).norm())).fold(0.0, f64::max);
+        for (name, points) in [("thenar", &thenar), ("proximal", &proximal), ("distal", &distal)] {
+            assert!(span(points) > 0.025, "the {name} crease is drawn over {:.1} mm of the palm", 1e3 * span(points));
+        }
+        let [index, middle, ring, little] = frame.mcp;
+        // The distal crease behind the ring and little fingers' MCP joints by about Bugbee
+        // and Botte's distances, the proximal crease behind it, both ahead of the wrist.
+        let crossing = |points: &[Vector2<f64>], across: f64| {
+            points.iter().min_by(|a, b| (a.x - across).abs().total_cmp(&(b.x - across).abs())).map(|p| p.y).unwrap()
+        };
+        for mcp in [ring, little] {
+            let behind = mcp.y - crossing(&distal, mcp.x);
+            assert!((0.004..0.014).contains(&behind), "the distal crease {:.1} mm behind the MCP joint at {mcp}", 1e3 * behind);
+        }
+        assert!(crossing(&proximal, ring.x) < crossing(&distal, ring.x) - 0.005, "the proximal crease is not behind the distal one");
+        assert!(proximal.iter().chain(&distal).all(|p| p.y > 0.0 && p.y < index.y.max(middle.y) + 0.005), "a transverse crease off the palm");
+        // The thenar crease: radial of the middle finger's axis, from the index's level to the wrist.
+        assert!(thenar.iter().all(|p| p.x < middle.x + 0.005), "the thenar crease crosses to the ulnar side");
+        let reach = thenar.iter().map(|p| p.y);
+        let (low, high) = (reach.clone().fold(f64::INFINITY, f64::min), reach.fold(f64::NEG_INFINITY, f64::max));
+        assert!(low < 0.02 && high > index.y - 0.03, "the thenar crease spans {:.1}–{:.1} mm from the wrist", 1e3 * low, 1e3 * high);
     }
 }

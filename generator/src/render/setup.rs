@@ -58,7 +58,6 @@ impl MeshSetup {
             }
         }
         let columns: Vec<usize> = arm.column_vertices().map(|v| v as usize).collect();
-        let along = |values: &[f32]| columns.iter().map(|&c| values[c]).collect();
         MeshSetup {
             name: name.to_owned(),
             pass_index,
@@ -67,12 +66,7 @@ impl MeshSetup {
             rest_positions: arm.rest_positions().to_vec(),
             regions: SurfaceRegions {
                 arm: columns.iter().zip(arm.distance_from_cut()).map(|(&c, d)| hand.arm[c] + d).collect(),
-                nail: along(&hand.nail),
-                palm: along(&hand.palm),
-                digit: along(&hand.digit),
-                crease: along(&hand.crease),
-                flush: along(&hand.flush),
-                knuckle: along(&hand.knuckle),
+                ..hand.select(&columns)
             },
         }
     }

@@ -12,7 +12,7 @@ use handmesh::TriMesh;
 use nalgebra::{Isometry3, Point2};
 use synthgen::render::camera::blender_camera;
 use synthgen::render::{
-    Blender, CameraFrame, CameraSetup, FrameRequest, GroundParams, MeshSetup, OutputPaths, PoolConfig, PoolEvent, Provisioner, RenderError,
+    Blender, CameraFrame, CameraSetup, FrameRequest, GroundParams, MeshSetup, OutputPaths, PalmLine, PoolConfig, PoolEvent, Provisioner, RenderError,
     RenderPool, RenderSettings, SceneSetup, SensorParams, SkinParams, SkyParams, SleeveParams, SurfaceRegions, Worker, WorkerError, WorldParams,
     DEFAULT_REPLY_TIMEOUT, MASK_LEFT, MASK_RIGHT,
 };
@@ -116,7 +116,8 @@ fn plain_regions(mesh: &TriMesh) -> SurfaceRegions {
         digit: vec![0.5; mesh.positions.len()],
         crease: zeros.clone(),
         flush: zeros.clone(),
-        knuckle: zeros,
+        knuckle: zeros.clone(),
+        palm_lines: std::array::from_fn(|_| PalmLine { distance: vec![1.0; mesh.positions.len()], gap: vec![1.0; mesh.positions.len()] }),
     }
 }
 
@@ -350,6 +351,8 @@ fn the_palm_is_paler_and_a_crease_darker_where_the_regions_say() {
     regions.palm = square.positions.iter().map(|p| f32::from(u8::from(p[0] > 0.0))).collect();
     regions.digit = square.positions.iter().map(|p| p[1] / 0.05).collect();
     regions.crease = vec![1.0; square.positions.len()];
+    // A palm line down x = 7 cm (column 43.5), none of the other two.
+    regions.palm_lines[0] = PalmLine { distance: square.positions.iter().map(|p| p[0] - 0.07).collect(), gap: vec![0.0; square.positions.len()] };
     let meshes = [square, icosphere([0.3, 0.0, 0.9], 0.05, 2)];
     let mut scene = setup(&meshes, &cameras, exact_settings());
     scene.meshes[0].regions = regions;
@@ -359,7 +362,7 @@ fn the_palm_is_paler_and_a_crease_darker_where_the_regions_say() {
     let skin = &mut request.skins[0];
     (skin.base_color, skin.palm_color, skin.blotch_strength) = ([0.03, 0.02, 0.015], [0.6, 0.45, 0.35], 0.0);
     // Half a digit unit wide (2.5 cm, four pixels); multiplied to a third at its centre line.
-    (skin.crease_width, skin.crease_color) = (0.25, [0.3, 0.3, 0.3]);
+    (skin.crease_width, skin.crease_color, skin.palm_line_width) = (0.25, [0.3, 0.3, 0.3], 0.01);
     request.world.strength = 0.3;
     worker.render(&request).unwrap();
     let rgb = image::open(&request.cameras[0].outputs.rgb).unwrap().to_rgb8();
@@ -380,10 +383,12 @@ fn the_palm_is_paler_and_a_crease_darker_where_the_regions_say() {
     // Away from the creases (digit coordinate ±0.3 to ±0.5 about 0: rows 19–21 and 26–28).
     let plain_rows = || [19..22, 26..29];
     let plain = |columns: std::ops::Range<u32>| plain_rows().map(|r| brightness(columns.clone(), r)).iter().sum::<f64>() / 2.0;
-    let (back, palm) = (plain(10..28), plain(36..54));
+    let (back, palm) = (plain(10..28), plain(34..40));
     assert!(palm > 2.0 * back, "brightness: back of the hand {back:.1}, palm {palm:.1}");
-    let crease = brightness(36..54, 23..25);
+    let crease = brightness(34..40, 23..25);
     assert!(crease < 0.8 * palm, "brightness on the palm: at the crease {crease:.1}, beside it {palm:.1}");
+    let line = plain(43..45);
+    assert!(line < 0.8 * palm, "brightness on the palm: on its line {line:.1}, beside it {palm:.1}");
 }
 
 #[test]
