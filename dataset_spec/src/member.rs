@@ -58,7 +58,8 @@ pub enum Member {
         /// The camera index `N`, as numbered in the rig.
         camera: u8,
     },
-    /// `camN.mask.png`: 8-bit instance mask of camera `N` (0 background, 1 left, 2 right).
+    /// `camN.mask.png`: 8-bit instance mask of camera `N` (0 background, 1 left and 2 right
+    /// hand, 3 left and 4 right arm).
     Mask {
         /// The camera index `N`, as numbered in the rig.
         camera: u8,

@@ -93,6 +93,7 @@ fn frame(i: u64, hands: &[HandAsset; 2], camera: &Camera, hdri: &Path, dir: &Pat
     Ok(FrameRequest {
         frame_id: i,
         positions: hands.iter().map(|h| h.mesh.positions.iter().map(|p| [p[0] + offset[0], p[1] + offset[1], p[2]]).collect()).collect(),
+        velocities: vec![],
         skins: vec![SkinParams::default(), SkinParams::default()],
         world: WorldParams::neutral(hdri.to_path_buf()),
         sensor: SensorParams::IDEAL,

@@ -134,6 +134,8 @@ def apply_render_settings(scene, r):
         setattr(scene.render, field, False)
     scene.render.use_compositing = True
     scene.view_settings.view_transform = r["view_transform"]
+    # Motion blur: velocities come in metres per frame, which Cycles reads as per second.
+    scene.render.fps, scene.render.fps_base = 1, 1.0
 
     prefs, devices = cycles_devices()
     if r["device"] == "CPU":
@@ -391,7 +393,7 @@ def load_image(current, path, colorspace):
     return image
 
 
-def build_mesh(scene, spec, index, buffers):
+def build_mesh(scene, spec, index, buffers, moving):
     n, t = spec["vertex_count"], spec["triangle_count"]
     tris = buffers["mesh%d.triangles" % index]
     rest = buffers["mesh%d.rest" % index]
@@ -411,6 +413,8 @@ def build_mesh(scene, spec, index, buffers):
     mesh.attributes.new("rest", "FLOAT_VECTOR", "POINT").data.foreach_set("vector", rest)
     for attribute in spec["attributes"]:  # regions.rs: arm, nail, palm, digit, ...
         mesh.attributes.new(attribute, "FLOAT", "POINT").data.foreach_set("value", buffers["mesh%d.%s" % (index, attribute)])
+    if moving:  # Cycles' motion from a "velocity" attribute: the vector pass, then the blur
+        mesh.attributes.new("velocity", "FLOAT_VECTOR", "POINT")
     mesh.materials.append(build_skin_material(spec["name"] + "_skin"))
     obj = bpy.data.objects.new(spec["name"], mesh)
     obj.matrix_world = BLENDER_FROM_WORLD  # the vertices are in synthgen's world frame
@@ -594,7 +598,19 @@ def build_compositor(scene, r):
     mask.format.file_format = "PNG"
     mask.format.color_mode = "BW"
     mask.format.color_depth = "8"
-    sensor = build_sensor(nodes, links, layers.outputs["Image"], r["monochrome"])
+    image = layers.outputs["Image"]
+    if r["motion_blur"] is not None:
+        # The image smeared along each pixel's motion (the vector pass, from the meshes'
+        # velocities) over the shutter; depth and mask keep the frame's instant.
+        view_layer.use_pass_vector = True
+        blur = nodes.new("CompositorNodeVecBlur")
+        blur.inputs["Samples"].default_value = 32
+        blur.inputs["Shutter"].default_value = r["motion_blur"]
+        links.new(image, blur.inputs["Image"])
+        links.new(layers.outputs["Depth"], blur.inputs["Z"])
+        links.new(layers.outputs["Vector"], blur.inputs["Speed"])
+        image = blur.outputs["Image"]
+    sensor = build_sensor(nodes, links, image, r["monochrome"])
     links.new(sensor["output"], files.inputs[0])
     links.new(depth_out.outputs["Value"], files.inputs[1])
     links.new(to_byte.outputs["Value"], files.inputs[2])
@@ -668,7 +684,8 @@ def setup(header, buffers):
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
     apply_render_settings(scene, header["render"])
-    meshes = [build_mesh(scene, spec, i, buffers) for i, spec in enumerate(header["meshes"])]
+    moving = header["render"]["motion_blur"] is not None
+    meshes = [build_mesh(scene, spec, i, buffers, moving) for i, spec in enumerate(header["meshes"])]
     clip = header["render"]["clip"]
     cameras = [build_camera(scene, spec, i, buffers, clip)
                for i, spec in enumerate(header["cameras"])]
@@ -687,6 +704,8 @@ def update_frame(state, header, buffers):
     scene = state["scene"]
     for i, obj in enumerate(state["meshes"]):
         obj.data.vertices.foreach_set("co", buffers["mesh%d.positions" % i])
+        if "mesh%d.velocity" % i in buffers:
+            obj.data.attributes["velocity"].data.foreach_set("vector", buffers["mesh%d.velocity" % i])
         obj.data.update()
         apply_skin(obj.data.materials[0], header["skins"][i])
     apply_sensor(state, header["sensor"])

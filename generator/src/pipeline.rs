@@ -17,6 +17,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use dataset_spec::{DepthMap, Lighting, Member, RgbFormat, Sample, SampleKey, ShardWriter};
 use indicatif::ProgressBar;
+use nalgebra::{Isometry3, Point3, Vector3};
 use rand::RngCore;
 use rayon::prelude::*;
 
@@ -94,13 +95,17 @@ pub struct PixelStage<'a> {
     pub staging: PathBuf,
     /// The dataset's master seed, which Cycles' noise seeds derive from.
     pub seed: u64,
+    /// Whether the source blurs the images by motion ([`crate::render::RenderSettings::motion_blur`]):
+    /// then each request carries its meshes' velocities.
+    pub motion_blur: bool,
 }
 
 impl PixelStage<'_> {
     /// The worker request of a frame: both hands' vertices, the sequence's skin and world,
     /// and every camera with its own Cycles seed, at the pose its labels were computed from
-    /// (the rig's camera at the labels' exact head pose, not a pose re-fitted to `T_cam_world`).
-    pub fn request(&self, frame_id: u64, frame: &LabelledFrame) -> Result<FrameRequest> {
+    /// (the rig's camera at the labels' exact head pose, not a pose re-fitted to `T_cam_world`),
+    /// with `velocities` ([`FrameRequest::velocities`]).
+    pub fn request(&self, frame_id: u64, frame: &LabelledFrame, velocities: Vec<Vec<[f32; 3]>>) -> Result<FrameRequest> {
         let scene = &frame.labels.scene;
         let environment = &scene.environment;
         let hdri = match environment.lighting() {
@@ -131,12 +136,12 @@ impl PixelStage<'_> {
                 })
             })
             .collect::<Result<_>>()?;
-        // The meshes of `MeshSetup::scene_meshes`: the hands, then the arms there are.
-        let positions: Vec<_> = frame.vertices.iter().chain(frame.arms.iter().filter(|arm| !arm.is_empty())).cloned().collect();
+        let positions: Vec<_> = scene_positions(frame).cloned().collect();
         Ok(FrameRequest {
             frame_id,
             skins: vec![skin; positions.len()],
             positions,
+            velocities,
             world: world_params(environment, &scene.white_balance, hdri, plate),
             sensor: sensor_params(&scene.sensor),
             cameras,
@@ -182,6 +187,77 @@ impl PixelStage<'_> {
         }
         Ok(sample)
     }
+}
+
+/// The vertices of every mesh of a frame's scene ([`crate::render::MeshSetup::scene_meshes`]):
+/// the hands, then the arms there are.
+fn scene_positions(frame: &LabelledFrame) -> impl Iterator<Item = &Vec<[f32; 3]>> {
+    frame.vertices.iter().chain(frame.arms.iter().filter(|arm| !arm.is_empty()))
+}
+
+/// A frame's scene meshes in its head's frame: what motion relative to the cameras is a
+/// difference of.
+struct HeadRelative {
+    sequence: u32,
+    positions: Vec<Vec<Vector3<f64>>>,
+}
+
+impl HeadRelative {
+    fn of(frame: &LabelledFrame) -> HeadRelative {
+        let head_from_world = frame.head.inverse();
+        let positions = scene_positions(frame)
+            .map(|mesh| mesh.iter().map(|p| head_from_world * Point3::new(p[0].into(), p[1].into(), p[2].into())).map(|p| p.coords).collect())
+            .collect();
+        HeadRelative { sequence: frame.labels.sequence, positions }
+    }
+}
+
+/// Per mesh and vertex, the velocity (m per frame) of `now`'s meshes relative to the head,
+/// in the world frame at `head` (now's pose), so that a camera fixed in the world where the
+/// frame's camera is sees the motion the head-mounted one does: the central difference of the
+/// frames before and after in the same sequence, one-sided at its ends, zero for a sequence
+/// of one frame.
+fn head_relative_velocities(
+    before: Option<&HeadRelative>,
+    now: &HeadRelative,
+    after: Option<&HeadRelative>,
+    head: &Isometry3<f64>,
+) -> Vec<Vec<[f32; 3]>> {
+    let span = f64::from(u8::from(before.is_some()) + u8::from(after.is_some())).max(1.0);
+    let (from, to) = (before.unwrap_or(now), after.unwrap_or(now));
+    from.positions
+        .iter()
+        .zip(&to.positions)
+        .map(|(a, b)| a.iter().zip(b).map(|(a, b)| (head.rotation * (b - a) / span).map(|x| x as f32).into()).collect())
+        .collect()
+}
+
+/// Each frame with its meshes' velocities ([`head_relative_velocities`]) where `blur` asks
+/// for them, else with none. Keeps one frame's meshes from before and looks one frame ahead.
+fn with_velocities<E>(
+    frames: impl Iterator<Item = Result<LabelledFrame, E>>,
+    blur: bool,
+) -> impl Iterator<Item = Result<(LabelledFrame, Vec<Vec<[f32; 3]>>), E>> {
+    let mut frames = frames.peekable();
+    let mut before: Option<HeadRelative> = None;
+    std::iter::from_fn(move || {
+        let frame = match frames.next()? {
+            Ok(frame) => frame,
+            Err(e) => return Some(Err(e)),
+        };
+        if !blur {
+            return Some(Ok((frame, Vec::new())));
+        }
+        let now = HeadRelative::of(&frame);
+        let after = match frames.peek() {
+            Some(Ok(next)) if next.labels.sequence == now.sequence => Some(HeadRelative::of(next)),
+            _ => None,
+        };
+        let previous = before.take().filter(|b| b.sequence == now.sequence);
+        let velocities = head_relative_velocities(previous.as_ref(), &now, after.as_ref(), &frame.head);
+        before = Some(now);
+        Some(Ok((frame, velocities)))
+    })
 }
 
 /// A seed of camera `camera` in a frame (`tag`: Cycles' sampling or the sensor noise):
@@ -264,7 +340,7 @@ pub fn write_shards(
         return Ok(None);
     };
     let mut sink = ShardSink { out, plan, members, open: None };
-    let frames = sequences.iter().flat_map(|&s| frames_of(s));
+    let frames = with_velocities(sequences.iter().flat_map(|&s| frames_of(s)), pixels.motion_blur);
 
     // Pool thread only: the frame source and the event handler share these.
     struct InFlight {
@@ -276,7 +352,7 @@ pub fn write_shards(
     let state = RefCell::new(InFlight { frames: HashMap::new(), done: BTreeMap::new(), next_to_write: 0, error: None });
     let mut requests = frames.enumerate().map_while(|(id, frame)| {
         let id = id as u64;
-        let made = frame.map_err(anyhow::Error::from).and_then(|frame| Ok((pixels.request(id, &frame)?, frame)));
+        let made = frame.map_err(anyhow::Error::from).and_then(|(frame, velocities)| Ok((pixels.request(id, &frame, velocities)?, frame)));
         let mut s = state.borrow_mut();
         if s.error.is_some() {
             return None;
@@ -340,7 +416,7 @@ mod tests {
 
     use super::*;
     use crate::assets::{HandAsset, HandSide};
-    use crate::labels::LabelConfig;
+    use crate::labels::{LabelConfig, LabelError};
     use crate::motion::keyframes::KeyPoseLibrary;
     use crate::poses::default_key_poses;
     use crate::render::{FrameDone, WorkerError};
@@ -470,8 +546,15 @@ mod tests {
         let members = Member::full_set(f.rig.cameras().len() as u8, RgbFormat::Png);
         let source = FakeSource::new(out.path(), &sequences, fault);
         let files = SceneFiles { hdris: BTreeMap::from([(HDRI.to_owned(), PathBuf::from("never-read.exr"))]), ..SceneFiles::default() };
-        let pixels =
-            PixelStage { source: &source, rig: &f.rig, files: &files, image_format: RgbFormat::Png, staging: staging.path().to_owned(), seed: 7 };
+        let pixels = PixelStage {
+            source: &source,
+            rig: &f.rig,
+            files: &files,
+            image_format: RgbFormat::Png,
+            staging: staging.path().to_owned(),
+            seed: 7,
+            motion_blur: false,
+        };
         let result = write_shards(out.path(), &plan, &sequences, &generator, &members, Some(&pixels), &ProgressBar::hidden());
         Run { result, source, plan, members, out }
     }
@@ -561,5 +644,44 @@ mod tests {
             assert_ne!(base, other);
         }
         assert!((0..64).all(|s| i32::try_from(seed(s, Tag::Render, 0, 0, 0)).is_ok()), "Cycles' seed is a non-negative int");
+    }
+
+    #[test]
+    fn velocities_are_the_meshes_motion_relative_to_the_head_within_their_sequence() {
+        let f = fixture();
+        let generator = LabelGenerator::new(7, &f.config, &f.rig, [&f.assets[0], &f.assets[1]], &f.library).unwrap();
+        let first = generator.sequence_frames(0).next().unwrap().unwrap();
+        let carried = |frame: &LabelledFrame, motion: &Isometry3<f64>, shift: Vector3<f64>| {
+            let mut moved = frame.clone();
+            let apply = |p: &mut [f32; 3]| *p = (motion * Point3::from(Vector3::from(*p).cast::<f64>()) + shift).coords.cast::<f32>().into();
+            moved.vertices.iter_mut().chain(moved.arms.iter_mut()).flatten().for_each(apply);
+            moved.head = motion * frame.head;
+            moved
+        };
+        // Frame b is frame a carried with its head by a rigid motion (no motion relative to
+        // the head); frame c moves b's meshes by d in the world, the head staying; frame x is
+        // a sequence of its own.
+        let motion = Isometry3::new(Vector3::new(0.05, -0.02, 0.01), Vector3::new(0.1, 0.3, -0.2));
+        let d = Vector3::new(0.004, -0.001, 0.002);
+        let b = carried(&first, &motion, Vector3::zeros());
+        let c = carried(&b, &Isometry3::identity(), d);
+        let mut x = first.clone();
+        x.labels.sequence = 1;
+        let frames = [first.clone(), b, c, x].map(Ok::<_, LabelError>);
+        let out: Vec<_> = with_velocities(frames.into_iter(), true).map(Result::unwrap).collect();
+        let meshes = scene_positions(&first).count();
+        assert_eq!(meshes, 4, "two hands and two arms");
+        let expect = |frame: usize, velocity: Vector3<f64>| {
+            let velocities = &out[frame].1;
+            assert_eq!(velocities.len(), meshes);
+            for v in velocities.iter().flatten() {
+                assert!((Vector3::from(*v).cast::<f64>() - velocity).norm() < 1e-6, "frame {frame}: velocity {v:?}, expected {velocity}");
+            }
+        };
+        expect(0, Vector3::zeros()); // one-sided to b: no motion relative to the head
+        expect(1, d / 2.0); // central: (c − a) / 2
+        expect(2, d); // one-sided from b
+        expect(3, Vector3::zeros()); // a sequence of one frame
+        assert!(with_velocities([Ok::<_, LabelError>(first)].into_iter(), false).all(|r| r.unwrap().1.is_empty()), "velocities without motion blur");
     }
 }

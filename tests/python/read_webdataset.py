@@ -122,7 +122,7 @@ def main():
 
     with open(os.path.join(root, "dataset.json")) as f:
         manifest = json.load(f)
-    check(manifest["spec_version"] == 6, f"spec_version {manifest['spec_version']}")
+    check(manifest["spec_version"] == 7, f"spec_version {manifest['spec_version']}")
     members = manifest["members"]
     counts = manifest["counts"]
     for name in ("verts", "faces"):

@@ -122,6 +122,11 @@ struct CyclesArgs {
     /// Greyscale images (the scene's luminance), like a headset's tracking cameras.
     #[arg(long)]
     monochrome: bool,
+    /// Blur each RGB image by the hands' and arms' motion relative to the head during an
+    /// exposure of SHUTTER frames (above 0, at most 1: 0.5 is 1/60 s at 30 frames/s);
+    /// depth, mask and labels stay the frame's instant.
+    #[arg(long, value_name = "SHUTTER")]
+    motion_blur: Option<f64>,
     /// Worker processes at once; default one per four threads.
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     workers: Option<usize>,
@@ -302,6 +307,7 @@ impl Job<'_> {
             image_format: cycles.image_format,
             staging: staging.path().to_path_buf(),
             seed: self.args.seed,
+            motion_blur: cycles.motion_blur.is_some(),
         };
         bar.suspend(|| {
             eprintln!("rendering with Blender {} ({} workers × {} threads)", info.version, pool.config().workers, pool.config().threads_per_worker())
@@ -410,6 +416,7 @@ impl CyclesArgs {
             image_format: self.image_format,
             jpeg_quality: self.jpeg_quality,
             monochrome: self.monochrome,
+            motion_blur: self.motion_blur,
             ..RenderSettings::default()
         };
         // Every checked field the flags set is named like its flag.

@@ -75,6 +75,13 @@ pub struct RenderSettings {
     /// Greyscale images, like the tracking cameras of headsets: the sensor noise is drawn once
     /// per pixel on the scene's luminance, and the worker writes one channel.
     pub monochrome: bool,
+    /// The shutter, in frames (above 0, at most 1), of the RGB image's motion blur: each
+    /// mesh's motion relative to the cameras ([`FrameRequest::velocities`]) over that share
+    /// of the frame interval, through Cycles' vector pass and the compositor's vector blur;
+    /// `None` for sharp images. Depth and mask stay the frame's instant, which the labels
+    /// describe.
+    #[serde(default)]
+    pub motion_blur: Option<f64>,
 }
 
 /// A render setting outside the range Cycles renders (or would silently clamp to).
@@ -123,6 +130,9 @@ impl RenderSettings {
         if !(1..=100).contains(&self.jpeg_quality) {
             return invalid("jpeg_quality", self.jpeg_quality.to_string(), "1 to 100");
         }
+        if let Some(s) = self.motion_blur.filter(|s| !(s.is_finite() && *s > 0.0 && *s <= 1.0)) {
+            return invalid("motion_blur", s.to_string(), "a shutter above 0 and at most 1 frame (or none)");
+        }
         Ok(())
     }
 }
@@ -143,6 +153,7 @@ impl Default for RenderSettings {
             image_format: RgbFormat::Png,
             jpeg_quality: 90,
             monochrome: false,
+            motion_blur: None,
         }
     }
 }
@@ -503,6 +514,10 @@ pub struct FrameRequest {
     pub frame_id: u64,
     /// Per mesh of the setup, in its order: one position per vertex, metres, world frame.
     pub positions: Vec<Vec<[f32; 3]>>,
+    /// With [`RenderSettings::motion_blur`], per mesh like `positions`: each vertex's
+    /// velocity relative to the cameras, metres per frame, in the world frame; empty
+    /// without motion blur.
+    pub velocities: Vec<Vec<[f32; 3]>>,
     /// Per mesh of the setup, in its order.
     pub skins: Vec<SkinParams>,
     /// Environment map, its rotation and strength, white balance and plate, for every
@@ -648,8 +663,9 @@ pub(crate) fn write_setup(out: &mut impl Write, setup: &SceneSetup) -> io::Resul
 
 /// Sends one frame.
 pub(crate) fn write_frame(out: &mut impl Write, frame: &FrameRequest) -> io::Result<()> {
-    let buffers: Vec<Buffer> =
-        frame.positions.iter().enumerate().map(|(i, p)| Buffer::f32s(format!("mesh{i}.positions"), p.iter().flatten())).collect();
+    let positions = frame.positions.iter().enumerate().map(|(i, p)| Buffer::f32s(format!("mesh{i}.positions"), p.iter().flatten()));
+    let velocities = frame.velocities.iter().enumerate().map(|(i, v)| Buffer::f32s(format!("mesh{i}.velocity"), v.iter().flatten()));
+    let buffers: Vec<Buffer> = positions.chain(velocities).collect();
     let cameras: Vec<_> = frame
         .cameras
         .iter()
@@ -737,6 +753,7 @@ mod tests {
         let frame = FrameRequest {
             frame_id: 7,
             positions: vec![vec![[1.0, 2.0, 3.0]], vec![[4.0, 5.0, 6.0], [7.0, 8.0, 9.0]]],
+            velocities: vec![],
             skins: vec![],
             world: WorldParams::neutral("/h.exr".into()),
             sensor: SensorParams::IDEAL,

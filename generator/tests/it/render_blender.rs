@@ -146,6 +146,7 @@ fn frame(frame_id: u64, meshes: &[TriMesh; 2], cameras: &[Camera], dir: &Path) -
     FrameRequest {
         frame_id,
         positions: meshes.iter().map(|m| m.positions.clone()).collect(),
+        velocities: vec![],
         skins: vec![SkinParams::default(), SkinParams::default()],
         world: WorldParams::neutral(test_blender().hdri.clone()),
         sensor: SensorParams::IDEAL,
@@ -693,4 +694,49 @@ fn a_procedural_sky_lights_the_hands_about_as_brightly_as_a_studio_map() {
     );
     assert!(out[1].0 != out[2].0, "two skies gave the same image");
     assert!(out[3].0 == out[0].0, "the map after a sky renders differently from before it");
+}
+
+#[test]
+fn motion_blur_smears_the_image_along_the_motion_and_keeps_depth_and_mask() {
+    // A bright square facing the camera, before a dark plate, moving sideways at 4 cm a frame:
+    // over a one-frame shutter its side edges smear across 60 × 0.04 / 0.35 ≈ 7 pixels, while
+    // its bottom edge, along the motion, stays sharp.
+    let tb = test_blender();
+    let dir = tempfile::tempdir().unwrap();
+    let plate = dir.path().join("plate.png");
+    image::RgbImage::from_pixel(8, 8, image::Rgb([10, 10, 10])).save(&plate).unwrap();
+    let cameras = [camera("centred", "pinhole", [60.0, 60.0, 31.5, 23.5], [64, 48], None, [0.0, 0.0, 0.0])];
+    let meshes = [facing_square(0.1, 0.35, 10), icosphere([0.3, 0.0, 0.9], 0.05, 2)];
+    let render = |motion_blur: Option<f64>| {
+        let settings = RenderSettings { samples: 16, motion_blur, ..exact_settings() };
+        let mut worker = Worker::spawn(&tb.blender, &tb.script, "test", &dir.path().join("worker.log"), DEFAULT_REPLY_TIMEOUT).unwrap();
+        worker.setup(&setup(&meshes, &cameras, settings)).unwrap();
+        let mut request = frame(u64::from(motion_blur.is_some()), &meshes, &cameras, dir.path());
+        request.skins[0].base_color = [0.8, 0.8, 0.8];
+        request.world.plate = Some(plate.clone());
+        if motion_blur.is_some() {
+            request.velocities = meshes.iter().zip([[0.04, 0.0, 0.0], [0.0; 3]]).map(|(m, v)| vec![v; m.positions.len()]).collect();
+        }
+        worker.render(&request).unwrap();
+        let out = &request.cameras[0].outputs;
+        (image::open(&out.rgb).unwrap().to_luma8(), std::fs::read(&out.mask).unwrap(), std::fs::read(&out.depth).unwrap())
+    };
+    let (sharp, blurred) = (render(None), render(Some(1.0)));
+    assert!(sharp.1 == blurred.1 && sharp.2 == blurred.2, "motion blur changed the mask or the depth");
+    // The pixels of a line across an edge that are off the square (mask 0) and yet more than a
+    // fifth of the way from the plate's level to the square's: the square's light smeared
+    // onto the plate. The left edge lies at column 14.4, the bottom edge at row 40.6.
+    let mask = read_mask(&dir.path().join("0_centred_mask.png"));
+    let smear = |image: &image::GrayImage, line: &[(u32, u32)]| {
+        let level = |(u, v): (u32, u32)| f64::from(image.get_pixel(u, v).0[0]);
+        let (low, high) = (level((0, 0)), (26..36).map(|u| level((u, 30))).sum::<f64>() / 10.0);
+        line.iter().filter(|&&(u, v)| mask[(v * 64 + u) as usize] == 0 && level((u, v)) > low + 0.2 * (high - low)).count()
+    };
+    let across_side: Vec<(u32, u32)> = (4..26).map(|u| (u, 30)).collect();
+    let across_bottom: Vec<(u32, u32)> = (30..48).map(|v| (24, v)).collect();
+    let side = |image: &image::GrayImage| smear(image, &across_side);
+    let bottom = |image: &image::GrayImage| smear(image, &across_bottom);
+    assert!(side(&sharp.0) == 0 && bottom(&sharp.0) == 0, "the sharp image spills {} and {} pixels", side(&sharp.0), bottom(&sharp.0));
+    assert!(side(&blurred.0) >= 2, "the moving edge smears across {} pixels", side(&blurred.0));
+    assert!(bottom(&blurred.0) == 0, "the edge along the motion smears across {} pixels", bottom(&blurred.0));
 }

@@ -173,6 +173,7 @@ fn render_settings_out_of_range_are_refused_before_anything_is_written() {
         ("--jpeg-quality=0", "--jpeg-quality"),
         ("--exposure-ev=5", "exposure_ev = 5: expected a half-range of stops from 0 to 4"),
         ("--sky-probability=1.5", "sky_probability = 1.5: expected a probability in [0, 1]"),
+        ("--motion-blur=1.5", "--motion-blur 1.5: expected a shutter above 0 and at most 1 frame"),
     ] {
         let output = Command::new(env!("CARGO_BIN_EXE_synthgen")).args(["render", "--frames", "2", flag, "--out"]).arg(&out).output().unwrap();
         let stderr = String::from_utf8_lossy(&output.stderr);
@@ -234,6 +235,33 @@ fn a_skin_texture_colours_the_hands_and_the_labels_name_it() {
         }
     }
     assert!(green > 1.3 * red, "the hands' pixels: red {red}, green {green}");
+}
+
+#[test]
+fn motion_blur_changes_the_images_and_nothing_else() {
+    // The same four frames (two sequences of two) with and without a one-frame shutter: the
+    // labels, depth and masks are the frame's instant either way, byte for byte.
+    let dir = tempfile::tempdir().unwrap();
+    let (sharp, blurred) = (dir.path().join("sharp"), dir.path().join("blurred"));
+    render(&sharp, STEREO);
+    render(&blurred, &[STEREO, &["--motion-blur", "1"]].concat());
+    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(blurred.join("dataset.json")).unwrap()).unwrap();
+    assert_eq!(manifest["config"]["render"]["motion_blur"], serde_json::json!(1.0));
+    let mut images_changed = 0;
+    for sequence in 0..2 {
+        let pairs = ShardReader::open(&shard(&sharp, sequence)).unwrap().zip(ShardReader::open(&shard(&blurred, sequence)).unwrap());
+        for (a, b) in pairs.map(|(a, b)| (a.unwrap(), b.unwrap())) {
+            for ((member, x), (other, y)) in a.members().zip(b.members()) {
+                assert_eq!(member, other);
+                match member {
+                    Member::Rgb { .. } => images_changed += usize::from(x != y),
+                    _ => assert!(x == y, "{}: {member:?} differs with motion blur", a.key()),
+                }
+            }
+        }
+    }
+    // Frames move relative to the head in every sequence of two frames.
+    assert!(images_changed >= 4, "motion blur changed {images_changed} of 8 images");
 }
 
 #[test]
