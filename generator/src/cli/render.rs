@@ -124,7 +124,8 @@ struct CyclesArgs {
     monochrome: bool,
     /// Blur each RGB image by the hands' and arms' motion relative to the head during an
     /// exposure of SHUTTER frames (above 0, at most 1: 0.5 is 1/60 s at 30 frames/s);
-    /// depth, mask and labels stay the frame's instant.
+    /// depth, mask and labels stay the frame's instant. The motion comes from each frame's
+    /// neighbours, so sequences need two frames or more.
     #[arg(long, value_name = "SHUTTER")]
     motion_blur: Option<f64>,
     /// Worker processes at once; default one per four threads.
@@ -159,6 +160,12 @@ pub fn run(args: RenderArgs) -> Result<()> {
     config.scene.sensor_noise = !args.no_sensor_noise;
     config.scene.sky_probability = args.sky_probability;
     let render = args.cycles.settings()?;
+    if render.motion_blur.is_some() && !args.labels_only && plan.frames_per_sequence() < 2 {
+        anyhow::bail!(
+            "--motion-blur takes each frame's motion from its neighbours in the sequence, and these sequences have one frame: \
+             render sequences of 2 or more frames (--sequence-length) or leave --motion-blur out"
+        );
+    }
 
     let hand_files = [args.hand_left.as_deref(), args.hand_right.as_deref()];
     let assets = hand_pair(hand_files, args.joint_map.read()?.as_ref())?;

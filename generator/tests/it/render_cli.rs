@@ -180,6 +180,15 @@ fn render_settings_out_of_range_are_refused_before_anything_is_written() {
         assert!(!output.status.success() && stderr.contains(expected), "{flag}: {stderr}");
         assert!(!out.exists(), "{flag} wrote {}", out.display());
     }
+    // Motion blur takes the motion from a frame's neighbours: sequences of one frame have none.
+    let output = Command::new(env!("CARGO_BIN_EXE_synthgen"))
+        .args(["render", "--frames", "2", "--sequence-length", "1", "--motion-blur", "0.5", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success() && stderr.contains("these sequences have one frame"), "{stderr}");
+    assert!(!out.exists(), "wrote {}", out.display());
 }
 
 /// A damaged environment map in `--hdri-dir` stops the run before its first frame (Blender
