@@ -105,7 +105,7 @@ impl PixelStage<'_> {
     /// and every camera with its own Cycles seed, at the pose its labels were computed from
     /// (the rig's camera at the labels' exact head pose, not a pose re-fitted to `T_cam_world`),
     /// with `velocities` ([`FrameRequest::velocities`]).
-    pub fn request(&self, frame_id: u64, frame: &LabelledFrame, velocities: Vec<Vec<[f32; 3]>>) -> Result<FrameRequest> {
+    pub fn request(&self, frame_id: u64, frame: &LabelledFrame, velocities: Velocities) -> Result<FrameRequest> {
         let scene = &frame.labels.scene;
         let environment = &scene.environment;
         let hdri = match environment.lighting() {
@@ -189,6 +189,9 @@ impl PixelStage<'_> {
     }
 }
 
+/// Per mesh of a frame's scene and vertex, its velocity ([`FrameRequest::velocities`]).
+type Velocities = Vec<Vec<[f32; 3]>>;
+
 /// The vertices of every mesh of a frame's scene ([`crate::render::MeshSetup::scene_meshes`]):
 /// the hands, then the arms there are.
 fn scene_positions(frame: &LabelledFrame) -> impl Iterator<Item = &Vec<[f32; 3]>> {
@@ -217,12 +220,7 @@ impl HeadRelative {
 /// frame's camera is sees the motion the head-mounted one does: the central difference of the
 /// frames before and after in the same sequence, one-sided at its ends, zero for a sequence
 /// of one frame.
-fn head_relative_velocities(
-    before: Option<&HeadRelative>,
-    now: &HeadRelative,
-    after: Option<&HeadRelative>,
-    head: &Isometry3<f64>,
-) -> Vec<Vec<[f32; 3]>> {
+fn head_relative_velocities(before: Option<&HeadRelative>, now: &HeadRelative, after: Option<&HeadRelative>, head: &Isometry3<f64>) -> Velocities {
     let span = f64::from(u8::from(before.is_some()) + u8::from(after.is_some())).max(1.0);
     let (from, to) = (before.unwrap_or(now), after.unwrap_or(now));
     from.positions
@@ -237,9 +235,10 @@ fn head_relative_velocities(
 fn with_velocities<E>(
     frames: impl Iterator<Item = Result<LabelledFrame, E>>,
     blur: bool,
-) -> impl Iterator<Item = Result<(LabelledFrame, Vec<Vec<[f32; 3]>>), E>> {
+) -> impl Iterator<Item = Result<(LabelledFrame, Velocities), E>> {
     let mut frames = frames.peekable();
-    let mut before: Option<HeadRelative> = None;
+    // The last frame's meshes, and this frame's, made when the last one looked ahead.
+    let (mut before, mut ahead): (Option<HeadRelative>, Option<HeadRelative>) = (None, None);
     std::iter::from_fn(move || {
         let frame = match frames.next()? {
             Ok(frame) => frame,
@@ -248,14 +247,14 @@ fn with_velocities<E>(
         if !blur {
             return Some(Ok((frame, Vec::new())));
         }
-        let now = HeadRelative::of(&frame);
+        let now = ahead.take().unwrap_or_else(|| HeadRelative::of(&frame));
         let after = match frames.peek() {
             Some(Ok(next)) if next.labels.sequence == now.sequence => Some(HeadRelative::of(next)),
             _ => None,
         };
         let previous = before.take().filter(|b| b.sequence == now.sequence);
         let velocities = head_relative_velocities(previous.as_ref(), &now, after.as_ref(), &frame.head);
-        before = Some(now);
+        (before, ahead) = (Some(now), after);
         Some(Ok((frame, velocities)))
     })
 }
