@@ -20,7 +20,7 @@ use serde_json::{json, Value};
 use crate::codec::{HANDS, JOINTS_PER_HAND};
 use crate::error::{Error, ErrorKind};
 use crate::index::{listing_path, ShardIndex, SPLITS_DIR};
-use crate::labels::{CameraLabels, Environment, FrameLabels, Ground, HandLabels, JointAngles, SceneParams, Skin, Sky, Sleeve};
+use crate::labels::{CameraLabels, Environment, FrameLabels, Ground, HandLabels, JointAngles, SceneParams, Shirt, Skin, Sky, Sleeve};
 use crate::manifest::DatasetManifest;
 use crate::{fsutil, Member};
 
@@ -140,6 +140,7 @@ fn exemplar() -> FrameLabels {
     let scene = SceneParams {
         environment: Environment { hdri: Some("map".to_owned()), sky: Some(sky), ..Environment::default() },
         sleeve: Some(Sleeve { cuff_from_wrist_m: 0.05, colour: [0.5; 3], roughness: 0.7 }),
+        shirt: Some(Shirt { colour: [0.5; 3], roughness: 0.7 }),
         plate: Some("plate".to_owned()),
         skin: Skin { texture: Some("skin".to_owned()), ..Skin::default() },
         ..SceneParams::default()

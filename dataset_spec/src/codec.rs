@@ -228,22 +228,25 @@ pub fn decode_rgb(bytes: &[u8], format: RgbFormat) -> Result<RgbImage, Error> {
     }
 }
 
+/// The largest value of an instance mask: 5, the torso (SPEC.md).
+pub const MASK_MAX: u8 = 5;
+
 fn check_mask_values(mask: &GrayImage) -> Result<(), Error> {
-    match mask.enumerate_pixels().find(|(_, _, p)| p.0[0] > 4) {
+    match mask.enumerate_pixels().find(|(_, _, p)| p.0[0] > MASK_MAX) {
         Some((x, y, p)) => Err(ErrorKind::MaskValue { x, y, value: p.0[0] }.into()),
         None => Ok(()),
     }
 }
 
 /// Encodes an instance mask (0 background, 1 left hand, 2 right hand, 3 left arm, 4 right
-/// arm) as 8-bit grey PNG.
+/// arm, 5 torso) as 8-bit grey PNG.
 pub fn encode_mask(mask: &GrayImage) -> Result<Vec<u8>, Error> {
     check_mask_values(mask)?;
     let (width, height) = mask.dimensions();
     encode_png(mask.as_raw(), width, height, image::ExtendedColorType::L8)
 }
 
-/// Decodes an instance mask; it must be 8-bit grey PNG with values 0 to 4.
+/// Decodes an instance mask; it must be 8-bit grey PNG with values 0 to [`MASK_MAX`].
 pub fn decode_mask(bytes: &[u8]) -> Result<GrayImage, Error> {
     match decode_image(bytes, image::ImageFormat::Png)? {
         image::DynamicImage::ImageLuma8(mask) => {
@@ -402,11 +405,11 @@ mod tests {
         assert_eq!(decode_rgb(&grey_png, RgbFormat::Png).unwrap(), image::DynamicImage::ImageLuma8(grey.clone()).to_rgb8());
         assert_eq!(decode_rgb(&encode_grey(&grey, RgbFormat::Jpeg).unwrap(), RgbFormat::Jpeg).unwrap().dimensions(), (17, 9));
 
-        let mask = GrayImage::from_fn(5, 4, |x, _| image::Luma([x as u8]));
+        let mask = GrayImage::from_fn(6, 4, |x, _| image::Luma([x as u8]));
         assert_eq!(decode_mask(&encode_mask(&mask).unwrap()).unwrap(), mask);
         assert!(matches!(decode_mask(&png).unwrap_err().kind, ErrorKind::ImageType { .. }));
-        let bad = GrayImage::from_pixel(2, 2, image::Luma([5]));
-        assert!(matches!(encode_mask(&bad).unwrap_err().kind, ErrorKind::MaskValue { value: 5, .. }));
+        let bad = GrayImage::from_pixel(2, 2, image::Luma([MASK_MAX + 1]));
+        assert!(matches!(encode_mask(&bad).unwrap_err().kind, ErrorKind::MaskValue { value: 6, .. }));
         let bad_png = encode_png(bad.as_raw(), 2, 2, image::ExtendedColorType::L8).unwrap();
         assert!(matches!(decode_mask(&bad_png).unwrap_err().kind, ErrorKind::MaskValue { .. }));
     }

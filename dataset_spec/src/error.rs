@@ -189,8 +189,8 @@ pub enum ErrorKind {
         found_height: u32,
     },
     /// A mask pixel other than 0 (background), 1 (left hand), 2 (right hand), 3 (left arm),
-    /// 4 (right arm).
-    #[error("mask pixel ({x}, {y}) is {value}, expected 0 (background), 1 (left hand), 2 (right hand), 3 (left arm) or 4 (right arm)")]
+    /// 4 (right arm), 5 (torso).
+    #[error("mask pixel ({x}, {y}) is {value}, expected 0 (background), 1 (left hand), 2 (right hand), 3 (left arm), 4 (right arm) or 5 (torso)")]
     MaskValue {
         /// Column of the first such pixel, in pixels from the left.
         x: u32,

@@ -43,8 +43,8 @@ pub use index::{
 };
 pub use key::{parse_shard_file_name, shard_file_name, SampleKey, SHARDS_DIR};
 pub use labels::{
-    CameraLabels, Environment, FrameLabels, Ground, HandLabels, JointAngles, KeyPoseBlend, Lighting, Matrix4Rows, SceneParams, Sensor, Skin, Sky,
-    Sleeve, WhiteBalance,
+    CameraLabels, Environment, FrameLabels, Ground, HandLabels, JointAngles, KeyPoseBlend, Lighting, Matrix4Rows, SceneParams, Sensor, Shirt, Skin,
+    Sky, Sleeve, WhiteBalance,
 };
 pub use manifest::{
     Counts, DatasetManifest, GeneratorInfo, RendererInfo, TemplateFiles, Templates, MANIFEST_FILE, OLDEST_READABLE_SPEC_VERSION, SPEC_VERSION,

@@ -16,7 +16,7 @@ use crate::error::{Error, ErrorKind};
 use crate::{fsutil, Member, SampleKey};
 
 /// The version of the format this crate writes (see `SPEC.md`).
-pub const SPEC_VERSION: u32 = 7;
+pub const SPEC_VERSION: u32 = 8;
 /// The oldest version this crate reads: version 4 only lets the vertex count differ from
 /// 4023, so a version-3 dataset reads as a version-4 one with 4023 vertices per hand.
 pub const OLDEST_READABLE_SPEC_VERSION: u32 = 3;

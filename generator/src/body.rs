@@ -1,16 +1,18 @@
-//! The body beyond the labelled hands: each arm from the forearm's cut to the shoulder.
+//! The body beyond the labelled hands: each arm from the forearm's cut to the shoulder, and
+//! the torso between the shoulders ([`Torso`]).
 //!
 //! A hand mesh ends below the elbow in an open cut, which in the images would end the arm in
 //! mid-air. For each hand the renderer also draws an [`ArmMesh`]: a tube that starts at
 //! exactly the cut's posed vertices (so there is neither gap nor step), runs on along the
 //! forearm's axis to the elbow, bends there on a circular arc and follows the upper arm to
-//! the shoulder of [`crate::motion::arm`], where a dome closes it. Hand and tube together are
-//! a closed surface. The tube is not labelled (it is not in `verts.npy`): it has mask values
-//! of its own, and it hides hand vertices and joints in the visibility labels where it lies
-//! in front of them.
+//! just short of the shoulder of [`crate::motion::arm`], where a dome closes it inside the
+//! torso's stub of that arm. Hand and tube together are a closed surface. Neither the tube nor
+//! the torso is labelled (they are not in `verts.npy`): they have mask values of their own,
+//! and they hide hand vertices and joints in the visibility labels where they lie in front of
+//! them.
 //!
-//! Like the hands, it is a pure function of the frame: of the posed hand (its cut, its wrist
-//! and elbow joints) and the shoulder.
+//! Like the hands, they are pure functions of the frame: of the posed hands (the cut, the
+//! wrist and elbow joints) and the shoulders.
 //!
 //! The tube's cross-section starts as the cut's own outline and turns round along the
 //! forearm; its girth grows toward the shoulder in multiples of the cut's
@@ -22,7 +24,7 @@
 use nalgebra::{Point3, Unit, UnitQuaternion, Vector3};
 
 use crate::assets::skinning::PosedHand;
-use crate::assets::{HandAsset, HandSide};
+use crate::assets::{torso, HandAsset, HandSide};
 use crate::motion::arm::{SHOULDER, UPPER_ARM};
 
 type V3 = Vector3<f64>;
@@ -50,6 +52,11 @@ const BEND_REACH: f64 = 0.07;
 /// How near to the centre of the elbow's arc (as a share of its radius) the inner side of a
 /// ring in the bend may come.
 pub const INNER_LIMIT: f64 = 0.85;
+
+/// How far (m) short of the shoulder joint the tube ends: inside the torso's stub of the arm,
+/// so that its dome never shows through the top of the shoulder (the joint lies about as
+/// deep under the deltoid's skin as the dome is high).
+pub const SHOULDER_INSET: f64 = 0.02;
 
 /// How far from the forearm's axis, in multiples of the cut's mean radius, the upper arm is
 /// kept where it lies alongside the labelled forearm (the forearm is at most as wide as at
@@ -137,6 +144,11 @@ impl ArmMesh {
         &self.from_cut
     }
 
+    /// The elbow joint (world, m) of `hand` posed in a frame.
+    pub fn elbow(&self, hand: &PosedHand) -> V3 {
+        (hand.bones[self.elbow_bone] * Point3::origin()).coords
+    }
+
     /// The tube's vertices (world, m) for `hand` posed in a frame, with the shoulder at
     /// `shoulder`: its first ring is exactly the hand's cut.
     pub fn posed(&self, hand: &PosedHand, shoulder: &V3) -> Vec<[f32; 3]> {
@@ -169,6 +181,76 @@ pub fn shoulder(side: HandSide, push: &V3) -> V3 {
         HandSide::Left => V3::new(-right.x, right.y, right.z),
     };
     at + push
+}
+
+/// The torso between the shoulders ([`crate::assets::torso`]), in the world: its trunk stays
+/// where the arm model puts the shoulders, while the head turns and moves above it; the stub
+/// of each upper arm turns about its shoulder joint onto the frame's arm (blended by the
+/// skin weights, as a rig's linear blend skinning does) and follows the shoulder's collision
+/// push, so that it runs on into the arm tube. Like the arms, it is drawn and hides the
+/// hands, but it is not labelled.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Torso {
+    /// The asset, placed: its shoulder joints on [`shoulder`]'s.
+    rest: Vec<V3>,
+    triangles: Vec<[u32; 3]>,
+    arm_weights: Vec<[f32; 2]>,
+    /// Per side (left first), the rest shoulder joint and the rest pose's unit direction to the elbow.
+    joints: [V3; 2],
+    arm_axes: [V3; 2],
+}
+
+impl Torso {
+    /// The embedded torso where both hands continue into arms (`arms`, left first), else
+    /// `None`: a torso without its arms would end in open stubs.
+    pub fn between(arms: [bool; 2]) -> Option<Torso> {
+        if !arms.iter().all(|&arm| arm) {
+            return None;
+        }
+        let asset = torso::TorsoAsset::default_torso().expect("the embedded torso is valid (its unit test reads it)");
+        let at = V3::new(0.0, SHOULDER[1], SHOULDER[2]);
+        let point = |p: &[f32; 3]| V3::from(p.map(f64::from));
+        Some(Torso {
+            rest: asset.positions.iter().map(|p| point(p) + at).collect(),
+            triangles: asset.triangles,
+            arm_weights: asset.arm_weights,
+            joints: asset.shoulders.map(|p| point(&p) + at),
+            arm_axes: asset.arm_axes.map(|a| point(&a).normalize()),
+        })
+    }
+
+    /// Its triangles, counter-clockwise seen from outside.
+    pub fn triangles(&self) -> &[[u32; 3]] {
+        &self.triangles
+    }
+
+    /// Its vertices (world, m) with the arms as the asset has them.
+    pub fn rest_positions(&self) -> Vec<[f32; 3]> {
+        to_f32(&self.rest)
+    }
+
+    /// Its vertices (world, m) with each arm's shoulder joint at `arms[side].0` and its elbow
+    /// at `arms[side].1` (left first).
+    pub fn posed(&self, arms: [(V3, V3); 2]) -> Vec<[f32; 3]> {
+        // Per side: the turn of the rest upper arm onto the frame's, and where the joint goes.
+        let moves: [(UnitQuaternion<f64>, V3); 2] = std::array::from_fn(|s| {
+            let (shoulder, elbow) = arms[s];
+            let turn = UnitQuaternion::rotation_between(&self.arm_axes[s], &(elbow - shoulder)).unwrap_or_else(UnitQuaternion::identity);
+            (turn, shoulder)
+        });
+        let points: Vec<V3> = self
+            .rest
+            .iter()
+            .zip(&self.arm_weights)
+            .map(|(p, w)| {
+                (0..2).fold(*p, |q, s| {
+                    let (turn, shoulder) = &moves[s];
+                    q + (shoulder + turn * (p - self.joints[s]) - p) * f64::from(w[s])
+                })
+            })
+            .collect();
+        to_f32(&points)
+    }
 }
 
 /// `point` of the bend or the upper arm moved out of the labelled forearm: at a tightly bent
@@ -206,6 +288,7 @@ struct Tube {
 /// The tube from the ring `cut` on a forearm whose joints are `elbow` and `wrist`, to
 /// `shoulder`; `slopes` are the directions the hand's surface runs into each cut vertex in.
 fn tube(cut: &[V3], slopes: &[V3], elbow: V3, wrist: V3, shoulder: V3) -> Tube {
+    let shoulder = shoulder - (shoulder - elbow).normalize() * SHOULDER_INSET;
     let f = (elbow - wrist).normalize();
     let c0 = cut.iter().sum::<V3>() / cut.len() as f64;
     // The cut's outline: each vertex's offset along the axis and across it.
@@ -373,6 +456,35 @@ mod tests {
             outward += usize::from(normal.dot(&(p(tri[0]) - centre(k))) > 0.0);
         }
         assert!(outward as f64 > 0.97 * quads.len() as f64, "{outward} of {} triangles face out", quads.len());
+    }
+
+    #[test]
+    fn each_arm_stub_of_the_torso_turns_onto_its_arm_about_its_shoulder() {
+        let torso = Torso::between([true, true]).unwrap();
+        assert!(Torso::between([true, false]).is_none(), "a torso needs both arms");
+        let point = |p: &[f32; 3]| V3::from(p.map(f64::from));
+        // Both arms straight forward and level, the left shoulder pushed 1 cm out.
+        let shoulders = [torso.joints[0] - V3::x() * 0.01, torso.joints[1]];
+        let arms = std::array::from_fn(|s| (shoulders[s], shoulders[s] + V3::z() * UPPER_ARM));
+        let (rest, posed) = (torso.rest_positions(), torso.posed(arms));
+        let (mut caps, mut stubs, mut trunk) = (0, 0, 0);
+        for (v, w) in torso.arm_weights.iter().enumerate() {
+            let (before, after) = (point(&rest[v]), point(&posed[v]));
+            if w == &[0.0, 0.0] {
+                trunk += 1;
+                assert_eq!(before, after, "vertex {v} of the trunk moved");
+            }
+            for s in (0..2).filter(|&s| w[s] > 0.95) {
+                // Moved (nearly: 5 % left with the trunk) wholly with the arm: the same offset from the joint, along the
+                // arm as far as it lay along the rest arm; exactly so at the stub's cap.
+                let (from, to) = (before - torso.joints[s], after - shoulders[s]);
+                let (tolerance, count) = if w[s] == 1.0 { (1e-5, &mut caps) } else { (0.01, &mut stubs) };
+                *count += 1;
+                assert!((from.norm() - to.norm()).abs() < tolerance, "vertex {v}: {} m from the joint, now {}", from.norm(), to.norm());
+                assert!((from.dot(&torso.arm_axes[s]) - to.z).abs() < tolerance, "vertex {v} is not as far along the arm");
+            }
+        }
+        assert!(caps == 2 && stubs > 30 && trunk > 400, "{caps} caps, {stubs} vertices of the stubs, {trunk} of the trunk");
     }
 
     #[test]

@@ -25,7 +25,7 @@ use crate::dataset::DatasetPlan;
 use crate::labels::{LabelGenerator, LabelledFrame};
 use crate::random::{stream, Tag};
 use crate::render::camera::blender_camera;
-use crate::render::look::{sensor_params, skin_params, world_params};
+use crate::render::look::{sensor_params, shirt_params, skin_params, world_params};
 use crate::render::{CameraFrame, FrameRequest, OutputPaths, PoolEvent, PoolSummary, RenderError, RenderPool};
 use crate::rig::Rig;
 
@@ -137,9 +137,16 @@ impl PixelStage<'_> {
             })
             .collect::<Result<_>>()?;
         let positions: Vec<_> = scene_positions(frame).cloned().collect();
+        // The torso, the last mesh where there is one, wears the shirt; hands and arms the skin.
+        let mut skins = vec![skin; positions.len()];
+        if frame.torso.is_some() {
+            let shirt = scene.shirt.as_ref().context("the scene has a torso but no shirt for it (a dataset before spec version 8)")?;
+            let last = skins.last_mut().expect("the torso is a mesh");
+            *last = shirt_params(last, shirt);
+        }
         Ok(FrameRequest {
             frame_id,
-            skins: vec![skin; positions.len()],
+            skins,
             positions,
             velocities,
             world: world_params(environment, &scene.white_balance, hdri, plate),
@@ -193,9 +200,9 @@ impl PixelStage<'_> {
 type Velocities = Vec<Vec<[f32; 3]>>;
 
 /// The vertices of every mesh of a frame's scene ([`crate::render::MeshSetup::scene_meshes`]):
-/// the hands, then the arms there are.
+/// the hands, then the arms there are, then the torso if there is one.
 fn scene_positions(frame: &LabelledFrame) -> impl Iterator<Item = &Vec<[f32; 3]>> {
-    frame.vertices.iter().chain(frame.arms.iter().filter(|arm| !arm.is_empty()))
+    frame.vertices.iter().chain(frame.arms.iter().filter(|arm| !arm.is_empty())).chain(frame.torso.as_ref())
 }
 
 /// A frame's scene meshes in its head's frame: what motion relative to the cameras is a
@@ -653,7 +660,7 @@ mod tests {
         let carried = |frame: &LabelledFrame, motion: &Isometry3<f64>, shift: Vector3<f64>| {
             let mut moved = frame.clone();
             let apply = |p: &mut [f32; 3]| *p = (motion * Point3::from(Vector3::from(*p).cast::<f64>()) + shift).coords.cast::<f32>().into();
-            moved.vertices.iter_mut().chain(moved.arms.iter_mut()).flatten().for_each(apply);
+            moved.vertices.iter_mut().chain(moved.arms.iter_mut()).chain(moved.torso.iter_mut()).flatten().for_each(apply);
             moved.head = motion * frame.head;
             moved
         };
@@ -669,7 +676,7 @@ mod tests {
         let frames = [first.clone(), b, c, x].map(Ok::<_, LabelError>);
         let out: Vec<_> = with_velocities(frames.into_iter(), true).map(Result::unwrap).collect();
         let meshes = scene_positions(&first).count();
-        assert_eq!(meshes, 4, "two hands and two arms");
+        assert_eq!(meshes, 5, "two hands, two arms and the torso");
         let expect = |frame: usize, velocity: Vector3<f64>| {
             let velocities = &out[frame].1;
             assert_eq!(velocities.len(), meshes);

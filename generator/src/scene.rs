@@ -7,7 +7,7 @@
 //! these are drawn once per sequence from the stream `(seed, Scene, sequence)`
 //! and repeated in every frame's labels ([`SceneParams`], a type of the labels record).
 
-use dataset_spec::{Environment, Ground, SceneParams, Sensor, Skin, Sky, Sleeve, WhiteBalance};
+use dataset_spec::{Environment, Ground, SceneParams, Sensor, Shirt, Skin, Sky, Sleeve, WhiteBalance};
 use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
@@ -140,7 +140,12 @@ impl SceneConfig {
         }
         // Last, and only when there are textures: a seed's scenes without them stay as they were.
         skin.texture = (!self.skin_textures.is_empty()).then(|| self.skin_textures[rng.random_range(0..self.skin_textures.len())].clone());
-        SceneParams { environment, white_balance, skin, sleeve, plate, sensor }
+        // After everything else, so that no earlier value changed when the torso came.
+        let shirt = Some(match &sleeve {
+            Some(sleeve) => Shirt { colour: sleeve.colour, roughness: sleeve.roughness },
+            None => Shirt { colour: std::array::from_fn(|_| rng.random_range(0.02..0.9)), roughness: rng.random_range(0.5..1.0) },
+        });
+        SceneParams { environment, white_balance, skin, sleeve, shirt, plate, sensor }
     }
 
     /// The ground under a sky: a grey log-uniform over asphalt's to dry sand's albedo

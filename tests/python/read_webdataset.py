@@ -81,7 +81,7 @@ def check_camera(sample, camera, rgb_member, where):
     check(mask.mode == "L", f"{where}: cam{camera}.mask.png mode {mask.mode}, expected L")
     check(mask.size == rgb.size, f"{where}: mask size {mask.size} != RGB size {rgb.size}")
     values = set(np.unique(np.asarray(mask)).tolist())
-    check(values <= {0, 1, 2, 3, 4}, f"{where}: mask values {sorted(values)}")
+    check(values <= {0, 1, 2, 3, 4, 5}, f"{where}: mask values {sorted(values)}")
     exr = OpenEXR.File(io.BytesIO(sample[f"cam{camera}.depth.exr"]), separate_channels=True)
     channels = exr.channels()
     check(list(channels) == ["Z"], f"{where}: depth channels {list(channels)}, expected ['Z']")
@@ -122,7 +122,7 @@ def main():
 
     with open(os.path.join(root, "dataset.json")) as f:
         manifest = json.load(f)
-    check(manifest["spec_version"] == 7, f"spec_version {manifest['spec_version']}")
+    check(manifest["spec_version"] == 8, f"spec_version {manifest['spec_version']}")
     members = manifest["members"]
     counts = manifest["counts"]
     for name in ("verts", "faces"):

@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::codec::{HANDS, JOINTS_PER_HAND};
 
-pub use scene::{Environment, Ground, Lighting, SceneParams, Sensor, Skin, Sky, Sleeve, WhiteBalance};
+pub use scene::{Environment, Ground, Lighting, SceneParams, Sensor, Shirt, Skin, Sky, Sleeve, WhiteBalance};
 
 /// A 4×4 transform as the JSON writes it: an array of its four rows.
 pub type Matrix4Rows = [[f64; 4]; 4];

@@ -15,6 +15,9 @@ pub struct SceneParams {
     pub skin: Skin,
     /// `None` for bare forearms.
     pub sleeve: Option<Sleeve>,
+    /// The garment on the torso; `None` in datasets before version 8, which had no torso.
+    #[serde(default)]
+    pub shirt: Option<Shirt>,
     /// Id (from the config's `labels.scene.plates`) of the image behind the hands, or `None`
     /// (the environment map is the background).
     pub plate: Option<String>,
@@ -125,6 +128,16 @@ pub struct Skin {
 pub struct Sleeve {
     /// Distance (m) from the wrist joint toward the elbow where the cuff ends, in [0.03, 0.12].
     pub cuff_from_wrist_m: f64,
+    /// Linear RGB albedo of the fabric, each channel in [0.02, 0.9].
+    pub colour: [f64; 3],
+    /// Fabric roughness in [0.5, 1].
+    pub roughness: f64,
+}
+
+/// The garment the torso wears: where the arms wear sleeves, the sleeves' own fabric (one
+/// garment), else a shirt of its own.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Shirt {
     /// Linear RGB albedo of the fabric, each channel in [0.02, 0.9].
     pub colour: [f64; 3],
     /// Fabric roughness in [0.5, 1].

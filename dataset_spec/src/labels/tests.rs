@@ -64,6 +64,7 @@ fn example() -> FrameLabels {
                 texture: Some("skins/freckled".into()),
             },
             sleeve: Some(Sleeve { cuff_from_wrist_m: 0.05, colour: [0.5, 0.25, 0.75], roughness: 0.6 }),
+            shirt: Some(Shirt { colour: [0.5, 0.25, 0.75], roughness: 0.6 }),
             plate: Some("plates/desk".into()),
             sensor: Sensor { exposure_ev: -0.5, shot_noise: 0.001, read_noise: 0.000_004 },
         },
@@ -75,6 +76,13 @@ fn a_record_of_spec_version_4_reads_without_a_skin_texture() {
     let mut json = serde_json::to_value(example()).unwrap();
     json["scene"]["skin"].as_object_mut().unwrap().remove("texture").unwrap();
     assert_eq!(serde_json::from_value::<FrameLabels>(json).unwrap().scene.skin.texture, None);
+}
+
+#[test]
+fn a_record_of_spec_version_7_reads_without_a_shirt() {
+    let mut json = serde_json::to_value(example()).unwrap();
+    json["scene"].as_object_mut().unwrap().remove("shirt").unwrap();
+    assert_eq!(serde_json::from_value::<FrameLabels>(json).unwrap().scene.shirt, None);
 }
 
 #[test]

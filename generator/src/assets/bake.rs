@@ -88,18 +88,18 @@ fn bad(msg: impl Into<String>) -> AssetError {
 }
 
 /// A quad mesh's edge → faces map and the quad-ring walk that follows edge loops.
-struct QuadTopology<'a> {
+pub(super) struct QuadTopology<'a> {
     quads: &'a [[u32; 4]],
     edge_faces: HashMap<(u32, u32), Vec<usize>>,
     neighbours: HashMap<u32, BTreeSet<u32>>,
 }
 
-fn ekey(a: u32, b: u32) -> (u32, u32) {
+pub(super) fn ekey(a: u32, b: u32) -> (u32, u32) {
     (a.min(b), a.max(b))
 }
 
 impl<'a> QuadTopology<'a> {
-    fn new(quads: &'a [[u32; 4]]) -> Self {
+    pub(super) fn new(quads: &'a [[u32; 4]]) -> Self {
         let mut edge_faces: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
         let mut neighbours: HashMap<u32, BTreeSet<u32>> = HashMap::new();
         for (f, q) in quads.iter().enumerate() {
@@ -125,7 +125,7 @@ impl<'a> QuadTopology<'a> {
     }
 
     /// Every closed edge loop, each once, as a vertex cycle.
-    fn closed_loops(&self) -> Vec<Vec<u32>> {
+    pub(super) fn closed_loops(&self) -> Vec<Vec<u32>> {
         let mut edges: Vec<(u32, u32)> = self.edge_faces.keys().copied().collect();
         edges.sort_unstable();
         let mut seen = BTreeSet::new();
@@ -154,7 +154,7 @@ impl<'a> QuadTopology<'a> {
     }
 
     /// The faces reachable from `seed` without crossing `cut` edges.
-    fn flood(&self, seed: usize, cut: &BTreeSet<(u32, u32)>) -> Vec<usize> {
+    pub(super) fn flood(&self, seed: usize, cut: &BTreeSet<(u32, u32)>) -> Vec<usize> {
         let mut inside = vec![false; self.quads.len()];
         let mut stack = vec![seed];
         inside[seed] = true;
@@ -175,6 +175,15 @@ impl<'a> QuadTopology<'a> {
         }
         (0..self.quads.len()).filter(|&f| inside[f]).collect()
     }
+}
+
+/// The quads of the MakeHuman body's skin (its `body` group), as vertex indices.
+pub(super) fn body_quads(source: &MakeHumanSource) -> Result<Vec<[u32; 4]>, AssetError> {
+    let body = source.groups.get("body").ok_or_else(|| bad("base.obj has no `body` group"))?;
+    body.iter()
+        .map(|f| <[(u32, u32); 4]>::try_from(&f[..]).map(|q| q.map(|c| c.0)))
+        .collect::<Result<_, _>>()
+        .map_err(|_| bad("base.obj body has a face that is not a quad"))
 }
 
 /// Blender's bone matrix from a head→tail direction and a roll (`vec_roll_to_mat3`).
@@ -218,12 +227,8 @@ pub fn bake(source: &MakeHumanSource) -> Result<Baked, AssetError> {
     }
     let hand_weight = |v: u32| bone_weights.get(&v).map_or(0.0, |m| m.values().sum::<f64>());
 
-    let body = source.groups.get("body").ok_or_else(|| bad("base.obj has no `body` group"))?;
-    let quads: Vec<[u32; 4]> = body
-        .iter()
-        .map(|f| <[(u32, u32); 4]>::try_from(&f[..]).map(|q| q.map(|c| c.0)))
-        .collect::<Result<_, _>>()
-        .map_err(|_| bad("base.obj body has a face that is not a quad"))?;
+    let quads = body_quads(source)?;
+    let body = &source.groups["body"]; // body_quads found it
     let topo = QuadTopology::new(&quads);
 
     // Joints, in metres with the wrist at the origin.

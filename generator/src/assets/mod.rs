@@ -15,6 +15,7 @@ pub mod joint_map;
 pub mod makehuman;
 pub mod obj_io;
 pub mod skinning;
+pub mod torso;
 mod validate;
 
 use std::path::{Path, PathBuf};

@@ -7,7 +7,7 @@ use clap::{Args, Subcommand};
 use handmesh::Topology;
 use serde_json::json;
 use synthgen::assets::joint_map::{role_name, ROLE_COUNT};
-use synthgen::assets::{bake, gltf_io, makehuman, obj_io, skinning, HandAsset, HandSource, JointMap, Keypoint, KEYPOINT_NAMES};
+use synthgen::assets::{bake, gltf_io, makehuman, obj_io, skinning, torso, HandAsset, HandSource, JointMap, Keypoint, KEYPOINT_NAMES};
 
 #[derive(Debug, Args)]
 pub struct AssetsArgs {
@@ -17,9 +17,10 @@ pub struct AssetsArgs {
 
 #[derive(Debug, Subcommand)]
 pub enum AssetsCommand {
-    /// Bake the default left and right hands from the CC0 MakeHuman data in the `anny` wheel.
+    /// Bake the default left and right hands, and the render-only torso between their arms,
+    /// from the CC0 MakeHuman data in the `anny` wheel.
     ///
-    /// Writes `left.glb`, `right.glb` and `ATTRIBUTION.md` into --out. The same
+    /// Writes `left.glb`, `right.glb`, `torso.json` and `ATTRIBUTION.md` into --out. The same
     /// wheel always gives byte-identical files.
     BakeHands(BakeArgs),
     /// Print a hand's vertices, triangles, boundary loops, bones, keypoints and bounding box.
@@ -150,8 +151,11 @@ fn bake_hands(args: BakeArgs) -> Result<()> {
         let path = args.out.join(format!("{}.glb", hand.side.name()));
         dataset_spec::write_atomic(&path, &gltf_io::write_glb(hand)?).with_context(|| format!("writing {}", path.display()))?;
     }
+    let torso = torso::bake(&source, &baked.right.attribution)?;
+    let path = args.out.join("torso.json");
+    dataset_spec::write_atomic(&path, &torso.to_json()).with_context(|| format!("writing {}", path.display()))?;
     let attribution = format!(
-        "# Attribution\n\n`left.glb` and `right.glb`: {}\n\nThe CC0 1.0 licence text as shipped with the source:\n\n{}",
+        "# Attribution\n\n`left.glb`, `right.glb` and `torso.json`: {}\n\nThe CC0 1.0 licence text as shipped with the source:\n\n{}",
         baked.right.attribution, source.license
     );
     dataset_spec::write_atomic(&args.out.join("ATTRIBUTION.md"), attribution.as_bytes())?;

@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::assets::skinning::{PosedHand, Shape};
 use crate::assets::{HandAsset, HandSide, Keypoint};
-use crate::body::{self, ArmMesh};
+use crate::body::{self, ArmMesh, Torso};
 use crate::motion::keyframes::KeyPoseLibrary;
 use crate::motion::{arm_push, HandState, MotionConfig, MotionContext, MotionError, SequencePlan};
 use crate::rig::{CameraModel, Rig};
@@ -113,6 +113,9 @@ pub struct LabelledFrame {
     /// World vertices `[hand][vertex]` (m) of each arm beyond its hand's cut ([`ArmMesh`]),
     /// empty for a hand without one: drawn and hiding the hands, but not in the shards.
     pub arms: [Vec<[f32; 3]>; 2],
+    /// World vertices (m) of the torso between the arms ([`Torso`]), where there is one:
+    /// likewise drawn and hiding, not in the shards.
+    pub torso: Option<Vec<[f32; 3]>>,
     /// Per camera of `labels.cameras`, the pixel of every vertex `[hand][vertex]`, `None`
     /// where the camera has no image of it. Not in the JSON (it would triple its size); a
     /// reader recomputes it from `verts.npy`.
@@ -160,6 +163,7 @@ pub struct LabelGenerator<'a> {
     config: &'a LabelConfig,
     rig: &'a Rig,
     hands: [HandData<'a>; 2],
+    torso: Option<Torso>,
     key_pose_names: Vec<String>,
     motion: MotionContext<'a>,
 }
@@ -177,11 +181,13 @@ impl<'a> LabelGenerator<'a> {
             return Err(LabelError::Sides);
         }
         config.scene.validate()?;
+        let hands = assets.map(HandData::new);
         Ok(LabelGenerator {
             seed,
             config,
             rig,
-            hands: assets.map(HandData::new),
+            torso: Torso::between(hands.each_ref().map(|hand| hand.arm.is_some())),
+            hands,
             key_pose_names: library.names.clone(),
             motion: MotionContext::new(&config.motion, library, assets)?,
         })
@@ -251,12 +257,18 @@ impl<'a> LabelGenerator<'a> {
             one_ring: &self.hands[h].one_ring,
         });
         // The push moves a whole arm, shoulder included (`hands_at`).
-        let arms: [Vec<[f32; 3]>; 2] = std::array::from_fn(|h| {
-            let side = HandSide::BOTH[h];
-            self.hands[h].arm.as_ref().map_or_else(Vec::new, |arm| arm.posed(&posed[h], &body::shoulder(side, &arm_push(side, &push))))
+        let shoulders = HandSide::BOTH.map(|side| body::shoulder(side, &arm_push(side, &push)));
+        let arms: [Vec<[f32; 3]>; 2] =
+            std::array::from_fn(|h| self.hands[h].arm.as_ref().map_or_else(Vec::new, |arm| arm.posed(&posed[h], &shoulders[h])));
+        let torso_vertices = self.torso.as_ref().map(|torso| {
+            let elbow = |h: usize| self.hands[h].arm.as_ref().expect("a torso stands between two arms").elbow(&posed[h]);
+            torso.posed([(shoulders[0], elbow(0)), (shoulders[1], elbow(1))])
         });
-        let occluders: Vec<Surface> =
-            (0..2).filter_map(|h| self.hands[h].arm.as_ref().map(|arm| Surface { vertices: &arms[h], triangles: arm.triangles() })).collect();
+        let torso = self.torso.as_ref().zip(torso_vertices.as_ref()).map(|(torso, vertices)| Surface { vertices, triangles: torso.triangles() });
+        let occluders: Vec<Surface> = (0..2)
+            .filter_map(|h| self.hands[h].arm.as_ref().map(|arm| Surface { vertices: &arms[h], triangles: arm.triangles() }))
+            .chain(torso)
+            .collect();
         let keypoints = Keypoints {
             positions: [&posed[0].keypoints, &posed[1].keypoints],
             vertex: [&self.hands[0].keypoint_vertex, &self.hands[1].keypoint_vertex],
@@ -331,6 +343,7 @@ impl<'a> LabelGenerator<'a> {
             vertices: [left.vertices, right.vertices],
             keypoints: [left.keypoints, right.keypoints],
             arms,
+            torso: torso_vertices,
             verts_2d,
         })
     }

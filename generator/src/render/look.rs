@@ -5,7 +5,7 @@
 
 use std::path::PathBuf;
 
-use dataset_spec::{Environment, Sensor, Skin, Sky, Sleeve, WhiteBalance};
+use dataset_spec::{Environment, Sensor, Shirt, Skin, Sky, Sleeve, WhiteBalance};
 
 use super::{GroundParams, SensorParams, SkinParams, SkyParams, SleeveParams, WorldParams};
 
@@ -61,6 +61,14 @@ pub fn skin_params(skin: &Skin, sleeve: Option<&Sleeve>, texture: Option<PathBuf
         albedo_texture: texture,
         ..base
     }
+}
+
+/// The worker's material for the torso: `skin` wholly covered by the sequence's shirt (a
+/// sleeve whose cuff lies before every vertex: [`super::SurfaceRegions::plain`] puts them all
+/// at `arm` 0).
+pub fn shirt_params(skin: &SkinParams, shirt: &Shirt) -> SkinParams {
+    let sleeve = SleeveParams { cuff_m: -1.0, color: shirt.colour.map(|c| c as f32), roughness: shirt.roughness as f32 };
+    SkinParams { sleeve: Some(sleeve), ..skin.clone() }
 }
 
 /// Tint units of Blender's white balance per unit of [`WhiteBalance::tint`]: Blender's

@@ -53,3 +53,5 @@ pub const MASK_RIGHT: u8 = 2;
 pub const MASK_LEFT_ARM: u8 = 3;
 /// Mask value of the right arm's pixels beyond the labelled forearm.
 pub const MASK_RIGHT_ARM: u8 = 4;
+/// Mask value of the torso's pixels ([`crate::body::Torso`]).
+pub const MASK_TORSO: u8 = 5;

@@ -163,7 +163,8 @@ impl Default for RenderSettings {
 pub struct MeshSetup {
     /// Blender object name, e.g. `hand_left`.
     pub name: String,
-    /// The mask value of this mesh's pixels (1 left hand, 2 right hand).
+    /// The mask value of this mesh's pixels (1 left hand, 2 right hand, 3 and 4 the arms, 5
+    /// the torso).
     pub pass_index: u8,
     /// Triangles as vertex indices, counter-clockwise seen from outside.
     pub triangles: Vec<[u32; 3]>,
@@ -234,6 +235,24 @@ impl SurfaceRegions {
             attributes.extend([(distance, &line.distance[..]), (gap, &line.gap[..])]);
         }
         attributes
+    }
+
+    /// The values of `vertices` plain skin: off the hand (`arm` 0, the wrist's distance),
+    /// no nail, palm, crease, redness or wrinkles, every palm line a metre from being drawn.
+    /// For a mesh that a garment covers wholly (the torso), whose skin never shows.
+    pub fn plain(vertices: usize) -> SurfaceRegions {
+        let zeros = vec![0.0; vertices];
+        let line = || PalmLine { distance: zeros.clone(), gap: vec![1.0; vertices] };
+        SurfaceRegions {
+            arm: zeros.clone(),
+            nail: zeros.clone(),
+            palm: zeros.clone(),
+            digit: zeros.clone(),
+            crease: zeros.clone(),
+            flush: zeros.clone(),
+            knuckle: zeros.clone(),
+            palm_lines: [line(), line(), line()],
+        }
     }
 
     /// The values of `vertices`, in that order.

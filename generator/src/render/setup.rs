@@ -6,23 +6,40 @@
 use nalgebra::Point2;
 
 use super::protocol::{CameraSetup, MeshSetup, SurfaceRegions, ZFromRay};
-use super::{regions, MASK_LEFT, MASK_LEFT_ARM, MASK_RIGHT, MASK_RIGHT_ARM};
+use super::{regions, MASK_LEFT, MASK_LEFT_ARM, MASK_RIGHT, MASK_RIGHT_ARM, MASK_TORSO};
 use crate::assets::{HandAsset, HandSide};
-use crate::body::ArmMesh;
+use crate::body::{ArmMesh, Torso};
 use crate::rig::{unproject, Camera, CameraModel};
 
 impl MeshSetup {
     /// Every mesh of the scene of the hand `assets` (`[left, right]`), in the order of a
     /// frame's positions ([`crate::pipeline::PixelStage::request`]): both hands, then the arm
-    /// beyond each hand's cut that has one ([`ArmMesh`]).
-    pub fn scene_meshes(assets: &[HandAsset]) -> Vec<MeshSetup> {
+    /// beyond each hand's cut that has one ([`ArmMesh`]), then the torso between them where
+    /// both have ([`Torso`]).
+    pub fn scene_meshes(assets: &[HandAsset; 2]) -> Vec<MeshSetup> {
         let hands: Vec<MeshSetup> = assets.iter().map(MeshSetup::from_hand).collect();
         let arms: Vec<MeshSetup> = assets
             .iter()
             .zip(&hands)
             .filter_map(|(asset, hand)| ArmMesh::new(asset).map(|arm| MeshSetup::from_arm(asset, &hand.regions, &arm)))
             .collect();
-        hands.into_iter().chain(arms).collect()
+        let torso = Torso::between(assets.each_ref().map(|asset| ArmMesh::new(asset).is_some())).map(|torso| MeshSetup::from_torso(&torso));
+        hands.into_iter().chain(arms).chain(torso).collect()
+    }
+
+    /// The torso, `torso` with mask value 5, in its rest pose (the arms as the asset has them),
+    /// without texture coordinates or skin values: the sequence's shirt covers it wholly
+    /// ([`crate::render::look::shirt_params`]).
+    pub fn from_torso(torso: &Torso) -> MeshSetup {
+        let rest_positions = torso.rest_positions();
+        MeshSetup {
+            name: "torso".to_owned(),
+            pass_index: MASK_TORSO,
+            triangles: torso.triangles().to_vec(),
+            corner_uvs: vec![[0.0; 2]; 3 * torso.triangles().len()],
+            regions: SurfaceRegions::plain(rest_positions.len()),
+            rest_positions,
+        }
     }
 
     /// The mesh of a hand asset in its rest pose: `hand_left` with mask value 1 or

@@ -180,6 +180,8 @@ fn baking_from_the_wheel_gives_the_committed_files_within_a_millimetre_of_makehu
         let bytes = assets::gltf_io::write_glb(hand).unwrap();
         assert!(bytes == assets::default_glb(side), "re-baked {side:?} hand differs from the committed file");
     }
+    let torso = assets::torso::bake(&source, &baked.right.attribution).unwrap();
+    assert!(torso.to_json() == assets::torso::default_json(), "re-baked torso differs from the committed file");
 }
 
 mod bad_input {

@@ -9,7 +9,7 @@ use handmesh::penetration::penetrations_into;
 use handmesh::{Solid, TriMesh};
 use nalgebra::Vector3;
 use synthgen::assets::{is_fingertip, HandAsset, HandSide};
-use synthgen::body::ArmMesh;
+use synthgen::body::{self, ArmMesh, Torso};
 use synthgen::labels::contact::PUSH_RATE;
 use synthgen::labels::visibility::JOINT_DEPTH_TOLERANCE;
 use synthgen::labels::{LabelConfig, LabelGenerator, LabelledFrame};
@@ -247,8 +247,11 @@ fn visibility_matches_brute_force_ray_casting() {
                 let p = p.map(f64::from);
                 std::array::from_fn(|r| t[r][0] * p[0] + t[r][1] * p[1] + t[r][2] * p[2] + t[r][3])
             };
-            // Both hands, then the arms beyond their cuts (surfaces 2 and 3), which hide them too.
+            // Both hands, then the arms beyond their cuts (surfaces 2 and 3) and the torso
+            // (surface 4), which hide them too.
             let arms = f.assets.each_ref().map(|asset| ArmMesh::new(asset).expect("the default hands end in a cut"));
+            let torso = Torso::between([true, true]).unwrap();
+            let torso_vertices = frame.torso.as_ref().expect("the default hands have a torso between them");
             let (vertices, arm_vertices, to_cam) = (&frame.vertices, &frame.arms, &to_cam);
             let hands = (0..2).flat_map(|h| {
                 f.assets[h].mesh.triangles.iter().enumerate().map(move |(i, tri)| (h, i, tri.map(|v| to_cam(&vertices[h][v as usize]))))
@@ -256,7 +259,8 @@ fn visibility_matches_brute_force_ray_casting() {
             let beyond = (0..2).flat_map(|h| {
                 arms[h].triangles().iter().enumerate().map(move |(i, tri)| (2 + h, i, tri.map(|v| to_cam(&arm_vertices[h][v as usize]))))
             });
-            let tris: Vec<(usize, usize, [[f64; 3]; 3])> = hands.chain(beyond).collect();
+            let trunk = torso.triangles().iter().enumerate().map(|(i, tri)| (4, i, tri.map(|v| to_cam(&torso_vertices[v as usize]))));
+            let tris: Vec<(usize, usize, [[f64; 3]; 3])> = hands.chain(beyond).chain(trunk).collect();
             let mut disagree = 0;
             let mut tested = 0;
             for h in 0..2 {
@@ -296,6 +300,30 @@ fn visibility_matches_brute_force_ray_casting() {
             assert!(joints >= 20 && joints_disagree <= 1, "frame {k} camera {ci}: {joints_disagree} of {joints} joints disagree with brute force");
         }
     }
+}
+
+/// No arm ends in mid-air at its shoulder: the tube's end (every vertex within 6 cm of its
+/// shoulder joint: the dome and the top of the upper arm) lies inside the torso, whose stub of
+/// that arm turns with it, in every frame of many sequences.
+#[test]
+fn each_arm_ends_inside_the_torso_whatever_its_pose() {
+    let c = config(30);
+    let torso = Torso::between([true, true]).unwrap();
+    let (mut ends, mut inside) = (0, 0);
+    // Frames without a collision push, whose shoulders are where the arm model puts them.
+    for frame in frames(21, &c, 0..12).into_iter().filter(|f| f.labels.collision_push_m == 0.0) {
+        let mesh = TriMesh { positions: frame.torso.clone().unwrap(), triangles: torso.triangles().to_vec() };
+        let solid = Solid::new(&mesh).unwrap();
+        for (h, side) in HandSide::BOTH.into_iter().enumerate() {
+            let shoulder = body::shoulder(side, &Vector3::zeros());
+            for p in frame.arms[h].iter().map(|p| Vector3::from(p.map(f64::from))).filter(|p| (p - shoulder).norm() < 0.06) {
+                ends += 1;
+                inside += usize::from(solid.contains(p));
+            }
+        }
+    }
+    assert!(ends > 1000, "only {ends} arm vertices near the shoulders");
+    assert_eq!(inside, ends, "{} of {ends} vertices of the arms' ends lie outside the torso", ends - inside);
 }
 
 /// Möller–Trumbore from the origin along `d` (f64 reference).

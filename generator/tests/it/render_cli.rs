@@ -526,8 +526,9 @@ fn cameras_turned_180_degrees_render_their_labels() {
         camera("about-x", [1.0, -1.0, -1.0], [0.0, 0.25, 1.2]),
         // About y: looking back, mirrored left to right.
         camera("about-y", [-1.0, 1.0, -1.0], [0.05, 0.2, 1.2]),
-        // About z: looking forward from behind the head, upside down.
-        camera("about-z", [-1.0, -1.0, 1.0], [0.0, 0.25, -0.5]),
+        // About z: looking forward from behind the right shoulder (behind the head the torso
+        // is in the way), upside down.
+        camera("about-z", [-1.0, -1.0, 1.0], [0.3, 0.2, -0.5]),
     ]
     .concat();
     std::fs::write(&file, rig).unwrap();
