@@ -5,7 +5,8 @@
 //! joint, round the waist at the height of the `spine03` joint (the top of the hips), and
 //! round each upper arm [`ARM_STUB`] beyond the shoulder joint. What lies between them (chest,
 //! back, shoulders and the tops of the upper arms) is triangulated (each quad along its
-//! shorter diagonal) and its four holes closed by fans to their centres. MakeHuman's skin
+//! shorter diagonal) and its four holes closed by fans to their centres (sunk into the arms'
+//! stubs, [`ARM_CAP_DEPTH`]). MakeHuman's skin
 //! weights say how much each vertex moves with an upper arm (`upperarm01` and `upperarm02`),
 //! the rest with the trunk: [`crate::body::Torso`] turns each arm's stub about its shoulder
 //! joint onto the arm of the frame, so that the stub runs on into the arm tube
@@ -35,6 +36,11 @@ type V3 = Vector3<f64>;
 /// first edge loop round the arm at least this far (m, of MakeHuman's body) from the joint.
 /// There the arm is about as thick as the arm tube beside it.
 pub const ARM_STUB: f64 = 0.06;
+
+/// How deep the cap of each arm's stub reaches back into the stub, as a multiple of the
+/// stub's radius at its end: a cone, so that the stub ends open like a sleeve round the
+/// (thinner) arm tube instead of in a lit flat ring.
+pub const ARM_CAP_DEPTH: f64 = 1.0;
 
 /// The mean radius (m) of MakeHuman's loops round the neck and round the waist, to tell them
 /// from the other loops across the midline.
@@ -214,13 +220,20 @@ pub fn bake(source: &MakeHumanSource, attribution: &str) -> Result<TorsoAsset, A
     if holes.len() != cut_rings.len() {
         return Err(bad(format!("the cut along {} loops leaves {} holes: a loop does not close off its part", cut_rings.len(), holes.len())));
     }
+    let arm_axes: [V3; 2] = std::array::from_fn(|s| turn(elbows[s] - shoulders[s]).normalize());
     for hole in &holes {
-        let rim_centre = hole.iter().map(|&v| positions[v as usize]).sum::<V3>() / hole.len() as f64;
-        // An arm's cap (off to its side: the left's at −x) moves with that arm; neck and
-        // waist caps, on the midline, with the trunk.
+        let rim: Vec<V3> = hole.iter().map(|&v| positions[v as usize]).collect();
+        let rim_centre = rim.iter().sum::<V3>() / rim.len() as f64;
+        // An arm's cap (off to its side: the left's at −x) moves with that arm and is a cone
+        // into the stub, the inside of a sleeve, round the arm tube that leaves it; neck and
+        // waist caps, on the midline, are flat and stay with the trunk.
         let side = (rim_centre.x.abs() > SHOULDER[0] / 2.0).then_some(usize::from(rim_centre.x > 0.0));
+        let centre = match side {
+            Some(s) => rim_centre - arm_axes[s] * (ARM_CAP_DEPTH * rim.iter().map(|p| (p - rim_centre).norm()).sum::<f64>() / rim.len() as f64),
+            None => rim_centre,
+        };
         let c = positions.len() as u32;
-        positions.push(rim_centre);
+        positions.push(centre);
         arm_weights.push(std::array::from_fn(|s| if Some(s) == side { 1.0 } else { 0.0 }));
         // The mesh walks its boundary edge a → b; the cap walks it back.
         triangles.extend((0..hole.len()).map(|k| [hole[(k + 1) % hole.len()], hole[k], c]));
@@ -228,7 +241,7 @@ pub fn bake(source: &MakeHumanSource, attribution: &str) -> Result<TorsoAsset, A
     Ok(TorsoAsset {
         source: description(attribution),
         shoulders: shoulders.map(to_world).map(|p| p.map(|x| x as f32).into()),
-        arm_axes: std::array::from_fn(|s| turn(elbows[s] - shoulders[s]).normalize().map(|x| x as f32).into()),
+        arm_axes: arm_axes.map(|a| a.map(|x| x as f32).into()),
         positions: to_f32(&positions),
         triangles,
         arm_weights,
