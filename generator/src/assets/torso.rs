@@ -5,12 +5,12 @@
 //! joint, round the waist at the height of the `spine03` joint (the top of the hips), and
 //! round each upper arm [`ARM_STUB`] beyond the shoulder joint. What lies between them (chest,
 //! back, shoulders and the tops of the upper arms) is triangulated (each quad along its
-//! shorter diagonal) and its four holes closed by fans to their centres (sunk into the arms'
-//! stubs, [`ARM_CAP_DEPTH`]). MakeHuman's skin
-//! weights say how much each vertex moves with an upper arm (`upperarm01` and `upperarm02`),
-//! the rest with the trunk: [`crate::body::Torso`] turns each arm's stub about its shoulder
-//! joint onto the arm of the frame, so that the stub runs on into the arm tube
-//! ([`crate::body::ArmMesh`]) whatever the arm's pose.
+//! shorter diagonal) and its four holes closed by fans to their centres, each arm's sunk into
+//! its stub ([`ARM_CAP_DEPTH`]). MakeHuman's skin weights say how much each vertex moves with
+//! an upper arm (`upperarm01` and `upperarm02`), the rest with the trunk:
+//! [`crate::body::Torso`] turns each arm's stub about its shoulder joint onto the arm of the
+//! frame, so that the stub runs on into the arm tube ([`crate::body::ArmMesh`]) whatever the
+//! arm's pose.
 //!
 //! Stored as JSON ([`TorsoAsset`]) in synthgen's world axes (x right, y down, z forward: the
 //! head at rest looks along +z), in metres, with the origin midway between the two shoulder
@@ -34,7 +34,8 @@ type V3 = Vector3<f64>;
 
 /// How far beyond the shoulder joint, along the upper arm, the stub of each arm ends: the
 /// first edge loop round the arm at least this far (m, of MakeHuman's body) from the joint.
-/// There the arm is about as thick as the arm tube beside it.
+/// There the arm is a little thicker than the arm tube that leaves it (about 5 cm in radius
+/// against 4.3).
 pub const ARM_STUB: f64 = 0.06;
 
 /// How deep the cap of each arm's stub reaches back into the stub, as a multiple of the
