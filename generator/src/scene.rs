@@ -118,10 +118,10 @@ impl SceneConfig {
             pattern_offset_m: [0.0; 3],
             texture: None,
         };
-        let sleeve = rng.random_bool(self.sleeve_probability).then(|| Sleeve {
-            cuff_from_wrist_m: rng.random_range(0.03..0.12),
-            colour: std::array::from_fn(|_| rng.random_range(0.02..0.9)),
-            roughness: rng.random_range(0.5..1.0),
+        let sleeve = rng.random_bool(self.sleeve_probability).then(|| {
+            let cuff_from_wrist_m = rng.random_range(0.03..0.12);
+            let Shirt { colour, roughness } = Self::sample_fabric(&mut rng);
+            Sleeve { cuff_from_wrist_m, colour, roughness }
         });
         // Drawn last so that adding it left every earlier value of a seed as it was.
         skin.pattern_offset_m = std::array::from_fn(|_| rng.random_range(0.0..10.0));
@@ -143,9 +143,14 @@ impl SceneConfig {
         // After everything else, so that no earlier value changed when the torso came.
         let shirt = Some(match &sleeve {
             Some(sleeve) => Shirt { colour: sleeve.colour, roughness: sleeve.roughness },
-            None => Shirt { colour: std::array::from_fn(|_| rng.random_range(0.02..0.9)), roughness: rng.random_range(0.5..1.0) },
+            None => Self::sample_fabric(&mut rng),
         });
         SceneParams { environment, white_balance, skin, sleeve, shirt, plate, sensor }
+    }
+
+    /// A garment's fabric (a sleeve's or a shirt's): its linear RGB albedo and roughness.
+    fn sample_fabric(rng: &mut impl Rng) -> Shirt {
+        Shirt { colour: std::array::from_fn(|_| rng.random_range(0.02..0.9)), roughness: rng.random_range(0.5..1.0) }
     }
 
     /// The ground under a sky: a grey log-uniform over asphalt's to dry sand's albedo

@@ -110,8 +110,8 @@ impl TorsoAsset {
     }
 }
 
-/// An edge loop of the body: its centre, the unit normal of its plane (Newell's) and its mean
-/// radius, in OBJ units.
+/// An edge loop (of the body, or a hole of the cut): its centre, the unit normal of its plane
+/// (Newell's) and its mean radius.
 struct Ring<'a> {
     vertices: &'a [u32],
     centre: V3,
@@ -223,15 +223,14 @@ pub fn bake(source: &MakeHumanSource, attribution: &str) -> Result<TorsoAsset, A
     }
     let arm_axes: [V3; 2] = std::array::from_fn(|s| turn(elbows[s] - shoulders[s]).normalize());
     for hole in &holes {
-        let rim: Vec<V3> = hole.iter().map(|&v| positions[v as usize]).collect();
-        let rim_centre = rim.iter().sum::<V3>() / rim.len() as f64;
+        let rim = Ring::of(hole, |v| positions[v as usize]);
         // An arm's cap (off to its side: the left's at −x) moves with that arm and is a cone
         // into the stub, the inside of a sleeve, round the arm tube that leaves it; neck and
         // waist caps, on the midline, are flat and stay with the trunk.
-        let side = (rim_centre.x.abs() > SHOULDER[0] / 2.0).then_some(usize::from(rim_centre.x > 0.0));
+        let side = (rim.centre.x.abs() > SHOULDER[0] / 2.0).then_some(usize::from(rim.centre.x > 0.0));
         let centre = match side {
-            Some(s) => rim_centre - arm_axes[s] * (ARM_CAP_DEPTH * rim.iter().map(|p| (p - rim_centre).norm()).sum::<f64>() / rim.len() as f64),
-            None => rim_centre,
+            Some(s) => rim.centre - arm_axes[s] * (ARM_CAP_DEPTH * rim.radius),
+            None => rim.centre,
         };
         let c = positions.len() as u32;
         positions.push(centre);

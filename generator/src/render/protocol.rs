@@ -237,7 +237,7 @@ impl SurfaceRegions {
         attributes
     }
 
-    /// The values of `vertices` plain skin: off the hand (`arm` 0, the wrist's distance),
+    /// The values of `vertices` vertices of plain skin: off the hand (`arm` 0, the wrist's distance),
     /// no nail, palm, crease, redness or wrinkles, every palm line a metre from being drawn.
     /// For a mesh that a garment covers wholly (the torso), whose skin never shows.
     pub fn plain(vertices: usize) -> SurfaceRegions {

@@ -18,12 +18,14 @@ impl MeshSetup {
     /// both have ([`Torso`]).
     pub fn scene_meshes(assets: &[HandAsset; 2]) -> Vec<MeshSetup> {
         let hands: Vec<MeshSetup> = assets.iter().map(MeshSetup::from_hand).collect();
+        let arm_meshes = assets.each_ref().map(ArmMesh::new);
         let arms: Vec<MeshSetup> = assets
             .iter()
             .zip(&hands)
-            .filter_map(|(asset, hand)| ArmMesh::new(asset).map(|arm| MeshSetup::from_arm(asset, &hand.regions, &arm)))
+            .zip(&arm_meshes)
+            .filter_map(|((asset, hand), arm)| arm.as_ref().map(|arm| MeshSetup::from_arm(asset, &hand.regions, arm)))
             .collect();
-        let torso = Torso::between(assets.each_ref().map(|asset| ArmMesh::new(asset).is_some())).map(|torso| MeshSetup::from_torso(&torso));
+        let torso = Torso::between(arm_meshes.each_ref().map(Option::is_some)).map(|torso| MeshSetup::from_torso(&torso));
         hands.into_iter().chain(arms).chain(torso).collect()
     }
 
