@@ -430,64 +430,77 @@ fn closest_point_on_triangle(p: V3, a: V3, b: V3, c: V3) -> V3 {
 /// Cells per side of a [`WindingGrid`].
 const CELLS: usize = 48;
 
-/// A mesh's triangles (boundary loops capped as by [`Solid`]) binned by their footprint in
-/// the xy plane, for exact winding numbers along one ray, +z.
+/// A mesh's triangles (boundary loops capped as by [`Solid`]) binned by their footprint across
+/// one coordinate axis, for exact winding numbers along lines parallel to that axis.
 ///
 /// The cheap inside test: building it is one pass over the triangles (no topology, normals
-/// or BVH), and the top-left fill rule counts a ray through a shared edge or vertex exactly
+/// or BVH), and the top-left fill rule counts a line through a shared edge or vertex exactly
 /// once, so one ray is enough where [`Solid`] takes a vote of several. [`Solid`] stays the
 /// test for everything else (nearest points, arbitrary rays, volumes).
-pub struct WindingGrid {
+///
+/// A grid works in its own coordinates `(u, v, height)`: the world's axes turned cyclically so
+/// that `height` is the grid's axis (`(x, y, z)` for z, `(y, z, x)` for x, `(z, x, y)` for y).
+/// A cyclic turn keeps the frame right-handed, so every triangle keeps its orientation.
+pub struct WindingGrid<'m> {
+    /// The axis (0 x, 1 y, 2 z) the lines run along.
+    axis: usize,
     lo: [f64; 2],
     cell: [f64; 2],
     start: Vec<u32>,
     items: Vec<u32>,
-    /// Corners of each triangle (mesh triangles, then the caps).
-    triangles: Vec<[V3; 3]>,
+    /// The mesh's vertices in the grid's coordinates, then the caps' centres.
+    positions: Vec<V3>,
+    /// The mesh's triangles: borrowed, as building runs once per posed mesh and query.
+    triangles: &'m [[u32; 3]],
+    /// The caps' triangles, numbered after the mesh's.
+    caps: Vec<[u32; 3]>,
 }
 
-/// Twice the signed area of (a, b, p) in xy: > 0 when p is left of a → b.
+/// Twice the signed area of (a, b, p) in the grid's plane: > 0 when p is left of a → b.
 fn edge(a: &V3, b: &V3, p: &V3) -> f64 {
     (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x)
 }
 
-/// Whether a point exactly on edge a → b of a counter-clockwise (in xy)
-/// triangle belongs to it: the top-left rule, so that of two triangles
-/// sharing the edge exactly one owns it.
+/// Whether a point exactly on edge a → b of a counter-clockwise (in the grid's plane)
+/// triangle belongs to it: the top-left rule, so that of two triangles sharing the edge
+/// exactly one owns it.
 fn owns_edge(a: &V3, b: &V3) -> bool {
     let (dx, dy) = (b.x - a.x, b.y - a.y);
     dy < 0.0 || (dy == 0.0 && dx > 0.0)
 }
 
-impl WindingGrid {
-    /// The grid of a mesh with these positions and triangles, and these boundary loops (as
-    /// [`Topology::boundary_loops`] gives them; passed in because a posed mesh keeps its
-    /// template's loops).
-    pub fn new(positions: &[[f32; 3]], triangles: &[[u32; 3]], boundary_loops: &[Vec<u32>]) -> Self {
-        let at = |v: u32| V3::from(positions[v as usize].map(f64::from));
-        let mut triangles: Vec<[V3; 3]> = triangles.iter().map(|t| t.map(at)).collect();
+impl<'m> WindingGrid<'m> {
+    /// The grid along `axis` (0 x, 1 y, 2 z) of a mesh with these positions and triangles,
+    /// and these boundary loops (as [`Topology::boundary_loops`] gives them; passed in because
+    /// a posed mesh keeps its template's loops).
+    pub fn new(axis: usize, positions: &[[f32; 3]], triangles: &'m [[u32; 3]], boundary_loops: &[Vec<u32>]) -> Self {
+        assert!(axis < 3, "axis {axis}: expected 0 (x), 1 (y) or 2 (z)");
+        let mut turned: Vec<V3> = positions.iter().map(|p| turn(axis, V3::from(p.map(f64::from)))).collect();
+        let mut caps = Vec::new();
         for lp in boundary_loops {
-            let (centre, edges) = cap(lp, at);
-            triangles.extend(edges.map(|(b, a)| [at(b), at(a), centre]));
+            let (centre, edges) = cap(lp, |v| turned[v as usize]);
+            let c = turned.len() as u32;
+            caps.extend(edges.map(|(b, a)| [b, a, c]));
+            turned.push(centre);
         }
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-        for p in triangles.iter().flatten() {
+        for p in &turned {
             for i in 0..2 {
                 lo[i] = lo[i].min(p[i]);
                 hi[i] = hi[i].max(p[i]);
             }
         }
         let cell = [(hi[0] - lo[0]).max(1e-9) / CELLS as f64, (hi[1] - lo[1]).max(1e-9) / CELLS as f64];
-        let mut grid = WindingGrid { lo, cell, start: vec![0; CELLS * CELLS + 1], items: Vec::new(), triangles };
-        let rect = |g: &WindingGrid, t: &[V3; 3]| {
-            let r = |i: usize| {
-                let a = t.iter().map(|p| p[i]).fold(f64::INFINITY, f64::min);
-                let b = t.iter().map(|p| p[i]).fold(f64::NEG_INFINITY, f64::max);
-                (g.index(a, i), g.index(b, i))
-            };
+        let mut grid = WindingGrid { axis, lo, cell, start: vec![0; CELLS * CELLS + 1], items: Vec::new(), positions: turned, triangles, caps };
+        // A triangle's cells span those of its corners (`index` is monotonic), so each vertex's
+        // cell is found once rather than once per triangle around it.
+        let cells: Vec<[usize; 2]> = grid.positions.iter().map(|p| [grid.index(p.x, 0), grid.index(p.y, 1)]).collect();
+        let rect = |t: &[u32; 3]| {
+            let [a, b, d] = t.map(|v| cells[v as usize]);
+            let r = |i: usize| (a[i].min(b[i]).min(d[i]), a[i].max(b[i]).max(d[i]));
             (r(0), r(1))
         };
-        let rects: Vec<_> = grid.triangles.iter().map(|t| rect(&grid, t)).collect();
+        let rects: Vec<_> = grid.triangles.iter().chain(&grid.caps).map(rect).collect();
         for &((x0, x1), (y0, y1)) in &rects {
             for y in y0..=y1 {
                 for x in x0..=x1 {
@@ -511,26 +524,39 @@ impl WindingGrid {
         grid
     }
 
+    /// The axis (0 x, 1 y, 2 z) the grid's lines run along.
+    pub fn axis(&self) -> usize {
+        self.axis
+    }
+
     fn index(&self, v: f64, axis: usize) -> usize {
         // Truncation is floor once clamped at 0, and much cheaper (x86-64's baseline has no
         // rounding instruction, so `floor` is a call).
         (((v - self.lo[axis]) / self.cell[axis]).max(0.0) as usize).min(CELLS - 1)
     }
 
-    /// The winding number of the surface around `p`: exits minus entries of the ray `p + t·z`, `t > 0`.
-    pub fn winding(&self, p: V3) -> i32 {
+    /// Every crossing of the surface with the line through `p` along the grid's axis, as
+    /// `(coordinate, exit)`: the coordinate along the axis where the line crosses, and +1
+    /// where the line, run towards +axis, leaves the solid there (−1 where it enters). In no
+    /// particular order. The winding number of a point `q` on the line is the sum of the
+    /// signs of the crossings beyond it ([`WindingGrid::winding_on_line`]).
+    pub fn crossings(&self, p: V3, mut each: impl FnMut(f64, i32)) {
+        let p = turn(self.axis, p);
         if p.x < self.lo[0] || p.y < self.lo[1] || p.x > self.lo[0] + self.cell[0] * CELLS as f64 || p.y > self.lo[1] + self.cell[1] * CELLS as f64 {
-            return 0;
+            return;
         }
         let c = self.index(p.y, 1) * CELLS + self.index(p.x, 0);
-        let mut w = 0;
         for &t in &self.items[self.start[c] as usize..self.start[c + 1] as usize] {
-            let [a, b, d] = &self.triangles[t as usize];
+            let corners = match self.triangles.get(t as usize) {
+                Some(triangle) => triangle,
+                None => &self.caps[t as usize - self.triangles.len()],
+            };
+            let [a, b, d] = corners.map(|v| &self.positions[v as usize]);
             let area = edge(a, b, d);
             if area == 0.0 {
-                continue; // Edge-on in xy: the ray runs along it, not through it.
+                continue; // Edge-on in the grid's plane: the line runs along it, not through it.
             }
-            // Counter-clockwise corners in xy; a clockwise triangle faces −z.
+            // Counter-clockwise corners in the plane; a clockwise triangle faces −height.
             let (a, b, d, facing) = if area > 0.0 { (a, b, d, 1) } else { (a, d, b, -1) };
             let inside = |u: &V3, v: &V3| {
                 let e = edge(u, v, &p);
@@ -539,16 +565,31 @@ impl WindingGrid {
             if !(inside(a, b) && inside(b, d) && inside(d, a)) {
                 continue;
             }
-            // Height of the triangle's plane above p, by barycentric weights.
+            // Height of the triangle's plane at p, by barycentric weights. A counter-clockwise
+            // (in the plane) outward triangle has its normal along +height: the line exits there.
             let (wa, wb, wd) = (edge(b, d, &p), edge(d, a, &p), edge(a, b, &p));
-            let z = (wa * a.z + wb * b.z + wd * d.z) / (wa + wb + wd);
-            if z > p.z {
-                // A counter-clockwise (in xy) outward triangle has its normal along +z: the ray exits there.
-                w += facing;
-            }
+            each((wa * a.z + wb * b.z + wd * d.z) / (wa + wb + wd), facing);
         }
+    }
+
+    /// The winding number of the surface around `p`: exits minus entries of the ray from `p`
+    /// along +axis.
+    pub fn winding(&self, p: V3) -> i32 {
+        let mut w = 0;
+        self.crossings(p, |height, exit| w += if height > p[self.axis] { exit } else { 0 });
         w
     }
+
+    /// The winding number at coordinate `at` (along the axis) of the line whose
+    /// [`WindingGrid::crossings`] these are: the same as [`WindingGrid::winding`] of that point.
+    pub fn winding_on_line(crossings: &[(f64, i32)], at: f64) -> i32 {
+        crossings.iter().map(|&(height, exit)| if height > at { exit } else { 0 }).sum()
+    }
+}
+
+/// `p` in the coordinates of a grid along `axis`: turned cyclically so that the axis is the third.
+fn turn(axis: usize, p: V3) -> V3 {
+    V3::new(p[(axis + 1) % 3], p[(axis + 2) % 3], p[axis])
 }
 
 #[cfg(test)]

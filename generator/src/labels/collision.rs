@@ -22,11 +22,16 @@
 //! smallest separation found by doubling from [`MIN_STEP`] and then bisecting
 //! to [`RESOLUTION`], moving each hand rigidly by half of it. The solids are
 //! built once, for the unmoved meshes, and the query points are shifted
-//! instead, so a search costs a few rounds of inside tests.
+//! instead. A shift along a coordinate axis moves each point along a line
+//! parallel to it, so a search finds each tested vertex's crossings with that
+//! line once, on a [`WindingGrid`] along the axis, and decides its later
+//! rounds from those few crossings.
 //!
 //! Deciding the push frame by frame made the hands jump (the direction and
 //! length changed from one frame to the next by up to 6 cm); [`super::contact`]
 //! plans it over the whole sequence from these measurements instead.
+
+use std::cell::OnceCell;
 
 use handmesh::inside::WindingGrid;
 use nalgebra::Vector3;
@@ -161,21 +166,52 @@ impl Prefilter {
         })
     }
 
-    /// Whether any candidate vertex of one hand, moved by its shift, lies inside the other (unmoved) solid.
-    fn penetrates(&self, hands: &[CollisionHand; 2], solids: &Solids, shift: V3) -> bool {
+    /// Whether any candidate vertex of one hand, moved by its shift, lies inside the other
+    /// (unmoved) solid, found on `lines` (so the shift moves the vertices along their axis).
+    fn penetrates<'m>(&self, hands: &[CollisionHand<'m>; 2], solids: &Solids<'m>, lines: &mut Lines, shift: V3) -> bool {
         // Hand h moves by sign·shift and the other by −sign·shift: relative to the other, 2·sign·shift.
-        self.any_candidate(hands, shift, |h, v| solids.of(hands, 1 - h).winding(point(&hands[h].vertices[v]) + shift * (2.0 * side_sign(h))) >= 1)
+        self.any_candidate(hands, shift, |h, v| lines.winding(hands, solids, h, v, point(&hands[h].vertices[v]) + shift * (2.0 * side_sign(h))) >= 1)
     }
 }
 
-/// The inside tests of both unmoved hands, each built when a candidate first needs it: a
-/// measurement whose candidates all lie on one hand never builds the other's.
+/// The inside tests of both unmoved hands, one [`WindingGrid`] per hand and axis, each built
+/// when a candidate first needs it: a measurement whose candidates all lie on one hand never
+/// builds the other's, and one along a single axis builds only that axis's.
 #[derive(Default)]
-struct Solids([std::cell::OnceCell<WindingGrid>; 2]);
+struct Solids<'m>([[OnceCell<WindingGrid<'m>>; 3]; 2]);
 
-impl Solids {
-    fn of(&self, hands: &[CollisionHand; 2], h: usize) -> &WindingGrid {
-        self.0[h].get_or_init(|| WindingGrid::new(hands[h].vertices, hands[h].triangles, hands[h].boundary_loops))
+impl<'m> Solids<'m> {
+    fn of(&self, hands: &[CollisionHand<'m>; 2], h: usize, axis: usize) -> &WindingGrid<'m> {
+        self.0[h][axis].get_or_init(|| WindingGrid::new(axis, hands[h].vertices, hands[h].triangles, hands[h].boundary_loops))
+    }
+}
+
+/// One search's inside tests: a search moves each vertex along one coordinate axis only, so
+/// the crossings of the line through it with the other hand's surface, found the first time
+/// the search tests it, decide every later test of it by a sum over a few crossings instead of
+/// a walk through the grid's cell.
+struct Lines {
+    /// The axis (0 x, 1 y, 2 z) the search moves the hands along.
+    axis: usize,
+    /// Per hand and vertex, the range of its line's crossings in `crossings`; `None` until tested.
+    range: [Vec<Option<(u32, u32)>>; 2],
+    crossings: Vec<(f64, i32)>,
+}
+
+impl Lines {
+    fn new(hands: &[CollisionHand; 2], axis: usize) -> Self {
+        Lines { axis, range: hands.each_ref().map(|hand| vec![None; hand.vertices.len()]), crossings: Vec::new() }
+    }
+
+    /// The winding number of the other hand's surface around `q`, vertex `v` of hand `h`
+    /// moved along the axis.
+    fn winding<'m>(&mut self, hands: &[CollisionHand<'m>; 2], solids: &Solids<'m>, h: usize, v: usize, q: V3) -> i32 {
+        let (start, end) = *self.range[h][v].get_or_insert_with(|| {
+            let start = self.crossings.len() as u32;
+            solids.of(hands, 1 - h, self.axis).crossings(q, |height, exit| self.crossings.push((height, exit)));
+            (start, self.crossings.len() as u32)
+        });
+        WindingGrid::winding_on_line(&self.crossings[start as usize..end as usize], q[self.axis])
     }
 }
 
@@ -201,23 +237,38 @@ pub const PUSH_AXES: [V3; 6] = [
 pub fn separations(hands: &[CollisionHand; 2]) -> Option<[f64; 6]> {
     let prefilter = Prefilter::new(hands);
     let solids = Solids::default();
-    if !prefilter.penetrates(hands, &solids, V3::zeros()) {
+    // The unmoved hands are tested on lines along z, which the searches along z go on with.
+    let mut lines: [Lines; 3] = std::array::from_fn(|axis| Lines::new(hands, axis));
+    if !prefilter.penetrates(hands, &solids, &mut lines[2], V3::zeros()) {
         return None;
     }
-    Some(PUSH_AXES.map(|axis| smallest_clear(0.0, |d| prefilter.penetrates(hands, &solids, axis * (0.5 * d))).unwrap_or(f64::INFINITY)))
+    Some(std::array::from_fn(|a| {
+        let (axis, direction) = (axis_of(a), PUSH_AXES[a]);
+        smallest_clear(0.0, |d| prefilter.penetrates(hands, &solids, &mut lines[axis], direction * (0.5 * d))).unwrap_or(f64::INFINITY)
+    }))
 }
 
-/// How much more separation along `direction` (a unit vector for hand 0) the hands need
-/// once hand 0 is moved by `shift` (and hand 1 by `−shift`): 0 where they are clear, else
-/// the smallest that clears them (to [`RESOLUTION`]); `None` beyond [`MAX_SEPARATION`].
-pub fn extra_separation(hands: &[CollisionHand; 2], shift: &V3, direction: &V3) -> Option<f64> {
+/// How much more separation along `PUSH_AXES[push_axis]` (for hand 0) the hands need once
+/// hand 0 is moved by `shift` (and hand 1 by `−shift`): 0 where they are clear, else the
+/// smallest that clears them (to [`RESOLUTION`]); `None` beyond [`MAX_SEPARATION`].
+pub fn extra_separation(hands: &[CollisionHand; 2], shift: &V3, push_axis: usize) -> Option<f64> {
+    let direction = PUSH_AXES[push_axis];
     let moved = |d: f64| shift + direction * (0.5 * d);
     let prefilter = Prefilter::new(hands);
     let solids = Solids::default();
-    if !prefilter.penetrates(hands, &solids, moved(0.0)) {
+    let mut lines = Lines::new(hands, axis_of(push_axis));
+    if !prefilter.penetrates(hands, &solids, &mut lines, moved(0.0)) {
         return Some(0.0);
     }
-    smallest_clear(0.0, |d| prefilter.penetrates(hands, &solids, moved(d)))
+    smallest_clear(0.0, |d| prefilter.penetrates(hands, &solids, &mut lines, moved(d)))
+}
+
+/// The coordinate axis (0 x, 1 y, 2 z) of `PUSH_AXES[push_axis]`. A shift along it leaves
+/// the other two coordinates of every moved vertex exactly as they were (a product with 0 is
+/// 0), so the vertex stays on its [`Lines`] line.
+fn axis_of(push_axis: usize) -> usize {
+    let direction = PUSH_AXES[push_axis];
+    (0..3).find(|&i| direction[i] != 0.0).expect("push axes are coordinate axes")
 }
 
 /// The smallest separation above `from` (to [`RESOLUTION`]) at which `penetrates` is false,

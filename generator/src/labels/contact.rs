@@ -78,12 +78,12 @@ const MAX_ROUNDS: usize = 8;
 /// (m, world) of hand 0's arm; hand 1's moves by its negative.
 ///
 /// `measure(k)` is [`super::collision::separations`] of frame `k`'s free
-/// hands; `extra(k, shift, direction)` is
+/// hands; `extra(k, shift, push_axis)` is
 /// [`super::collision::extra_separation`] for them.
 pub fn plan(
     frames: usize,
     measure: impl FnMut(usize) -> Option<[f64; AXES]>,
-    mut extra: impl FnMut(usize, &V3, &V3) -> Option<f64>,
+    mut extra: impl FnMut(usize, &V3, usize) -> Option<f64>,
 ) -> Result<Vec<V3>, CollisionError> {
     let needs: Vec<Option<[f64; AXES]>> = (0..frames).map(measure).collect();
     let assigned = assign_axes(&needs)?;
@@ -94,6 +94,9 @@ pub fn plan(
             required[a][k] = need[a];
         }
     }
+    // The push and axis each frame was last found clear with: `extra` depends on nothing else,
+    // so a frame whose push a round leaves unchanged is not checked again.
+    let mut found_clear: Vec<Option<(V3, usize)>> = vec![None; frames];
     for _ in 0..MAX_ROUNDS {
         let separations: Vec<Vec<f64>> = required.iter().map(|r| smooth_separation(r)).collect();
         let pushes: Vec<V3> = (0..frames).map(|k| (0..AXES).map(|a| PUSH_AXES[a] * (0.5 * separations[a][k])).sum()).collect();
@@ -101,7 +104,11 @@ pub fn plan(
         for k in (0..frames).filter(|&k| pushes[k] != V3::zeros()) {
             // A frame that did not touch before the push is pushed further along its largest part.
             let a = assigned[k].unwrap_or_else(|| (0..AXES).max_by(|&x, &y| separations[x][k].total_cmp(&separations[y][k])).expect("axes"));
-            let more = extra(k, &pushes[k], &PUSH_AXES[a]).ok_or(CollisionError::Unresolvable)?;
+            if found_clear[k] == Some((pushes[k], a)) {
+                continue;
+            }
+            let more = extra(k, &pushes[k], a).ok_or(CollisionError::Unresolvable)?;
+            found_clear[k] = (more == 0.0).then_some((pushes[k], a));
             if more > 0.0 {
                 required[a][k] = separations[a][k] + more;
                 clear = false;
@@ -236,11 +243,11 @@ mod tests {
     fn frames_still_touching_when_pushed_get_more_separation() {
         // Frame 10 was measured to need 2 cm sideways, but pushed its hands touch until 5 cm.
         let measure = |k: usize| (k == 10).then_some([0.02, 1.0, 1.0, 1.0, 1.0, 1.0]);
-        let extra = |k: usize, shift: &V3, _: &V3| Some(if k == 10 { (0.05 - 2.0 * shift.norm()).max(0.0) } else { 0.0 });
+        let extra = |k: usize, shift: &V3, _: usize| Some(if k == 10 { (0.05 - 2.0 * shift.norm()).max(0.0) } else { 0.0 });
         let pushes = plan(30, measure, extra).unwrap();
         assert!((2.0 * pushes[10].norm() - 0.05).abs() < 1e-9, "{:?}", pushes[10]);
         assert!(pushes[10].normalize() == PUSH_AXES[0]);
-        let unresolvable = plan(30, measure, |k, _: &V3, _: &V3| (k != 10).then_some(0.0));
+        let unresolvable = plan(30, measure, |k, _: &V3, _: usize| (k != 10).then_some(0.0));
         assert!(matches!(unresolvable, Err(CollisionError::Unresolvable)));
     }
 }

@@ -240,8 +240,7 @@ impl<'a> LabelGenerator<'a> {
     fn pushes(&self, plan: &SequencePlan) -> Result<Vec<Vector3<f64>>, LabelError> {
         let free = |k: usize| self.posed(plan, u32::try_from(k).expect("frame indices are u32"), &Vector3::zeros()).2;
         let measure = |k: usize| collision::separations(&self.collision_hands(&free(k)));
-        let extra =
-            |k: usize, shift: &Vector3<f64>, direction: &Vector3<f64>| collision::extra_separation(&self.collision_hands(&free(k)), shift, direction);
+        let extra = |k: usize, shift: &Vector3<f64>, push_axis: usize| collision::extra_separation(&self.collision_hands(&free(k)), shift, push_axis);
         contact::plan(self.config.motion.sequence_length as usize, measure, extra)
             .map_err(|source| LabelError::Collision { sequence: plan.sequence, source })
     }
