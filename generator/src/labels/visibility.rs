@@ -15,10 +15,16 @@
 //!
 //! Projections of a triangle's corners bound its image exactly for a pinhole
 //! camera; for a fisheye the edges bow slightly, covered by a margin of a few
-//! percent of the triangle's extent plus one pixel. A triangle with some but
-//! not all corners imaged (crossing a pinhole camera's plane or a fisheye's
-//! circle) is tested against every ray; one with no imaged corner is outside
-//! the field of view (the triangles are millimetres wide) and blocks nothing.
+//! percent of the triangle's extent plus one pixel. A triangle crossing a
+//! pinhole camera's plane (a shoulder or an upper arm beside the headset) is
+//! binned by the box of its front part's image, which reaches to infinity on
+//! the sides where its edges cross the plane ([`Grid::crossing_box`]); before,
+//! such triangles were tested by every ray, and on the stereo rig they made six
+//! in seven of all triangle tests. A triangle with some but not all corners
+//! imaged by a fisheye (crossing the edge of its field of view) is still tested
+//! against every ray; one with no imaged corner is behind a pinhole camera, or
+//! outside a fisheye's field of view (its triangles are taken to be small), and
+//! blocks nothing.
 //!
 //! # What visible means
 //!
@@ -71,6 +77,10 @@ pub const JOINT_DEPTH_TOLERANCE: f32 = 0.025;
 /// 2.5 pixels was best on the stereo rig, whose triangles' boxes span 3.0 pixels on average,
 /// and 4 on the quad fisheye rig, whose boxes (4.6 pixels) carry a pad for the bowed edges.
 const TILE_PER_EXTENT: f64 = 0.95;
+/// How near (m) to an image axis the point where a triangle's edge crosses a pinhole camera's
+/// plane must be for [`Grid::crossing_box`] to open the box on both sides of it: rounding
+/// cannot then put the crossing on the wrong side.
+const CROSSING_TOLERANCE: f64 = 1e-6;
 /// Bounds of the tile edge (pixels): a camera whose triangles are tiny or huge keeps a grid
 /// of a sensible size.
 const TILE_RANGE: (f64, f64) = (2.0, 32.0);
@@ -251,6 +261,37 @@ impl Grid {
         [x0 - pad, x1 + pad, y0 - pad, y1 + pad]
     }
 
+    /// The pixel box `[x0, x1, y0, y1]` of a pinhole camera's image of a triangle (camera
+    /// frame) that crosses the camera's plane: only its part in front can block a ray, and
+    /// that part's image is the hull of the front corners' pixels and of rays from them
+    /// towards where its edges cross the plane (a point approaching the plane at `(x, y, 0)`
+    /// runs off to infinity along `(fx·x, fy·y)`), so the box reaches to infinity on the side
+    /// of each crossing. A crossing within [`CROSSING_TOLERANCE`] of an axis opens both sides.
+    fn crossing_box(camera: &Camera, corners: [[f32; 3]; 3]) -> [f64; 4] {
+        let mut b = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
+        let point = |c: [f32; 3]| Point3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2]));
+        for (i, &c) in corners.iter().enumerate() {
+            let p = point(c);
+            if let Some(px) = project(camera, &p) {
+                b = [b[0].min(px.x), b[1].max(px.x), b[2].min(px.y), b[3].max(px.y)];
+            }
+            let q = point(corners[(i + 1) % 3]);
+            if (p.z > 0.0) != (q.z > 0.0) {
+                let crossing = p + (q - p) * (p.z / (p.z - q.z));
+                for (coordinate, (lo, hi)) in [(crossing.x, (0, 1)), (crossing.y, (2, 3))] {
+                    if coordinate < CROSSING_TOLERANCE {
+                        b[lo] = f64::NEG_INFINITY;
+                    }
+                    if coordinate > -CROSSING_TOLERANCE {
+                        b[hi] = f64::INFINITY;
+                    }
+                }
+            }
+        }
+        let pad = 1e-3;
+        [b[0] - pad, b[1] + pad, b[2] - pad, b[3] + pad]
+    }
+
     /// The tile edge for these triangles: [`TILE_PER_EXTENT`] times the mean larger side of
     /// the boxes of those on the image. [`Grid::build`] computes the boxes again rather than
     /// keeping them: a buffer of every triangle's box per camera and frame cost more (page
@@ -296,20 +337,23 @@ impl Grid {
         for (h, surface) in surfaces.iter().enumerate() {
             let px = &surface.pixels;
             for (i, t) in surface.triangles.iter().enumerate() {
-                match t.map(|v| px[v as usize]) {
-                    [Some(a), Some(b), Some(d)] => {
-                        let [x0, x1, y0, y1] = Grid::pixel_box([a, b, d], fisheye);
-                        let columns = grid.tile_range(x0, x1, cols).and_then(|c| within(c, query_cols));
-                        let (Some((c0, c1)), Some((r0, r1))) = (columns, grid.tile_range(y0, y1, rows).and_then(|r| within(r, query_rows))) else {
-                            continue; // Projects outside the queried pixels: blocks no ray cast.
-                        };
-                        let min_z = corners(h, t).iter().map(|c| c[2]).fold(f32::INFINITY, f32::min);
-                        binned.push((min_z, h as u8, i as u32, [c0, c1, r0, r1].map(|x| x as u16)));
+                let [x0, x1, y0, y1] = match t.map(|v| px[v as usize]) {
+                    [Some(a), Some(b), Some(d)] => Grid::pixel_box([a, b, d], fisheye),
+                    // No corner has an image: behind a pinhole camera, or for a fisheye the
+                    // (small) triangle lies outside the field of view.
+                    [None, None, None] => continue,
+                    _ if !fisheye => Grid::crossing_box(camera, corners(h, t)),
+                    _ => {
+                        everywhere.push(Prepared::new(corners(h, t), h as u8, i as u32));
+                        continue;
                     }
-                    // No corner has an image: the (small) triangle lies outside the field of view.
-                    [None, None, None] => {}
-                    _ => everywhere.push(Prepared::new(corners(h, t), h as u8, i as u32)),
-                }
+                };
+                let columns = grid.tile_range(x0, x1, cols).and_then(|c| within(c, query_cols));
+                let (Some((c0, c1)), Some((r0, r1))) = (columns, grid.tile_range(y0, y1, rows).and_then(|r| within(r, query_rows))) else {
+                    continue; // Projects outside the queried pixels: blocks no ray cast.
+                };
+                let min_z = corners(h, t).iter().map(|c| c[2]).fold(f32::INFINITY, f32::min);
+                binned.push((min_z, h as u8, i as u32, [c0, c1, r0, r1].map(|x| x as u16)));
             }
         }
         // Nearest first, so every tile's list is sorted by depth and a ray stops at its target's depth.
