@@ -18,8 +18,9 @@
 //!    distance between consecutive frames' axis vectors, is the smallest. So
 //!    the axis changes while the hands touch only where that saves much. It
 //!    never turns to the opposite axis (hands swapping sides) before the push
-//!    along the old one has had the time to die down at [`PUSH_RATE`]: the two
-//!    would cancel, and no push along either would clear the frames between.
+//!    along the old one has had the time to die down at [`PUSH_RATE`], not even
+//!    through a frame or two on a third axis: the two would cancel, and no push
+//!    along either would clear the frames between.
 //! 2. **How far, over time.** The push is a sum of one separation per axis,
 //!    each a function of time made smooth by [`smooth_separation`] from what
 //!    the frames assigned to it need (0 elsewhere): the upper envelope of cones
@@ -121,15 +122,55 @@ pub fn plan(
     Err(CollisionError::Unresolvable)
 }
 
-/// The axis of each frame where the free hands touch, by dynamic programming
-/// (see the module documentation); `None` for the frames where they do not.
+/// Room (m) left between a push dying down along one axis and one rising along the opposite
+/// axis, for the rounding of [`smooth_separation`] on both sides.
+const OPPOSITE_MARGIN: f64 = 4.0 * SMOOTHING_FRAMES as f64 * PUSH_RATE;
+
+/// The axis of each frame where the free hands touch (see the module documentation); `None`
+/// for the frames where they do not.
+///
+/// [`best_axes`] keeps opposite axes apart only between consecutive touching frames, so a
+/// path may still turn to the opposite axis too soon through a frame or two on a third one
+/// (up, back, down: the pushes up and down then cancel, and no round of checks clears the
+/// frames between). Each such frame's opposite axis is ruled out and the axes are assigned
+/// again, until no push meets its opposite.
 fn assign_axes(needs: &[Option<[f64; AXES]>]) -> Result<Vec<Option<usize>>, CollisionError> {
+    let mut needs = needs.to_vec();
+    loop {
+        let assigned = best_axes(&needs)?;
+        let Some((k, b)) = opposite_too_soon(&needs, &assigned) else { return Ok(assigned) };
+        needs[k].as_mut().expect("an assigned frame touches")[b] = f64::INFINITY;
+    }
+}
+
+/// The first touching frame, with its axis, whose push would meet the push of an earlier
+/// frame along the opposite axis: where the earlier one has not died down at [`PUSH_RATE`]
+/// before this one rises at it, with [`OPPOSITE_MARGIN`] to spare.
+fn opposite_too_soon(needs: &[Option<[f64; AXES]>], assigned: &[Option<usize>]) -> Option<(usize, usize)> {
+    // Per axis, the largest `need + PUSH_RATE · frame` of the frames assigned it so far: its
+    // push reaches frame k with at least that less `PUSH_RATE · k`.
+    let mut reach = [f64::NEG_INFINITY; AXES];
+    for (k, (need, axis)) in needs.iter().zip(assigned).enumerate() {
+        let (Some(need), Some(b)) = (need, *axis) else { continue };
+        let opposite = (0..AXES).find(|&a| PUSH_AXES[a] == -PUSH_AXES[b]).expect("every push axis has its opposite");
+        if reach[opposite] - PUSH_RATE * k as f64 + need[b] + OPPOSITE_MARGIN > 0.0 {
+            return Some((k, b));
+        }
+        reach[b] = reach[b].max(need[b] + PUSH_RATE * k as f64);
+    }
+    None
+}
+
+/// The axis of each touching frame by dynamic programming: the smallest sum of needs and
+/// switching costs, never turning from one touching frame to the next onto the opposite
+/// axis before the old push can have died down.
+fn best_axes(needs: &[Option<[f64; AXES]>]) -> Result<Vec<Option<usize>>, CollisionError> {
     // Changing to the opposite axis needs the push to die down in between: the separation
     // along the old axis falls to 0 and the one along the new axis rises from it, at
     // PUSH_RATE, with room for the rounding on both sides; closer than that they would cancel.
     let switch = |a: usize, b: usize, gap: usize, before: f64, now: f64| {
         let opposite = PUSH_AXES[a] == -PUSH_AXES[b];
-        if opposite && (gap as f64) * PUSH_RATE < before + now + 4.0 * SMOOTHING_FRAMES as f64 * PUSH_RATE {
+        if opposite && (gap as f64) * PUSH_RATE < before + now + OPPOSITE_MARGIN {
             f64::INFINITY
         } else {
             SWITCH_COST * (PUSH_AXES[a] - PUSH_AXES[b]).norm()
@@ -237,6 +278,26 @@ mod tests {
         assert!(axes[..20].iter().chain(&axes[40..60]).all(Option::is_none));
         let swapping: Vec<_> = axes[110..123].iter().flatten().collect();
         assert!(swapping.windows(2).all(|w| PUSH_AXES[*w[0]] != -PUSH_AXES[*w[1]]), "{:?}", &axes[110..123]);
+    }
+
+    #[test]
+    fn the_axis_never_turns_to_its_opposite_through_a_third_one() {
+        // Seed 5's first sequence: up is cheapest, then for one frame back, then down. Up,
+        // back, down keeps opposite axes apart between consecutive frames only; the pushes up
+        // and down then cancelled and its frames never cleared.
+        let mut needs = vec![None; 60];
+        needs[10..23].fill(Some([0.5, 0.5, 0.5, 0.03, 0.5, 0.5]));
+        needs[23] = Some([0.5, 0.5, 0.5, 0.2, 0.06, 0.5]);
+        needs[24..41].fill(Some([0.5, 0.5, 0.03, 0.17, 0.15, 0.5]));
+        let axes = assign_axes(&needs).unwrap();
+        for (k, b) in axes.iter().enumerate().filter_map(|(k, b)| b.map(|b| (k, b))) {
+            for (j, a) in axes[..k].iter().enumerate().filter_map(|(j, a)| a.map(|a| (j, a))) {
+                if PUSH_AXES[a] == -PUSH_AXES[b] {
+                    let room = (k - j) as f64 * PUSH_RATE - needs[j].unwrap()[a] - needs[k].unwrap()[b];
+                    assert!(room >= OPPOSITE_MARGIN, "frames {j} and {k} pushed along opposite axes {a} and {b}: {:?}", &axes[10..41]);
+                }
+            }
+        }
     }
 
     #[test]
