@@ -114,9 +114,16 @@ pub struct CollisionHand<'a> {
 #[derive(Debug, thiserror::Error)]
 pub enum CollisionError {
     /// Some frame's hands still interpenetrate at [`MAX_SEPARATION`] along every one of
-    /// [`PUSH_AXES`], or the sequence's plan keeps needing more separation round after round.
+    /// [`PUSH_AXES`].
     #[error("the hands still interpenetrate when pushed MAX_SEPARATION (1 m) apart along any of the tried axes; the posed meshes are broken")]
     Unresolvable,
+    /// The sequence's plan still left frames whose hands touch after this many rounds of
+    /// checking and pushing further ([`super::contact::plan`]).
+    #[error("the plan of the hands' pushes still left touching frames after {rounds} rounds of pushing them further apart (a bug in labels::contact; please report the seed and sequence)")]
+    Unsettled {
+        /// Rounds of checks made.
+        rounds: usize,
+    },
 }
 
 /// The bone spheres of both hands' unmoved meshes: a shift moves a sphere's centre and

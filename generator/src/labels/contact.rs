@@ -119,7 +119,7 @@ pub fn plan(
             return Ok(pushes);
         }
     }
-    Err(CollisionError::Unresolvable)
+    Err(CollisionError::Unsettled { rounds: MAX_ROUNDS })
 }
 
 /// Room (m) left between a push dying down along one axis and one rising along the opposite
