@@ -256,3 +256,34 @@ fn refinement_keeps_within_the_distortion_bound_and_says_so() {
         assert!(moved <= config.max_displacement + 1e-6 && (d.max_displacement_mm - 1e3 * moved).abs() < 1e-3, "moved {moved} m, {d:?}");
     }
 }
+
+#[test]
+fn winding_grids_along_every_axis_agree_with_the_solid() {
+    // The coil overlaps itself (winding 2 where the last half turn meets the first) and is
+    // open at both ends (capped like a hand's forearm cut).
+    let coil = test_coil(COIL.2);
+    let loops = Topology::new(&coil).boundary_loops();
+    let solid = Solid::new(&coil).unwrap();
+    let (lo, hi) = solid.bounds();
+    let grids = [0, 1, 2].map(|axis| handmesh::inside::WindingGrid::new(axis, &coil.positions, &coil.triangles, &loops));
+    let mut counts = [0usize; 3];
+    let n = 23;
+    for i in 0..n {
+        for j in 0..n {
+            for k in 0..n {
+                // Off the lattice of the coil's own vertices, so no point lies on the surface.
+                let t = |s: usize, a: usize| lo[a] + (hi[a] - lo[a]) * (s as f64 + 0.37 + 0.11 * a as f64) / n as f64;
+                let p = V3::new(t(i, 0), t(j, 1), t(k, 2));
+                let want = solid.winding_number(p);
+                counts[want.clamp(0, 2) as usize] += 1;
+                for grid in &grids {
+                    assert_eq!(grid.winding(p), want, "along axis {} at {p:?}", grid.axis());
+                    let mut line = Vec::new();
+                    grid.crossings(p, |height, exit| line.push((height, exit)));
+                    assert_eq!(handmesh::inside::WindingGrid::winding_on_line(&line, p[grid.axis()]), want);
+                }
+            }
+        }
+    }
+    assert!(counts[1] > 100 && counts[2] > 10, "points outside, inside once, inside twice: {counts:?}");
+}
