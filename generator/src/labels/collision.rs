@@ -244,11 +244,13 @@ pub const PUSH_AXES: [V3; 6] = [
 pub fn separations(hands: &[CollisionHand; 2]) -> Option<[f64; 6]> {
     let prefilter = Prefilter::new(hands);
     let solids = Solids::default();
-    // The unmoved hands are tested on lines along z, which the searches along z go on with.
-    let mut lines: [Lines; 3] = std::array::from_fn(|axis| Lines::new(hands, axis));
-    if !prefilter.penetrates(hands, &solids, &mut lines[2], V3::zeros()) {
+    // The unmoved hands are tested on lines along z, which the searches along z go on with;
+    // the other axes' lines are made only for hands that touch (most frames' do not).
+    let mut along_z = Lines::new(hands, 2);
+    if !prefilter.penetrates(hands, &solids, &mut along_z, V3::zeros()) {
         return None;
     }
+    let mut lines = [Lines::new(hands, 0), Lines::new(hands, 1), along_z];
     Some(std::array::from_fn(|a| {
         let (axis, direction) = (axis_of(a), PUSH_AXES[a]);
         smallest_clear(0.0, |d| prefilter.penetrates(hands, &solids, &mut lines[axis], direction * (0.5 * d))).unwrap_or(f64::INFINITY)
