@@ -208,20 +208,26 @@ impl Prepared {
         }
     }
 
-    /// The ray parameter `t` where `t · dir` (from the camera centre) crosses
-    /// the triangle, if it does for some `t > 0`.
+    /// The ray parameter `t` where `t · dir` (from the camera centre) crosses the triangle's
+    /// plane inside it, or -1 where it does not cross it: one expression without branches,
+    /// so that [`Grid::hidden_lanes`] tests a triangle against many rays at once.
+    #[inline(always)]
+    fn crossing(&self, dir: [f32; 3]) -> f32 {
+        let [s0, s1, s2] = self.edge_normals.map(|n| dot(dir, n));
+        let inside = (s0 >= 0.0) & (s1 >= 0.0) & (s2 >= 0.0) | (s0 <= 0.0) & (s1 <= 0.0) & (s2 <= 0.0);
+        let facing = dot(self.normal, dir);
+        // Not where the ray runs in the triangle's plane.
+        if inside & (facing.abs() >= 1e-20) {
+            self.offset / facing
+        } else {
+            -1.0
+        }
+    }
+
+    /// The ray parameter `t` where `t · dir` crosses the triangle, if it does for some `t > 0`.
     #[inline]
     fn hit(&self, dir: [f32; 3]) -> Option<f32> {
-        let [s0, s1, s2] = self.edge_normals.map(|n| dot(dir, n));
-        let inside = (s0 >= 0.0 && s1 >= 0.0 && s2 >= 0.0) || (s0 <= 0.0 && s1 <= 0.0 && s2 <= 0.0);
-        if !inside {
-            return None;
-        }
-        let facing = dot(self.normal, dir);
-        if facing.abs() < 1e-20 {
-            return None; // The ray runs in the triangle's plane.
-        }
-        let t = self.offset / facing;
+        let t = self.crossing(dir);
         (t > 0.0).then_some(t)
     }
 }
@@ -392,6 +398,11 @@ impl Grid {
         (r * self.cols + c) as u32
     }
 
+    /// The triangles binned in a tile, nearest first.
+    fn cell(&self, tile: usize) -> impl Iterator<Item = &Prepared> {
+        self.items[self.start[tile] as usize..self.start[tile + 1] as usize].iter().map(|&id| &self.triangles[id as usize])
+    }
+
     /// The crossings of the segment from the camera centre to `target` (camera
     /// frame) that lie more than `epsilon` before it, ignoring triangles `skip`
     /// names: their ray parameters `t` (the target is at `t = 1`), in no
@@ -403,15 +414,109 @@ impl Grid {
         epsilon: f32,
         skip: impl Fn(&Prepared) -> bool + 'g,
     ) -> impl Iterator<Item = f32> + 'g {
-        let tile = self.tile_of(pixel) as usize;
-        let cell = &self.items[self.start[tile] as usize..self.start[tile + 1] as usize];
-        let length = dot(target, target).sqrt();
-        let t_max = 1.0 - epsilon / length;
-        // Along a ray in front of the camera, depth grows with t: a triangle whose nearest
-        // corner is at or beyond the depth of t_max cannot be crossed before it.
-        let depth_max = if target[2] > 0.0 { t_max * target[2] } else { f32::INFINITY };
-        let near = cell.iter().map(|&id| &self.triangles[id as usize]).take_while(move |tri| tri.min_z < depth_max);
+        let Segment { t_max, depth_max } = Segment::to(target, epsilon);
+        let near = self.cell(self.tile_of(pixel) as usize).take_while(move |tri| tri.min_z < depth_max);
         near.chain(&self.everywhere).filter_map(move |tri| tri.hit(target).filter(|&t| t < t_max && !skip(tri)))
+    }
+
+    /// Which lanes of `packet`, rays to vertices imaged in `tile`, cross a triangle that
+    /// `own` (given the lane) does not rule out: the vertex rule of [`Grid::crossings`] for
+    /// many rays at once, each triangle of the tile tested against all the lanes still open.
+    fn hidden_lanes(&self, tile: usize, packet: &Packet, own: impl Fn(usize, &Prepared) -> bool) -> u32 {
+        let all = (1u32 << packet.len) - 1;
+        let mut open = all;
+        // The lanes still open once a triangle closed those it hides.
+        let close = |tri: &Prepared, mut open: u32| {
+            let mut hits = packet.crossed_by(tri) & open;
+            while hits != 0 {
+                let lane = hits.trailing_zeros() as usize;
+                hits &= hits - 1;
+                if !own(lane, tri) {
+                    open &= !(1 << lane);
+                }
+            }
+            open
+        };
+        let mut depth_limit = packet.deepest(open);
+        for tri in self.cell(tile) {
+            if tri.min_z >= depth_limit {
+                break;
+            }
+            let still = close(tri, open);
+            if still != open {
+                open = still;
+                depth_limit = packet.deepest(open);
+            }
+        }
+        for tri in &self.everywhere {
+            if open == 0 {
+                break;
+            }
+            open = close(tri, open);
+        }
+        all & !open
+    }
+}
+
+/// Where on the ray to a target a crossing must lie to hide it.
+struct Segment {
+    /// The ray parameter `epsilon` before the target (at `t = 1`).
+    t_max: f32,
+    /// The depth (camera z) at `t_max`; a triangle whose nearest corner is at or beyond it
+    /// cannot be crossed before `t_max`, depth growing with `t` along a ray in front of the camera.
+    depth_max: f32,
+}
+
+impl Segment {
+    fn to(target: [f32; 3], epsilon: f32) -> Segment {
+        let t_max = 1.0 - epsilon / dot(target, target).sqrt();
+        Segment { t_max, depth_max: if target[2] > 0.0 { t_max * target[2] } else { f32::INFINITY } }
+    }
+}
+
+/// Rays tested together, those to vertices imaged in one tile: each triangle of the tile is
+/// loaded once for all of them, and the lanes' tests compile to vector instructions without
+/// branches, where rays tested one by one mispredicted a branch at nearly every triangle.
+const LANES: usize = 8;
+
+/// Up to [`LANES`] rays from the camera centre, one per lane; unused lanes cross nothing.
+struct Packet {
+    /// The lanes' targets (camera frame), one array per coordinate.
+    target: [[f32; LANES]; 3],
+    t_max: [f32; LANES],
+    depth_max: [f32; LANES],
+    len: usize,
+}
+
+impl Packet {
+    fn new(targets: impl ExactSizeIterator<Item = [f32; 3]>, epsilon: f32) -> Packet {
+        let len = targets.len();
+        assert!(len <= LANES, "{len} rays in a packet of {LANES} lanes");
+        let mut packet = Packet { target: [[0.0; LANES]; 3], t_max: [f32::NEG_INFINITY; LANES], depth_max: [f32::NEG_INFINITY; LANES], len };
+        for (lane, target) in targets.enumerate() {
+            let Segment { t_max, depth_max } = Segment::to(target, epsilon);
+            (packet.t_max[lane], packet.depth_max[lane]) = (t_max, depth_max);
+            for (axis, &x) in target.iter().enumerate() {
+                packet.target[axis][lane] = x;
+            }
+        }
+        packet
+    }
+
+    /// The lanes (bits) whose segment `tri` crosses before its `t_max`.
+    #[inline]
+    fn crossed_by(&self, tri: &Prepared) -> u32 {
+        let mut crossed = [false; LANES];
+        for (lane, crossed) in crossed.iter_mut().enumerate() {
+            let t = tri.crossing([self.target[0][lane], self.target[1][lane], self.target[2][lane]]);
+            *crossed = (t > 0.0) & (t < self.t_max[lane]) & (tri.min_z < self.depth_max[lane]);
+        }
+        crossed.iter().enumerate().fold(0, |bits, (lane, &c)| bits | (u32::from(c) << lane))
+    }
+
+    /// The largest `depth_max` of the `open` lanes: no triangle at or beyond it can hide one.
+    fn deepest(&self, open: u32) -> f32 {
+        (0..self.len).filter(|lane| open & (1 << lane) != 0).map(|lane| self.depth_max[lane]).fold(f32::NEG_INFINITY, f32::max)
     }
 }
 
@@ -471,12 +576,16 @@ pub fn camera_view(
     }
     radsort::sort_by_key(&mut rays, |&(tile, _, _)| tile);
     let mut vertex_visible: [Vec<bool>; 2] = std::array::from_fn(|h| vec![false; hands[h].vertices.len()]);
-    for (_, h, v) in rays {
-        let (h, v) = (usize::from(h), v as usize);
-        let px = vertex_pixels[h][v].expect("imaged");
-        let ring = hands[h].one_ring.of(v as u32);
-        let own = |t: &Prepared| t.hand as usize == h && ring.contains(&t.index);
-        vertex_visible[h][v] = grid.crossings(&px, cam_vertices[h][v], OCCLUSION_EPSILON, own).next().is_none();
+    for packet_rays in rays.chunk_by(|a, b| a.0 == b.0).flat_map(|tile_rays| tile_rays.chunks(LANES)) {
+        let target = |&(_, h, v): &(u32, u8, u32)| cam_vertices[usize::from(h)][v as usize];
+        let packet = Packet::new(packet_rays.iter().map(target), OCCLUSION_EPSILON);
+        let rings: [&[u32]; LANES] =
+            std::array::from_fn(|lane| packet_rays.get(lane).map_or(&[][..], |&(_, h, v)| hands[usize::from(h)].one_ring.of(v)));
+        let own = |lane: usize, t: &Prepared| t.hand == packet_rays[lane].1 && rings[lane].contains(&t.index);
+        let hidden = grid.hidden_lanes(packet_rays[0].0 as usize, &packet, own);
+        for (lane, &(_, h, v)) in packet_rays.iter().enumerate() {
+            vertex_visible[usize::from(h)][v as usize] = hidden & (1 << lane) == 0;
+        }
     }
 
     let keypoint_visible: [[bool; 21]; 2] = std::array::from_fn(|h| {
