@@ -84,6 +84,10 @@ const CROSSING_TOLERANCE: f64 = 1e-6;
 /// Bounds of the tile edge (pixels): a camera whose triangles are tiny or huge keeps a grid
 /// of a sensible size.
 const TILE_RANGE: (f64, f64) = (2.0, 32.0);
+/// How far (pixels) a triangle's box reaches beyond its corners' pixels, so that rounding
+/// cannot leave a tile it covers out of it. The grid's arithmetic is single precision, whose
+/// rounding of the pixels of these images (up to a few thousand wide) is under 1e-3 of this.
+const PIXEL_PAD: f32 = 1e-3;
 
 /// Unlabelled geometry that hides the hands where it lies in front of them (the arms beyond
 /// the cut, [`crate::body`]): its triangles count in every ray like a hand's.
@@ -100,6 +104,22 @@ struct Projected<'a> {
     triangles: &'a [[u32; 3]],
     vertices: Vec<[f32; 3]>,
     pixels: Vec<Option<Point2<f64>>>,
+    /// What the grid bins the triangles by, a vertex's 12 bytes gathered per corner.
+    corners: Vec<Corner>,
+}
+
+/// A vertex as the grid sees it: its pixel (NaN where the camera has none) and its depth
+/// (camera z), in single precision (see [`PIXEL_PAD`]).
+#[derive(Clone, Copy)]
+struct Corner {
+    pixel: [f32; 2],
+    depth: f32,
+}
+
+impl Corner {
+    fn imaged(&self) -> bool {
+        !self.pixel[0].is_nan()
+    }
 }
 
 /// One hand as the visibility pass sees it: world vertices and triangles.
@@ -235,7 +255,8 @@ impl Prepared {
 /// The broad-phase grid of one camera: triangles per image tile.
 struct Grid {
     /// Tile edge, pixels.
-    tile: f64,
+    /// Tiles per pixel, the inverse of the tile edge.
+    tiles_per_pixel: f32,
     cols: usize,
     rows: usize,
     start: Vec<u32>,
@@ -247,9 +268,11 @@ struct Grid {
 }
 
 impl Grid {
-    fn tile_range(&self, lo: f64, hi: f64, n: usize) -> Option<(usize, usize)> {
-        let (a, b) = ((lo + 0.5) / self.tile, (hi + 0.5) / self.tile);
-        if b < 0.0 || a >= n as f64 {
+    /// The tiles `[first, last]` of the `n` along one axis that the pixels `lo..=hi` fall in,
+    /// if any (pixel centres at integers, so pixel `x` covers `x - 0.5..x + 0.5`).
+    fn tile_range(&self, lo: f32, hi: f32, n: usize) -> Option<(usize, usize)> {
+        let (a, b) = ((lo + 0.5) * self.tiles_per_pixel, (hi + 0.5) * self.tiles_per_pixel);
+        if b < 0.0 || a >= n as f32 {
             return None;
         }
         // Truncation is floor here (both are ≥ 0 once clamped), and much cheaper than `floor`.
@@ -259,11 +282,11 @@ impl Grid {
     /// The padded pixel box `[x0, x1, y0, y1]` of a triangle whose corners are all imaged:
     /// for a pinhole camera the corners' pixels bound its image exactly (the pad only covers
     /// rounding); a fisheye's edges bow, covered by a few percent of its extent plus a pixel.
-    fn pixel_box(corners: [Point2<f64>; 3], fisheye: bool) -> [f64; 4] {
-        let [a, b, d] = corners;
-        let (x0, x1) = (a.x.min(b.x).min(d.x), a.x.max(b.x).max(d.x));
-        let (y0, y1) = (a.y.min(b.y).min(d.y), a.y.max(b.y).max(d.y));
-        let pad = 1e-3 + if fisheye { 0.05 * (x1 - x0).max(y1 - y0) + 1.0 } else { 0.0 };
+    fn pixel_box(corners: [Corner; 3], fisheye: bool) -> [f32; 4] {
+        let [a, b, d] = corners.map(|c| c.pixel);
+        let (x0, x1) = (a[0].min(b[0]).min(d[0]), a[0].max(b[0]).max(d[0]));
+        let (y0, y1) = (a[1].min(b[1]).min(d[1]), a[1].max(b[1]).max(d[1]));
+        let pad = PIXEL_PAD + if fisheye { 0.05 * (x1 - x0).max(y1 - y0) + 1.0 } else { 0.0 };
         [x0 - pad, x1 + pad, y0 - pad, y1 + pad]
     }
 
@@ -273,7 +296,7 @@ impl Grid {
     /// towards where its edges cross the plane (a point approaching the plane at `(x, y, 0)`
     /// runs off to infinity along `(fx·x, fy·y)`), so the box reaches to infinity on the side
     /// of each crossing. A crossing within [`CROSSING_TOLERANCE`] of an axis opens both sides.
-    fn crossing_box(camera: &Camera, corners: [[f32; 3]; 3]) -> [f64; 4] {
+    fn crossing_box(camera: &Camera, corners: [[f32; 3]; 3]) -> [f32; 4] {
         let mut b = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
         let point = |c: [f32; 3]| Point3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2]));
         for (i, &c) in corners.iter().enumerate() {
@@ -294,8 +317,8 @@ impl Grid {
                 }
             }
         }
-        let pad = 1e-3;
-        [b[0] - pad, b[1] + pad, b[2] - pad, b[3] + pad]
+        let [x0, x1, y0, y1] = b.map(|x| x as f32);
+        [x0 - PIXEL_PAD, x1 + PIXEL_PAD, y0 - PIXEL_PAD, y1 + PIXEL_PAD]
     }
 
     /// The tile edge for these triangles: [`TILE_PER_EXTENT`] times the mean larger side of
@@ -304,14 +327,15 @@ impl Grid {
     /// faults) than the arithmetic.
     fn tile_edge(camera: &Camera, surfaces: &[Projected], fisheye: bool) -> f64 {
         let k = camera.intrinsics();
-        let (width, height) = (f64::from(k.width), f64::from(k.height));
+        let (width, height) = (k.width as f32, k.height as f32);
         let (mut sum, mut count) = (0.0, 0usize);
-        for Projected { triangles, pixels: px, .. } in surfaces {
+        for Projected { triangles, corners, .. } in surfaces {
             for t in *triangles {
-                if let [Some(a), Some(b), Some(d)] = t.map(|v| px[v as usize]) {
-                    let [x0, x1, y0, y1] = Grid::pixel_box([a, b, d], fisheye);
+                let corners = t.map(|v| corners[v as usize]);
+                if corners.iter().all(Corner::imaged) {
+                    let [x0, x1, y0, y1] = Grid::pixel_box(corners, fisheye);
                     if x1 >= -0.5 && y1 >= -0.5 && x0 + 0.5 < width && y0 + 0.5 < height {
-                        sum += (x1 - x0).max(y1 - y0);
+                        sum += f64::from((x1 - x0).max(y1 - y0));
                         count += 1;
                     }
                 }
@@ -324,13 +348,21 @@ impl Grid {
     /// two): the occluders beyond them are few and mostly out of view.
     /// Only the tiles of the pixels in `queried` (`[x0, x1, y0, y1]`) are filled: rays are
     /// cast only there, and an arm close to the camera would otherwise fill most of the grid.
-    fn build(camera: &Camera, surfaces: &[Projected], queried: [f64; 4]) -> Grid {
+    fn build(camera: &Camera, surfaces: &[Projected], queried: [f32; 4]) -> Grid {
         let k = camera.intrinsics();
         let fisheye = matches!(camera.model(), CameraModel::FisheyeEquidistant { .. });
         let tile = Grid::tile_edge(camera, &surfaces[..2], fisheye);
         let cols = (f64::from(k.width) / tile).ceil() as usize;
         let rows = (f64::from(k.height) / tile).ceil() as usize;
-        let mut grid = Grid { tile, cols, rows, start: vec![0; cols * rows + 1], items: Vec::new(), everywhere: Vec::new(), triangles: Vec::new() };
+        let mut grid = Grid {
+            tiles_per_pixel: (1.0 / tile) as f32,
+            cols,
+            rows,
+            start: vec![0; cols * rows + 1],
+            items: Vec::new(),
+            everywhere: Vec::new(),
+            triangles: Vec::new(),
+        };
         let (Some(query_cols), Some(query_rows)) = (grid.tile_range(queried[0], queried[1], cols), grid.tile_range(queried[2], queried[3], rows))
         else {
             return grid; // Nothing is queried.
@@ -341,13 +373,13 @@ impl Grid {
         let mut everywhere: Vec<Prepared> = Vec::new();
         let corners = |h: usize, t: &[u32; 3]| t.map(|v| surfaces[h].vertices[v as usize]);
         for (h, surface) in surfaces.iter().enumerate() {
-            let px = &surface.pixels;
             for (i, t) in surface.triangles.iter().enumerate() {
-                let [x0, x1, y0, y1] = match t.map(|v| px[v as usize]) {
-                    [Some(a), Some(b), Some(d)] => Grid::pixel_box([a, b, d], fisheye),
+                let binned_by = t.map(|v| surface.corners[v as usize]);
+                let [x0, x1, y0, y1] = match binned_by.map(|c| c.imaged()) {
+                    [true, true, true] => Grid::pixel_box(binned_by, fisheye),
                     // No corner has an image: behind a pinhole camera, or for a fisheye the
                     // (small) triangle lies outside the field of view.
-                    [None, None, None] => continue,
+                    [false, false, false] => continue,
                     _ if !fisheye => Grid::crossing_box(camera, corners(h, t)),
                     _ => {
                         everywhere.push(Prepared::new(corners(h, t), h as u8, i as u32));
@@ -358,18 +390,20 @@ impl Grid {
                 let (Some((c0, c1)), Some((r0, r1))) = (columns, grid.tile_range(y0, y1, rows).and_then(|r| within(r, query_rows))) else {
                     continue; // Projects outside the queried pixels: blocks no ray cast.
                 };
-                let min_z = corners(h, t).iter().map(|c| c[2]).fold(f32::INFINITY, f32::min);
+                let min_z = binned_by.iter().map(|c| c.depth).fold(f32::INFINITY, f32::min);
                 binned.push((min_z, h as u8, i as u32, [c0, c1, r0, r1].map(|x| x as u16)));
             }
         }
         // Nearest first, so every tile's list is sorted by depth and a ray stops at its target's depth.
         radsort::sort_by_key(&mut binned, |&(z, _, _, _)| z);
-        let tiles = |&[c0, c1, r0, r1]: &[u16; 4]| {
-            (usize::from(r0)..=usize::from(r1)).flat_map(move |r| (usize::from(c0)..=usize::from(c1)).map(move |c| r * cols + c))
-        };
+        // A rectangle's tiles, row by row.
+        let rows_of =
+            |&[c0, c1, r0, r1]: &[u16; 4]| (usize::from(r0)..=usize::from(r1)).map(move |r| r * cols + usize::from(c0)..=r * cols + usize::from(c1));
         for (_, _, _, rect) in &binned {
-            for tile in tiles(rect) {
-                grid.start[tile + 1] += 1;
+            for row in rows_of(rect) {
+                for count in &mut grid.start[row.start() + 1..=row.end() + 1] {
+                    *count += 1;
+                }
             }
         }
         for i in 0..cols * rows {
@@ -378,9 +412,11 @@ impl Grid {
         let mut fill = grid.start.clone();
         grid.items = vec![0; grid.start[cols * rows] as usize];
         for (id, (_, _, _, rect)) in binned.iter().enumerate() {
-            for tile in tiles(rect) {
-                grid.items[fill[tile] as usize] = id as u32;
-                fill[tile] += 1;
+            for row in rows_of(rect) {
+                for next in &mut fill[row] {
+                    grid.items[*next as usize] = id as u32;
+                    *next += 1;
+                }
             }
         }
         grid.triangles = binned
@@ -393,8 +429,9 @@ impl Grid {
 
     /// The tile of a pixel on the image.
     fn tile_of(&self, pixel: &Point2<f64>) -> u32 {
-        let c = self.tile_range(pixel.x, pixel.x, self.cols).map_or(0, |(c, _)| c);
-        let r = self.tile_range(pixel.y, pixel.y, self.rows).map_or(0, |(r, _)| r);
+        let (x, y) = (pixel.x as f32, pixel.y as f32);
+        let c = self.tile_range(x, x, self.cols).map_or(0, |(c, _)| c);
+        let r = self.tile_range(y, y, self.rows).map_or(0, |(r, _)| r);
         (r * self.cols + c) as u32
     }
 
@@ -542,11 +579,13 @@ pub fn camera_view(
     let to_cam = |p: &[f32; 3]| camera_from_world * Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
     let project_surface = |vertices: &[[f32; 3]], triangles| {
         let points: Vec<Point3<f64>> = vertices.iter().map(to_cam).collect();
-        Projected {
-            triangles,
-            vertices: points.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect(),
-            pixels: points.iter().map(|p| project(camera, p)).collect(),
-        }
+        let pixels: Vec<Option<Point2<f64>>> = points.iter().map(|p| project(camera, p)).collect();
+        let corners = points
+            .iter()
+            .zip(&pixels)
+            .map(|(p, px)| Corner { pixel: px.map_or([f32::NAN; 2], |px| [px.x as f32, px.y as f32]), depth: p.z as f32 })
+            .collect();
+        Projected { triangles, vertices: points.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect(), pixels, corners }
     };
     let mut surfaces: Vec<Projected> = hands
         .iter()
@@ -561,7 +600,7 @@ pub fn camera_view(
         hand_pixels.flatten().filter(|p| k.contains(p)).fold([f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY], |b, p| {
             [b[0].min(p.x), b[1].max(p.x), b[2].min(p.y), b[3].max(p.y)]
         });
-    let grid = Grid::build(camera, &surfaces, queried);
+    let grid = Grid::build(camera, &surfaces, queried.map(|x| x as f32));
     let vertex_pixels = [std::mem::take(&mut surfaces[0].pixels), std::mem::take(&mut surfaces[1].pixels)];
     let cam_vertices = [&surfaces[0].vertices, &surfaces[1].vertices];
 
