@@ -275,8 +275,9 @@ impl Grid {
         if b < 0.0 || a >= n as f32 {
             return None;
         }
-        // Truncation is floor here (both are ≥ 0 once clamped), and much cheaper than `floor`.
-        Some((a.max(0.0) as usize, (b as usize).min(n - 1)))
+        // Truncation is floor here (both are ≥ 0 once clamped), and much cheaper than `floor`;
+        // clamped, both fit a u32, whose conversion is cheaper than usize's.
+        Some((a.max(0.0) as u32 as usize, b.min((n - 1) as f32) as u32 as usize))
     }
 
     /// The padded pixel box `[x0, x1, y0, y1]` of a triangle whose corners are all imaged:
