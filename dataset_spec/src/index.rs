@@ -185,13 +185,18 @@ pub fn list_shards(root: &Path, counts: &Counts) -> Result<ShardListing, Error> 
 /// Reads the shard of `sequence` whole (MD5, sample count, tar framing, keys) and checks its
 /// sample count against `counts`.
 pub fn read_shard(root: &Path, counts: &Counts, sequence: u32) -> Result<ShardInfo, Error> {
-    let path = shard_path(root, sequence);
-    let info = ShardReader::open(&path).and_then(ShardReader::finish)?;
+    let info = ShardReader::open(&shard_path(root, sequence)).and_then(ShardReader::finish)?;
+    check_sample_count(root, counts, info)
+}
+
+/// `info`, the facts of a shard under `root` (read, or kept by the [`ShardWriter`](crate::ShardWriter)
+/// that wrote it), if its sample count is the one `counts` gives its sequence.
+pub fn check_sample_count(root: &Path, counts: &Counts, info: ShardInfo) -> Result<ShardInfo, Error> {
     // A sequence beyond the counts should have no shard at all.
-    let frames = counts.frames_in_sequence(sequence).unwrap_or(0);
+    let frames = counts.frames_in_sequence(info.sequence).unwrap_or(0);
     if info.nsamples != u64::from(frames) {
         let kind = ErrorKind::SampleCount { expected: frames.into(), found: info.nsamples, source_of_truth: "dataset.json counts" };
-        return Err(Error::from(kind).in_file(&path));
+        return Err(Error::from(kind).in_file(&shard_path(root, info.sequence)));
     }
     Ok(info)
 }

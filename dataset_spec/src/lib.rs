@@ -38,8 +38,8 @@ pub use codec::{DepthMap, HandPoints, HandTriangles, DEFAULT_VERTS_PER_HAND, HAN
 pub use error::{Error, ErrorKind, Location, Result};
 pub use fsutil::{rename_durably, write_atomic};
 pub use index::{
-    build_index, list_shards, listing_path, read_shard, write_split, IndexReport, ShardEntry, ShardIndex, ShardListing, INDEX_FILE, SPLITS_DIR,
-    WIDS_KIND, WIDS_VERSION,
+    build_index, check_sample_count, list_shards, listing_path, read_shard, write_split, IndexReport, ShardEntry, ShardIndex, ShardListing,
+    INDEX_FILE, SPLITS_DIR, WIDS_KIND, WIDS_VERSION,
 };
 pub use key::{parse_shard_file_name, shard_file_name, SampleKey, SHARDS_DIR};
 pub use labels::{

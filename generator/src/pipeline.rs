@@ -15,7 +15,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use dataset_spec::{DepthMap, Lighting, Member, RgbFormat, Sample, SampleKey, ShardWriter};
+use dataset_spec::{DepthMap, Lighting, Member, RgbFormat, Sample, SampleKey, ShardInfo, ShardWriter};
 use indicatif::ProgressBar;
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::RngCore;
@@ -298,6 +298,7 @@ struct ShardSink<'a> {
     plan: &'a DatasetPlan,
     members: &'a [Member],
     open: Option<(u32, ShardWriter)>,
+    finished: Vec<ShardInfo>,
 }
 
 impl ShardSink<'_> {
@@ -311,14 +312,23 @@ impl ShardSink<'_> {
         writer.write_sample(sample)?;
         if writer.nsamples() == u64::from(self.plan.frames_in(sequence).context("sequence outside the plan")?) {
             let (_, writer) = self.open.take().expect("open");
-            writer.finish()?;
+            self.finished.push(writer.finish()?);
         }
         Ok(())
     }
 }
 
-/// Writes the shards of `sequences`: labels only when `pixels` is `None`, else rendered (and
-/// then returns the pool's totals). `progress` counts frames.
+/// What [`write_shards`] wrote.
+#[derive(Debug)]
+pub struct Written {
+    /// The finished shards, as their writers saw them (an index need not read them again).
+    pub shards: Vec<ShardInfo>,
+    /// The render pool's totals; `None` for labels only.
+    pub pool: Option<PoolSummary>,
+}
+
+/// Writes the shards of `sequences`: labels only when `pixels` is `None`, else rendered.
+/// `progress` counts frames.
 pub fn write_shards(
     out: &Path,
     plan: &DatasetPlan,
@@ -327,7 +337,7 @@ pub fn write_shards(
     members: &[Member],
     pixels: Option<&PixelStage>,
     progress: &ProgressBar,
-) -> Result<Option<PoolSummary>> {
+) -> Result<Written> {
     let frames_of = |s: u32| {
         let n = plan.frames_in(s).expect("planned sequences have frames") as usize;
         generator.sequence_frames(s).take(n)
@@ -335,17 +345,17 @@ pub fn write_shards(
     let Some(pixels) = pixels else {
         // Labels alone: a sequence is a shard and a pure function of the seed, so sequences
         // are made on all cores at once, each into its own shard.
-        sequences.par_iter().try_for_each(|&s| -> Result<()> {
-            let mut sink = ShardSink { out, plan, members, open: None };
+        let shards = sequences.par_iter().map(|&s| -> Result<Vec<ShardInfo>> {
+            let mut sink = ShardSink { out, plan, members, open: None, finished: Vec::new() };
             for frame in frames_of(s) {
                 sink.write(&label_sample(&frame?)?)?;
                 progress.inc(1);
             }
-            Ok(())
-        })?;
-        return Ok(None);
+            Ok(sink.finished)
+        });
+        return Ok(Written { shards: shards.collect::<Result<Vec<_>>>()?.concat(), pool: None });
     };
-    let mut sink = ShardSink { out, plan, members, open: None };
+    let mut sink = ShardSink { out, plan, members, open: None, finished: Vec::new() };
     let frames = with_velocities(sequences.iter().flat_map(|&s| frames_of(s)), pixels.motion_blur);
 
     // Pool thread only: the frame source and the event handler share these.
@@ -410,7 +420,7 @@ pub fn write_shards(
     }
     let summary = rendered?;
     anyhow::ensure!(sink.open.is_none(), "internal: the last shard was left incomplete");
-    Ok(Some(summary))
+    Ok(Written { shards: sink.finished, pool: Some(summary) })
 }
 
 #[cfg(test)]
@@ -534,7 +544,7 @@ mod tests {
 
     /// What one run left behind.
     struct Run {
-        result: Result<Option<PoolSummary>>,
+        result: Result<Written>,
         source: FakeSource,
         plan: DatasetPlan,
         members: Vec<Member>,
@@ -596,8 +606,8 @@ mod tests {
     fn frames_finished_out_of_order_go_into_shards_in_order_each_finished_with_its_last_frame() {
         // Sequences of 3, 3 and 2 frames; windows of 4 finished backwards: 3 2 1 0 7 6 5 4.
         let run = run(8, None);
-        let summary = run.result.as_ref().unwrap().as_ref().unwrap();
-        assert_eq!(summary.frames, 8);
+        let written = run.result.as_ref().unwrap();
+        assert_eq!(written.pool.as_ref().unwrap().frames, 8);
         let finished = run.source.finished.borrow();
         assert_eq!(finished.iter().map(|(id, _)| *id).collect::<Vec<_>>(), [3, 2, 1, 0, 7, 6, 5, 4], "the source finished frames out of order");
         let mut done = Vec::new();
@@ -613,6 +623,9 @@ mod tests {
         for sequence in 0..3 {
             assert_complete(&run, sequence);
         }
+        // What the writers saw is what reading the shards finds (an index takes it unread).
+        let read: Vec<_> = (0..3).map(|s| ShardReader::open(&shard_path(run.out.path(), s)).unwrap().finish().unwrap()).collect();
+        assert_eq!(written.shards, read);
     }
 
     #[test]

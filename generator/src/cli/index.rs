@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use dataset_spec::{list_shards, write_card, Counts, DatasetManifest, IndexReport, ShardListing, CARD_FILE, INDEX_FILE};
+use dataset_spec::{list_shards, write_card, Counts, DatasetManifest, IndexReport, ShardInfo, ShardListing, CARD_FILE, INDEX_FILE};
 use synthgen::dataset::default_threads;
 use synthgen::dataset::index::{format_ranges, index_shards};
 
@@ -36,7 +36,7 @@ pub fn run(args: IndexArgs) -> Result<()> {
     let root = &args.dir;
     let manifest = DatasetManifest::read(root).with_context(|| format!("{} is not a synthgen dataset", root.display()))?;
     let counts = manifest.counts;
-    let report = write_index(root, &counts, list_shards(root, &counts)?, args.threads.unwrap_or_else(default_threads))?;
+    let report = write_index(root, &counts, list_shards(root, &counts)?, &[], args.threads.unwrap_or_else(default_threads))?;
 
     let shards = report.index.shardlist.len();
     let frames = report.index.total_samples();
@@ -61,11 +61,11 @@ pub fn run(args: IndexArgs) -> Result<()> {
     Ok(())
 }
 
-/// Reads every shard of `listing` (with a progress bar) and writes `shardindex.json` of the
-/// valid ones, then the dataset card that names them.
-pub(super) fn write_index(root: &Path, counts: &Counts, listing: ShardListing, threads: usize) -> Result<IndexReport> {
+/// Reads every shard of `listing` but those `written` describes (with a progress bar) and
+/// writes `shardindex.json` of the valid ones, then the dataset card that names them.
+pub(super) fn write_index(root: &Path, counts: &Counts, listing: ShardListing, written: &[ShardInfo], threads: usize) -> Result<IndexReport> {
     let bar = bytes_bar(listing.bytes(), "indexing");
-    let report = index_shards(root, counts, listing, threads, &|bytes: u64| bar.inc(bytes))?;
+    let report = index_shards(root, counts, listing, written, threads, &|bytes: u64| bar.inc(bytes))?;
     bar.finish_and_clear();
     report.index.write(&root.join(INDEX_FILE))?;
     write_card(root)?;

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use dataset_spec::{list_shards, Counts, Member, RgbFormat, Templates, INDEX_FILE};
+use dataset_spec::{list_shards, Counts, Member, RgbFormat, ShardInfo, Templates, INDEX_FILE};
 use indicatif::{DecimalBytes, HumanDuration, ProgressBar, ProgressStyle};
 
 use super::assets::JointMapArgs;
@@ -15,10 +15,10 @@ use synthgen::assets::{hand_pair, HandAsset};
 use synthgen::dataset::{default_threads, open_output, plan_work, DatasetArgs, DatasetDescription, DatasetPlan, TaskAssignment};
 use synthgen::labels::{LabelConfig, LabelGenerator};
 use synthgen::motion::keyframes::KeyPoseLibrary;
-use synthgen::pipeline::{write_shards, PixelStage, SceneFiles};
+use synthgen::pipeline::{write_shards, PixelStage, SceneFiles, Written};
 use synthgen::poses::default_key_poses;
 use synthgen::render::{
-    Blender, BlenderInfo, CameraSetup, Device, HdriLibrary, MeshSetup, PoolConfig, PoolSummary, Provisioner, RenderPool, RenderSettings, SceneSetup,
+    Blender, BlenderInfo, CameraSetup, Device, HdriLibrary, MeshSetup, PoolConfig, Provisioner, RenderPool, RenderSettings, SceneSetup,
     DEFAULT_REPLY_TIMEOUT,
 };
 use synthgen::rig::{self, Rig, DEFAULT_PRESET};
@@ -240,9 +240,9 @@ pub fn run(args: RenderArgs) -> Result<()> {
             .progress_chars("=> "),
     );
     bar.set_message(format!("{assignment}, {} shards done", work.done.len()));
-    job.write(&args.out, &plan, &work.todo, &bar)?;
+    let written = job.write(&args.out, &plan, &work.todo, &bar)?;
     bar.finish();
-    index_if_complete(&args.out, &plan.counts())
+    index_if_complete(&args.out, &plan.counts(), &written.shards)
 }
 
 /// What `dataset.json` says of each hand (SPEC.md, `config.hands`): which file it came from
@@ -293,11 +293,10 @@ struct Job<'a> {
 
 impl Job<'_> {
     /// Writes the shards of `sequences` of `plan` under `out`: the labels alone, or rendered
-    /// by a pool of Blender workers (its totals returned).
-    fn write(&self, out: &Path, plan: &DatasetPlan, sequences: &[u32], bar: &ProgressBar) -> Result<Option<PoolSummary>> {
+    /// by a pool of Blender workers.
+    fn write(&self, out: &Path, plan: &DatasetPlan, sequences: &[u32], bar: &ProgressBar) -> Result<Written> {
         let Some((provisioner, blender, info)) = self.blender.filter(|_| !sequences.is_empty()) else {
-            write_shards(out, plan, sequences, self.generator, self.members, None, bar)?;
-            return Ok(None);
+            return write_shards(out, plan, sequences, self.generator, self.members, None, bar);
         };
         let cycles = &self.args.cycles;
         let setup = SceneSetup {
@@ -377,22 +376,23 @@ fn warm_up(job: &Job, description: &DatasetDescription, frames: u32) -> Result<W
     let scratch = tempfile::tempdir().context("creating the warm-up directory")?;
     open_output(scratch.path(), &DatasetDescription { plan, ..description.clone() })?;
     let started = Instant::now();
-    let summary = job.write(scratch.path(), &plan, &[0], &ProgressBar::hidden())?;
+    let summary = job.write(scratch.path(), &plan, &[0], &ProgressBar::hidden())?.pool;
     let seconds = summary.map_or_else(|| started.elapsed().as_secs_f64(), |s| s.busy_s);
     Ok(WarmUp { seconds, bytes: list_shards(scratch.path(), &plan.counts())?.bytes() })
 }
 
 /// Writes `shardindex.json` and the dataset card when every planned sequence has its shard: the process that
 /// finishes a dataset (the only one, or the last task of a sharded run) leaves it ready for
-/// `wids`, `verify` and `split`. Any other task says what is left to do.
-fn index_if_complete(out: &std::path::Path, counts: &Counts) -> Result<()> {
+/// `wids`, `verify` and `split`. Any other task says what is left to do. The shards this
+/// process has `written` are not read again.
+fn index_if_complete(out: &std::path::Path, counts: &Counts, written: &[ShardInfo]) -> Result<()> {
     let listing = list_shards(out, counts)?;
     let present = listing.shards.len();
     if present < counts.sequences as usize {
         eprintln!("{present} of {} shards are present; once every task has finished, run `synthgen index {}`", counts.sequences, out.display());
         return Ok(());
     }
-    let report = super::index::write_index(out, counts, listing, default_threads())?;
+    let report = super::index::write_index(out, counts, listing, written, default_threads())?;
     match report.is_complete() {
         true => eprintln!("every shard is present: wrote {} and the dataset card", out.join(INDEX_FILE).display()),
         false => {

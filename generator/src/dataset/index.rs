@@ -3,26 +3,33 @@
 //! The pieces are `dataset_spec`'s ([`list_shards`](dataset_spec::list_shards), [`read_shard`],
 //! [`IndexReport::from_reads`]; its `build_index` reads one shard after another and reports
 //! nothing while it works): at the paper's scale (1000 shards of hundreds of MB) reading is
-//! the whole cost, so this reads shards on several threads and reports each one as it is done.
+//! the whole cost, so this reads shards on several threads and reports each one as it is done,
+//! and does not read again the shards whose writers' facts it is given (the render that has
+//! just written them: reading them back was a twentieth of a labels-only run).
 
 use std::path::Path;
 
-use dataset_spec::{read_shard, Counts, IndexReport, ShardListing};
+use dataset_spec::{check_sample_count, read_shard, Counts, IndexReport, ShardInfo, ShardListing};
 
 use super::{map_parallel, DatasetError};
 
 /// Reads every shard of `listing` whole on `threads` threads, calling `on_shard(bytes)` as
 /// each finishes, and returns the report: the index of the valid shards, the missing
-/// sequences, the invalid shards.
+/// sequences, the invalid shards. A shard of `written` (what its writer returned) whose file
+/// still has that size is taken as written, not read.
 pub fn index_shards(
     root: &Path,
     counts: &Counts,
     listing: ShardListing,
+    written: &[ShardInfo],
     threads: usize,
     on_shard: &(dyn Fn(u64) + Sync),
 ) -> Result<IndexReport, DatasetError> {
     let reads = map_parallel(&listing.shards, threads, |&(sequence, size)| {
-        let read = read_shard(root, counts, sequence);
+        let read = match written.iter().find(|info| info.sequence == sequence && info.size == size) {
+            Some(info) => check_sample_count(root, counts, info.clone()),
+            None => read_shard(root, counts, sequence),
+        };
         on_shard(size);
         read
     });
