@@ -11,7 +11,9 @@
 //! Building the grid is one pass over the triangles, cheaper than building a
 //! BVH of posed meshes every frame (which is what a general BVH would need, the
 //! meshes deform). The narrow phase uses the common origin too: three dot
-//! products with precomputed edge-plane normals decide a hit (`Prepared`).
+//! products with precomputed edge-plane normals decide a hit (`Prepared`), and
+//! the rays to the vertices of one tile are tested together, each triangle
+//! against eight of them at once without a branch (`Packet`).
 //!
 //! Projections of a triangle's corners bound its image exactly for a pinhole
 //! camera; for a fisheye the edges bow slightly, covered by a margin of a few
