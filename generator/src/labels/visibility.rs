@@ -256,7 +256,6 @@ impl Prepared {
 
 /// The broad-phase grid of one camera: triangles per image tile.
 struct Grid {
-    /// Tile edge, pixels.
     /// Tiles per pixel, the inverse of the tile edge.
     tiles_per_pixel: f32,
     cols: usize,
