@@ -462,26 +462,34 @@ impl Grid {
     /// `own` (given the lane) does not rule out: the vertex rule of [`Grid::crossings`] for
     /// many rays at once, each triangle of the tile tested against all the lanes still open.
     fn hidden_lanes(&self, tile: usize, packet: &Packet, own: impl Fn(usize, &Prepared) -> bool) -> u32 {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: this CPU has AVX2.
+            return unsafe { self.hidden_lanes_avx2(tile, packet, own) };
+        }
+        self.scan_lanes(tile, packet, own)
+    }
+
+    /// [`Grid::scan_lanes`] compiled for AVX2, which tests the eight lanes in one vector where
+    /// the baseline x86-64 build (SSE2) takes two. Same operations in the same order (Rust
+    /// does not contract them into FMAs), so the same results.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn hidden_lanes_avx2(&self, tile: usize, packet: &Packet, own: impl Fn(usize, &Prepared) -> bool) -> u32 {
+        self.scan_lanes(tile, packet, own)
+    }
+
+    /// The scan of [`Grid::hidden_lanes`], inlined into each instruction set's copy.
+    #[inline(always)]
+    fn scan_lanes(&self, tile: usize, packet: &Packet, own: impl Fn(usize, &Prepared) -> bool) -> u32 {
         let all = (1u32 << packet.len) - 1;
         let mut open = all;
-        // The lanes still open once a triangle closed those it hides.
-        let close = |tri: &Prepared, mut open: u32| {
-            let mut hits = packet.crossed_by(tri) & open;
-            while hits != 0 {
-                let lane = hits.trailing_zeros() as usize;
-                hits &= hits - 1;
-                if !own(lane, tri) {
-                    open &= !(1 << lane);
-                }
-            }
-            open
-        };
         let mut depth_limit = packet.deepest(open);
         for tri in self.cell(tile) {
             if tri.min_z >= depth_limit {
                 break;
             }
-            let still = close(tri, open);
+            let still = packet.still_open(tri, open, &own);
             if still != open {
                 open = still;
                 depth_limit = packet.deepest(open);
@@ -491,7 +499,7 @@ impl Grid {
             if open == 0 {
                 break;
             }
-            open = close(tri, open);
+            open = packet.still_open(tri, open, &own);
         }
         all & !open
     }
@@ -543,7 +551,7 @@ impl Packet {
     }
 
     /// The lanes (bits) whose segment `tri` crosses before its `t_max`.
-    #[inline]
+    #[inline(always)]
     fn crossed_by(&self, tri: &Prepared) -> u32 {
         let mut crossed = [false; LANES];
         for (lane, crossed) in crossed.iter_mut().enumerate() {
@@ -551,6 +559,20 @@ impl Packet {
             *crossed = (t > 0.0) & (t < self.t_max[lane]) & (tri.min_z < self.depth_max[lane]);
         }
         crossed.iter().enumerate().fold(0, |bits, (lane, &c)| bits | (u32::from(c) << lane))
+    }
+
+    /// The lanes of `open` still open once `tri` closed those it hides.
+    #[inline(always)]
+    fn still_open(&self, tri: &Prepared, mut open: u32, own: &impl Fn(usize, &Prepared) -> bool) -> u32 {
+        let mut hits = self.crossed_by(tri) & open;
+        while hits != 0 {
+            let lane = hits.trailing_zeros() as usize;
+            hits &= hits - 1;
+            if !own(lane, tri) {
+                open &= !(1 << lane);
+            }
+        }
+        open
     }
 
     /// The largest `depth_max` of the `open` lanes: no triangle at or beyond it can hide one.
