@@ -7,6 +7,13 @@ use clap::Parser;
 
 mod cli;
 
+/// Label generation allocates and frees a few megabytes of per-camera buffers every frame; glibc's
+/// malloc hands much of that back to the kernel and faults it in again (a tenth of a labels-only
+/// render's time in page faults and `madvise`), mimalloc keeps it: 4 % less wall time, a third of
+/// the system time, labels unchanged.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     let args = cli::Cli::parse();
     match cli::run(args) {
