@@ -7,6 +7,7 @@
 //! and does not read again the shards whose writers' facts it is given (the render that has
 //! just written them: reading them back was a twentieth of a labels-only run).
 
+use std::collections::HashMap;
 use std::path::Path;
 
 use dataset_spec::{check_sample_count, read_shard, Counts, IndexReport, ShardInfo, ShardListing};
@@ -25,9 +26,11 @@ pub fn index_shards(
     threads: usize,
     on_shard: &(dyn Fn(u64) + Sync),
 ) -> Result<IndexReport, DatasetError> {
+    // By sequence: a render of a million one-frame sequences would otherwise scan them all per shard.
+    let written: HashMap<u32, &ShardInfo> = written.iter().map(|info| (info.sequence, info)).collect();
     let reads = map_parallel(&listing.shards, threads, |&(sequence, size)| {
-        let read = match written.iter().find(|info| info.sequence == sequence && info.size == size) {
-            Some(info) => check_sample_count(root, counts, info.clone()),
+        let read = match written.get(&sequence).filter(|info| info.size == size) {
+            Some(&info) => check_sample_count(root, counts, info.clone()),
             None => read_shard(root, counts, sequence),
         };
         on_shard(size);
